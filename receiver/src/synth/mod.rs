@@ -1,0 +1,1 @@
+//! The LTE downlink signal generator: cells with known truth through a multipath channel plus noise.

@@ -1,0 +1,5 @@
+//! The subcommands of `cellnav`, one module each.
+
+pub mod demo;
+pub mod info;
+pub mod synth;

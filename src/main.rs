@@ -1,0 +1,56 @@
+//! `cellnav`: LTE + GNSS navigation for UAVs with multipath-aware route planning.
+//! This file only parses the command line and maps errors to exit codes; each command lives in `cli/`.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod cli;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "cellnav",
+    version,
+    about = "UAV navigation on LTE signals fused with GNSS, with multipath-aware route planning"
+)]
+struct Cli {
+    /// Log level filter (error, warn, info, debug, trace); RUST_LOG overrides it.
+    #[arg(long, global = true, default_value = "info")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Describe an I/Q capture (SigMF, raw or WAV) as JSON.
+    Info(cli::info::Args),
+    /// Generate an LTE downlink capture with known truth (SigMF + NAME.truth.json).
+    Synth(cli::synth::Args),
+    /// Run the main job on the built-in default example.
+    Demo(cli::demo::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
+    let result = match cli.command {
+        Command::Info(a) => cli::info::run(a),
+        Command::Synth(a) => cli::synth::run(a),
+        Command::Demo(a) => cli::demo::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One line: the chain of causes joined, naming the input.
+            let msg = format!("{e:#}").replace('\n', " ");
+            eprintln!("error: {msg}");
+            ExitCode::from(2)
+        }
+    }
+}
