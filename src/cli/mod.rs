@@ -2,4 +2,6 @@
 
 pub mod demo;
 pub mod info;
+pub mod navigate;
+pub mod plan;
 pub mod synth;
