@@ -26,6 +26,8 @@ enum Command {
     Info(cli::info::Args),
     /// Generate an LTE downlink capture with known truth (SigMF + NAME.truth.json).
     Synth(cli::synth::Args),
+    /// Blind search for every LTE cell in a capture, with its MIB.
+    Acquire(cli::acquire::Args),
     /// EKF over GNSS fixes and base-differenced LTE pseudoranges.
     Navigate(cli::navigate::Args),
     /// Plan a route that keeps the towers it uses in line of sight and clear of strong multipath.
@@ -46,6 +48,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info(a) => cli::info::run(a),
         Command::Synth(a) => cli::synth::run(a),
+        Command::Acquire(a) => cli::acquire::run(a),
         Command::Navigate(a) => cli::navigate::run(a),
         Command::Plan(a) => cli::plan::run(a),
         Command::Demo(a) => cli::demo::run(a),

@@ -1,4 +1,20 @@
 //! The cellnav navigator: an EKF over GNSS fixes and base-differenced LTE pseudoranges (the paper's
 //! section II), with gating, tower exclusion from the planner's table, and navigation outputs.
 
+pub mod accuracy;
+pub mod chi2;
+pub mod ekf;
+pub mod error;
+pub mod export;
 pub mod geodesy;
+pub mod io;
+pub mod model;
+pub mod navigate;
+pub mod pairing;
+pub mod plot;
+pub mod sim;
+pub mod smoother;
+pub mod table;
+pub mod track;
+
+pub use error::{Error, Result};

@@ -1,9 +1,305 @@
-//! `cellnav navigate`.
+//! `cellnav navigate`: the EKF over GNSS fixes and base-differenced pseudoranges from files; writes the
+//! navigation CSV, `NAV.summary.json`, and optionally NMEA, a GIS track, a truth comparison and its plot.
+
+use anyhow::Context;
+use navigator::accuracy::{accuracy, epoch_errors, Accuracy};
+use navigator::geodesy::{EnuFrame, Geodetic};
+use navigator::model::{FilterConfig, OffTablePolicy};
+use navigator::navigate::{navigate, Inputs, NavEpoch};
+use navigator::{export, io, plot, smoother};
+use std::path::{Path, PathBuf};
+
+/// Most rejections listed one by one in the summary (all are counted).
+const SUMMARY_MAX_REJECTIONS: usize = 10_000;
 
 /// Arguments of `cellnav navigate`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+#[command(
+    after_help = "Example:\n  cellnav navigate --gnss gnss.csv --uav uav_pr.csv --base base_pr.csv \\\n    --base-position 12.5,-40,8 --towers towers.csv --table plan/table.csv --out nav.csv \\\n    --truth truth.csv --origin 33.9737,-117.3281,300 --track nav.geojson --nmea nav.nmea\n\nUAV or base captures (instead of pseudorange CSVs) are not supported yet: the receiver's tracking\ndoes not exist; run `cellnav track` once it does."
+)]
+pub struct Args {
+    /// GNSS fixes: CSV t_s,x_m,y_m,z_m,sigma_h_m,sigma_v_m (or lat_deg,lon_deg,alt_m), or NMEA GGA.
+    #[arg(long)]
+    gnss: PathBuf,
+    /// UAV pseudoranges, `track` CSV.
+    #[arg(long)]
+    uav: PathBuf,
+    /// Base pseudoranges, `track` CSV.
+    #[arg(long)]
+    base: PathBuf,
+    /// Surveyed base position x,y,z in the local ENU frame, metres.
+    #[arg(long, allow_hyphen_values = true)]
+    base_position: String,
+    /// The base's clock offset c*dt_base, metres (0: GPS-disciplined).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    base_clock_m: f64,
+    /// Towers CSV: pci,x_m,y_m,z_m or pci,lat_deg,lon_deg,alt_m.
+    #[arg(long)]
+    towers: PathBuf,
+    /// The planner's table CSV (i,x_m,y_m,z_m,nlos_<pci>...,multipath_<pci>...).
+    #[arg(long)]
+    table: Option<PathBuf>,
+    /// Distance to the nearest table row beyond which the position is off the table, metres.
+    #[arg(long, allow_hyphen_values = true)]
+    table_radius: Option<f64>,
+    /// Off the table: use all towers (gated) or none.
+    #[arg(long, value_enum)]
+    off_table: Option<OffTableArg>,
+    /// Filter configuration JSON (navigator::model::FilterConfig; unknown fields are errors).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Navigation CSV to write ('-' for stdout); the summary goes to NAV.summary.json beside it.
+    #[arg(long)]
+    out: PathBuf,
+    /// Truth CSV t_s,x_m,y_m,z_m for RMSE, max error, +-3 sigma coverage and the error plot.
+    #[arg(long)]
+    truth: Option<PathBuf>,
+    /// Error plot (SVG) path; default NAV.errors.svg when --truth is given.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Also run the RTS smoother and write NAV.smoothed.csv.
+    #[arg(long)]
+    smooth: bool,
+    /// ENU origin lat,lon,alt (degrees, metres) for lon/lat inputs and outputs.
+    #[arg(long, allow_hyphen_values = true)]
+    origin: Option<String>,
+    /// NMEA GGA+RMC output file (needs --origin).
+    #[arg(long)]
+    nmea: Option<PathBuf>,
+    /// GIS track output: .gpx, .kml or .geojson (needs --origin).
+    #[arg(long)]
+    track: Option<PathBuf>,
+    /// The UTC date of NMEA GGA input fixes, YYYY-MM-DD (GGA has only the time of day).
+    #[arg(long)]
+    nmea_date: Option<String>,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("navigate: not built yet")
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum OffTableArg {
+    UseAll,
+    ExcludeAll,
+}
+
+fn floats<const K: usize>(s: &str, flag: &str) -> anyhow::Result<[f64; K]> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("{flag} {s:?}: expected {K} comma-separated numbers"))?;
+    if v.len() != K || v.iter().any(|x| !x.is_finite()) {
+        anyhow::bail!("{flag} {s:?}: expected {K} finite comma-separated numbers");
+    }
+    let mut out = [0.0; K];
+    out.copy_from_slice(&v);
+    Ok(out)
+}
+
+fn day_from_date(s: &str) -> anyhow::Result<i64> {
+    let bad = || anyhow::anyhow!("--nmea-date {s:?}: expected YYYY-MM-DD");
+    let p: Vec<&str> = s.split('-').collect();
+    if p.len() != 3 {
+        return Err(bad());
+    }
+    let (y, m, d): (i64, i64, i64) = (
+        p[0].parse().map_err(|_| bad())?,
+        p[1].parse().map_err(|_| bad())?,
+        p[2].parse().map_err(|_| bad())?,
+    );
+    if !(1..=12).contains(&m) || !(1..=31).contains(&d) {
+        return Err(bad());
+    }
+    // Days from civil (H. Hinnant's algorithm), then seconds.
+    let y2 = if m <= 2 { y - 1 } else { y };
+    let era = y2.div_euclid(400);
+    let yoe = y2 - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    Ok((era * 146_097 + doe - 719_468) * 86_400)
+}
+
+fn sibling(out: &Path, suffix: &str) -> PathBuf {
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    out.with_file_name(format!("{stem}.{suffix}"))
+}
+
+fn write(path: &Path, text: &str) -> anyhow::Result<()> {
+    if path.as_os_str() == "-" {
+        print!("{text}");
+        return Ok(());
+    }
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let frame = match &a.origin {
+        Some(s) => {
+            let [lat, lon, alt] = floats::<3>(s, "--origin")?;
+            if lat.abs() > 90.0 || lon.abs() > 180.0 {
+                anyhow::bail!("--origin {s:?}: latitude must be within +-90 and longitude within +-180 degrees");
+            }
+            Some(EnuFrame::new(Geodetic {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: alt,
+            }))
+        }
+        None => None,
+    };
+    if (a.nmea.is_some() || a.track.is_some()) && frame.is_none() {
+        anyhow::bail!("--nmea and --track write lon/lat: they need --origin lat,lon,alt");
+    }
+    let base_m = floats::<3>(&a.base_position, "--base-position")?;
+    if !a.base_clock_m.is_finite() {
+        anyhow::bail!("--base-clock-m {}: must be finite", a.base_clock_m);
+    }
+    let mut cfg = match &a.config {
+        Some(p) => {
+            let text = io::read_text(p)?;
+            serde_json::from_str::<FilterConfig>(&text)
+                .with_context(|| format!("{}: not a valid filter configuration", p.display()))?
+        }
+        None => FilterConfig::default(),
+    };
+    if let Some(r) = a.table_radius {
+        cfg.table_radius_m = r;
+    }
+    if let Some(o) = a.off_table {
+        cfg.off_table = match o {
+            OffTableArg::UseAll => OffTablePolicy::UseAll,
+            OffTableArg::ExcludeAll => OffTablePolicy::ExcludeAll,
+        };
+    }
+    let model = cfg.validate()?;
+    let day = a.nmea_date.as_deref().map(day_from_date).transpose()?;
+
+    let gnss = io::read_gnss(&a.gnss, frame.as_ref(), day)?;
+    let uav = io::read_track(&a.uav)?;
+    let base = io::read_track(&a.base)?;
+    let towers = io::read_towers(&a.towers, frame.as_ref())?;
+    let table = a.table.as_deref().map(io::read_table).transpose()?;
+    let truth = a
+        .truth
+        .as_deref()
+        .map(|p| io::read_truth(p, frame.as_ref()))
+        .transpose()?;
+    if gnss.is_empty() {
+        anyhow::bail!(
+            "{}: no GNSS fix: the filter initialises from the first one",
+            a.gnss.display()
+        );
+    }
+
+    let run = navigate(
+        &Inputs {
+            gnss: &gnss,
+            uav: &uav,
+            base: &base,
+            towers: &towers,
+            base_m,
+            base_clock_m: a.base_clock_m,
+            table: table.as_ref(),
+        },
+        &model,
+        a.smooth,
+    )?;
+    for pci in &run.counters.unknown_towers {
+        tracing::warn!(
+            "PCI {pci} is in the pseudoranges but not in {}: skipped",
+            a.towers.display()
+        );
+    }
+    let c = &run.counters;
+    let p = &c.pairing;
+    if p.stale_base + p.missing_base + p.duplicate_base + p.duplicate_uav > 0 {
+        tracing::warn!(
+            "pairing: {} paired, {} without base, {} stale base, {} duplicated base, {} duplicated UAV rows skipped",
+            p.paired, p.missing_base, p.stale_base, p.duplicate_base, p.duplicate_uav
+        );
+    }
+    for r in run.rejections.iter().take(20) {
+        match r.pci {
+            Some(pci) => tracing::info!("t {:.3}: PCI {pci} rejected by the gate", r.t_s),
+            None => tracing::info!("t {:.3}: GNSS fix rejected by the gate", r.t_s),
+        }
+    }
+    write(&a.out, &export::nav_csv(&run.epochs))?;
+
+    let smoothed: Option<Vec<NavEpoch>> = if a.smooth {
+        smoother::rts(&run).map(|s| {
+            run.epochs
+                .iter()
+                .zip(s)
+                .map(|(e, (x, p))| NavEpoch { x, p, ..e.clone() })
+                .collect()
+        })
+    } else {
+        None
+    };
+    if let (Some(s), false) = (&smoothed, a.out.as_os_str() == "-") {
+        write(&sibling(&a.out, "smoothed.csv"), &export::nav_csv(s))?;
+    }
+    if let (Some(path), Some(f)) = (&a.nmea, &frame) {
+        write(path, &export::nmea(&run.epochs, f))?;
+    }
+    if let (Some(path), Some(f)) = (&a.track, &frame) {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_lowercase())
+            .unwrap_or_default();
+        let text = match ext.as_str() {
+            "gpx" => export::gpx(&run.epochs, f),
+            "kml" => export::kml(&run.epochs, f),
+            "geojson" | "json" => export::geojson(&run.epochs, f),
+            _ => anyhow::bail!(
+                "--track {}: extension must be .gpx, .kml or .geojson",
+                path.display()
+            ),
+        };
+        write(path, &text)?;
+    }
+    let mut acc: Option<Accuracy> = None;
+    let mut acc_smoothed: Option<Accuracy> = None;
+    if let Some(tr) = &truth {
+        let errs = epoch_errors(&run.epochs, tr);
+        acc = accuracy(&errs);
+        if acc.is_none() {
+            tracing::warn!("no navigation epoch lies inside the truth's time span");
+        }
+        if let Some(s) = &smoothed {
+            acc_smoothed = accuracy(&epoch_errors(s, tr));
+        }
+        let plot_path = a
+            .plot
+            .clone()
+            .unwrap_or_else(|| sibling(&a.out, "errors.svg"));
+        if a.out.as_os_str() != "-" || a.plot.is_some() {
+            write(&plot_path, &plot::error_plot_svg(&errs))?;
+        }
+    }
+    let summary = serde_json::json!({
+        "epochs": run.epochs.len(),
+        "gnss_fixes": gnss.len(),
+        "uav_rows": uav.len(),
+        "base_rows": base.len(),
+        "towers": towers.len(),
+        "table_rows": table.as_ref().map(|t| t.rows().len()),
+        "counters": c,
+        "rejections": run.rejections.iter().take(SUMMARY_MAX_REJECTIONS).collect::<Vec<_>>(),
+        "accuracy": acc,
+        "accuracy_smoothed": acc_smoothed,
+        "config": cfg,
+    });
+    if a.out.as_os_str() == "-" {
+        eprintln!("{summary}");
+    } else {
+        write(
+            &sibling(&a.out, "summary.json"),
+            &serde_json::to_string_pretty(&summary)?,
+        )?;
+    }
+    Ok(())
 }

@@ -1,9 +1,250 @@
-//! `cellnav plan`.
+//! `cellnav plan`: reads a map and towers, plans the constrained route, writes the files of SPEC section 6.
+
+use anyhow::Context;
+use navigator::geodesy::Geodetic;
+use planner::config::{Algorithm, MultipathMode, PlannerConfig};
+use planner::map::Map;
+use planner::table::Table;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `cellnav plan`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+#[command(
+    after_help = "Example:\n  cellnav plan --map delft.city.json --towers towers.csv --start -200,-100,20 \\\n    --target 200,100,30 --resolution 2 --out plan/"
+)]
+pub struct Args {
+    /// Building map: GeoJSON, CityJSON 1.1/2.0, or a box list ({"boxes": [...]}).
+    #[arg(long)]
+    map: PathBuf,
+    /// Towers CSV: pci,x_m,y_m,z_m (local frame) or pci,lat_deg,lon_deg,alt_m.
+    #[arg(long)]
+    towers: PathBuf,
+    /// Start x,y,z in the local frame, metres.
+    #[arg(long)]
+    start: String,
+    /// Target x,y,z in the local frame, metres.
+    #[arg(long)]
+    target: String,
+    /// Grid resolution, metres.
+    #[arg(long, default_value_t = 2.0)]
+    resolution: f64,
+    /// ENU origin lat,lon,alt for WGS-84 maps (default: the map's centroid at height 0).
+    #[arg(long)]
+    origin: Option<String>,
+    /// Bounds x0,y0,z0,x1,y1,z1 (default: the map's extent and 0..60 m).
+    #[arg(long)]
+    bounds: Option<String>,
+    /// tau_max, metres (paper Table I: 25).
+    #[arg(long, default_value_t = planner::config::TAU_MAX_M)]
+    tau_max: f64,
+    /// tau_min, metres (refinement; off by default like the paper).
+    #[arg(long)]
+    tau_min: Option<f64>,
+    /// lambda_bar: bound on lambda_max(J^-1), m^2.
+    #[arg(long, default_value_t = planner::config::LAMBDA_BAR_M2)]
+    lambda_max: f64,
+    /// GNSS 1-sigma horizontal,vertical, metres.
+    #[arg(long, default_value = "3,5")]
+    gnss_sigma: String,
+    /// sigma_cell^2, m^2 (paper Table I: 5).
+    #[arg(long, default_value_t = planner::config::SIGMA_CELL2_M2)]
+    sigma_cell2: f64,
+    /// Search algorithm.
+    #[arg(long, value_enum, default_value = "astar")]
+    algorithm: AlgArg,
+    /// Refinement: exact per-point tau test inside each hull.
+    #[arg(long)]
+    exact_tau: bool,
+    /// Refinement: drop reflections whose own path is blocked.
+    #[arg(long)]
+    blocked_reflections: bool,
+    /// Refinement: any-angle smoothing of the grid path (segments checked for feasibility).
+    #[arg(long)]
+    smooth: bool,
+    /// Also write every grid point's table row (table.csv form) to this file.
+    #[arg(long)]
+    dump_grid: Option<PathBuf>,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("plan: not built yet")
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum AlgArg {
+    Dijkstra,
+    Astar,
+}
+
+fn floats<const N: usize>(s: &str, flag: &str) -> anyhow::Result<[f64; N]> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
+        .collect::<Option<_>>()
+        .with_context(|| format!("{flag} {s:?}: not {N} comma-separated finite numbers"))?;
+    v.try_into()
+        .map_err(|_| anyhow::anyhow!("{flag} {s:?}: need exactly {N} comma-separated numbers"))
+}
+
+fn header(t: &Table) -> String {
+    let mut h = "i,x_m,y_m,z_m".to_string();
+    for tw in &t.towers {
+        let _ = write!(h, ",nlos_{}", tw.pci);
+    }
+    for tw in &t.towers {
+        let _ = write!(h, ",multipath_{}", tw.pci);
+    }
+    h.push('\n');
+    h
+}
+
+fn row(out: &mut String, i: usize, p: [f64; 3], t: &Table, idx: usize) {
+    let _ = write!(out, "{i},{:.3},{:.3},{:.3}", p[0], p[1], p[2]);
+    for m in 0..t.towers.len() {
+        let _ = write!(out, ",{}", (t.nlos(idx) >> m) & 1);
+    }
+    for m in 0..t.towers.len() {
+        let _ = write!(out, ",{}", (t.multipath(idx) >> m) & 1);
+    }
+    out.push('\n');
+}
+
+fn write(path: &Path, s: &str) -> anyhow::Result<()> {
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+}
+
+fn line_feature(map: &Map, name: &str, pts: &[[f64; 3]]) -> serde_json::Value {
+    let coords: Vec<[f64; 3]> = pts.iter().map(|p| map.frame.to_world(*p)).collect();
+    serde_json::json!({"type": "Feature", "properties": {"name": name},
+        "geometry": {"type": "LineString", "coordinates": coords}})
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let origin = match &a.origin {
+        Some(s) => {
+            let [lat, lon, alt] = floats::<3>(s, "--origin")?;
+            if lat.abs() > 90.0 || lon.abs() > 180.0 {
+                anyhow::bail!("--origin {s:?}: latitude must be within +-90 and longitude within +-180 degrees");
+            }
+            Some(Geodetic {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: alt,
+            })
+        }
+        None => None,
+    };
+    let map = Map::load(&a.map, origin)?;
+    let towers = planner::towers::read(&a.towers, &map.frame)?;
+    let start = floats::<3>(&a.start, "--start")?;
+    let target = floats::<3>(&a.target, "--target")?;
+    let [gh, gv] = floats::<2>(&a.gnss_sigma, "--gnss-sigma")?;
+    let bounds = match &a.bounds {
+        Some(s) => floats::<6>(s, "--bounds")?,
+        None => {
+            let e = map.extent();
+            [e[0], e[1], 0.0, e[3], e[4], 60.0]
+        }
+    };
+    let cfg = PlannerConfig {
+        tau_max_m: a.tau_max,
+        tau_min_m: a.tau_min,
+        multipath: if a.exact_tau {
+            MultipathMode::HullExact
+        } else {
+            MultipathMode::Hull
+        },
+        blocked_reflections: a.blocked_reflections,
+        lambda_bar_m2: a.lambda_max,
+        gnss_sigma_h_m: gh,
+        gnss_sigma_v_m: gv,
+        sigma_cell2_m2: a.sigma_cell2,
+        algorithm: match a.algorithm {
+            AlgArg::Dijkstra => Algorithm::Dijkstra,
+            AlgArg::Astar => Algorithm::Astar,
+        },
+        smooth: a.smooth,
+    };
+    cfg.validate()?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let plan = planner::planner::plan(&map, &towers, start, target, bounds, a.resolution, &cfg)?;
+    let t = &plan.table;
+    let mut wp = "i,x_m,y_m,z_m\n".to_string();
+    let mut tb = header(t);
+    for (i, (p, &n)) in plan.waypoints.iter().zip(&plan.waypoint_nodes).enumerate() {
+        let _ = writeln!(wp, "{i},{:.3},{:.3},{:.3}", p[0], p[1], p[2]);
+        row(&mut tb, i, *p, t, n);
+    }
+    write(&a.out.join("waypoints.csv"), &wp)?;
+    write(&a.out.join("table.csv"), &tb)?;
+    if let Some(d) = &a.dump_grid {
+        let mut s = header(t);
+        let mut i = 0;
+        for idx in 0..t.grid.len() {
+            if t.is_free(idx) {
+                row(&mut s, i, t.grid.point(idx), t, idx);
+                i += 1;
+            }
+        }
+        write(d, &s)?;
+    }
+    let timings: serde_json::Map<String, serde_json::Value> = plan
+        .timings_s
+        .iter()
+        .map(|(k, v)| (k.clone(), serde_json::json!(v)))
+        .collect();
+    let summary = serde_json::json!({
+        "length_m": plan.length_m,
+        "grid_length_m": plan.grid_length_m,
+        "waypoints": plan.waypoints.len(),
+        "grid_points": t.free_points(),
+        "feasible_points": t.feasible_points(),
+        "shortest_length_m": plan.shortest_length_m,
+        "algorithm": format!("{:?}", cfg.algorithm).to_lowercase(),
+        "settled_nodes": plan.settled,
+        "timings_s": timings,
+        "config": cfg,
+        "volumes": t.stats,
+        "map_skipped": map.skipped,
+        "frame": map.frame.world_crs(),
+    });
+    write(
+        &a.out.join("summary.json"),
+        &serde_json::to_string_pretty(&summary)?,
+    )?;
+    let mut feats = vec![
+        line_feature(&map, "planned", &plan.waypoints),
+        line_feature(&map, "shortest", &plan.shortest),
+    ];
+    for tw in &towers {
+        feats.push(
+            serde_json::json!({"type": "Feature", "properties": {"name": "tower", "pci": tw.pci},
+            "geometry": {"type": "Point", "coordinates": map.frame.to_world(tw.pos)}}),
+        );
+    }
+    let mut gj = serde_json::json!({"type": "FeatureCollection", "features": feats});
+    if !matches!(map.frame, planner::map::Frame::Enu(_)) {
+        // Projected maps keep their CRS (GeoJSON 2008 "crs" member): converting RD New to WGS-84 is not built.
+        gj["crs"] =
+            serde_json::json!({"type": "name", "properties": {"name": map.frame.world_crs()}});
+    }
+    write(&a.out.join("plan.geojson"), &serde_json::to_string(&gj)?)?;
+    let alt = plan.waypoints.iter().map(|p| p[2]).sum::<f64>() / plan.waypoints.len() as f64;
+    planner::render::write_png(
+        &a.out.join("plan.png"),
+        &map,
+        t,
+        alt,
+        &plan.shortest,
+        &plan.waypoints,
+    )?;
+    tracing::info!(
+        "planned {:.1} m ({} waypoints; shortest {:.1} m) over {} feasible of {} points",
+        plan.length_m,
+        plan.waypoints.len(),
+        plan.shortest_length_m,
+        t.feasible_points(),
+        t.free_points()
+    );
+    Ok(())
 }

@@ -59,7 +59,9 @@ impl Numerology {
             _ => {
                 return Err(Error::invalid(
                     "n_rb",
-                    format!("{n_rb} is not a standard LTE bandwidth (6, 15, 25, 50, 75 or 100 PRB)"),
+                    format!(
+                        "{n_rb} is not a standard LTE bandwidth (6, 15, 25, 50, 75 or 100 PRB)"
+                    ),
                 ))
             }
         };

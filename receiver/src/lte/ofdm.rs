@@ -46,9 +46,16 @@ impl OfdmModulator {
 
     /// Modulates the subcarriers `res` (length n_sc) of symbol `l` (within the subframe) into `out`,
     /// which must hold cp_len + fft_size samples: CP first, then the useful part.
-    pub fn modulate_symbol(&mut self, l_in_subframe: usize, res: &[Complex32], out: &mut [Complex32]) {
+    pub fn modulate_symbol(
+        &mut self,
+        l_in_subframe: usize,
+        res: &[Complex32],
+        out: &mut [Complex32],
+    ) {
         let n = self.num.fft_size;
-        let cp = self.num.cp_len(l_in_subframe % self.num.cp.symbols_per_slot());
+        let cp = self
+            .num
+            .cp_len(l_in_subframe % self.num.cp.symbols_per_slot());
         debug_assert_eq!(res.len(), self.num.n_sc());
         debug_assert_eq!(out.len(), cp + n);
         self.buf.fill(Complex32::default());
@@ -112,7 +119,8 @@ impl OfdmDemodulator {
     pub fn demodulate_symbol(&mut self, body: &[Complex32], res: &mut [Complex32]) {
         debug_assert_eq!(body.len(), self.num.fft_size);
         self.buf.copy_from_slice(body);
-        self.fft.process_with_scratch(&mut self.buf, &mut self.scratch);
+        self.fft
+            .process_with_scratch(&mut self.buf, &mut self.scratch);
         for (k, r) in res.iter_mut().enumerate() {
             *r = self.buf[self.num.bin_of_subcarrier(k)] * self.scale;
         }

@@ -1,0 +1,58 @@
+//! EKF epochs per second with six towers (target >= 1 M/s: the filter must never be the bottleneck).
+//! Prints the figure; `cargo bench --bench ekf`.
+
+use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
+use navigator::ekf::{Ekf, GnssFix, TowerMeas};
+use navigator::model::FilterConfig;
+use navigator::sim::{simulate, SimConfig};
+
+fn bench(c: &mut Criterion) {
+    let cfg = SimConfig::paper_default(1);
+    let epochs = simulate(&cfg).expect("the default simulation is valid");
+    let base_range = |p: [f64; 3]| {
+        ((cfg.base_m[0] - p[0]).powi(2)
+            + (cfg.base_m[1] - p[1]).powi(2)
+            + (cfg.base_m[2] - p[2]).powi(2))
+        .sqrt()
+    };
+    // Pre-paired measurements: the benchmark times the filter alone.
+    let meas: Vec<(f64, Option<GnssFix>, Vec<TowerMeas>)> = epochs
+        .iter()
+        .map(|e| {
+            let towers = e
+                .uav
+                .iter()
+                .zip(&e.base)
+                .zip(&cfg.towers)
+                .map(|((u, b), t)| TowerMeas {
+                    pci: t.pci,
+                    tower_m: t.pos_m,
+                    base_range_m: base_range(t.pos_m),
+                    base_clock_m: cfg.base_clock_m,
+                    drho_m: u.pseudorange_m - b.pseudorange_m,
+                })
+                .collect();
+            (e.t_s, e.gnss, towers)
+        })
+        .collect();
+    let model = FilterConfig::default()
+        .validate()
+        .expect("defaults are valid");
+    let mut g = c.benchmark_group("ekf");
+    g.throughput(Throughput::Elements(meas.len() as u64 - 1));
+    g.bench_function("epochs_6_towers", |b| {
+        b.iter(|| {
+            let mut ekf = Ekf::new(model.clone());
+            ekf.update(meas[0].1.as_ref(), &[]);
+            for (t, fix, towers) in &meas[1..] {
+                let _ = ekf.predict_to(*t);
+                black_box(ekf.update(fix.as_ref(), towers));
+            }
+            black_box(ekf.position())
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,579 @@
+//! The navigation EKF (paper section II.C, SPEC section 4): GNSS fixes and base-differenced pseudoranges,
+//! Joseph-form scalar updates, per-measurement and whole-epoch chi-square gates, no allocation per epoch.
+//!
+//! Gating, in this order, on the innovations about the predicted state:
+//! 1. per measurement: a tower's `y^2 / S` against chi-square(1 dof), a GNSS fix's `y^T S^-1 y` (3x3 block)
+//!    against chi-square(3 dof), both at `gate_probability` (0.999: 10.83 and 16.27);
+//! 2. whole epoch: the joint `y^T S^-1 y` of what passed (S with its off-diagonal terms: the towers share the
+//!    position and clock) against chi-square(n dof) at `epoch_gate_probability`. While it fails, the
+//!    measurement with the largest normalised residual `w_i = (S^-1 y)_i / sqrt((S^-1)_ii)` (Baarda's
+//!    data-snooping statistic) is rejected and the test repeated.
+//!
+//! What passes is applied as sequential scalar updates, re-linearised after each; this equals the batch
+//! update because R is diagonal.
+
+use crate::error::{Error, Result};
+use crate::model::{Cov, Model, State, CLK, DRIFT, MAX_MEAS, MAX_TOWERS, N};
+use nalgebra::{SMatrix, SVector};
+
+/// Inflation of the clock bias variance at its initialisation from the median residual of the first tower
+/// epoch: 100 (10 sigma) makes the prior a hundredth of one measurement's information, so re-using that
+/// epoch's measurements in the update counts them only ~1% twice.
+const CLOCK_INIT_INFLATION: f64 = 100.0;
+/// Smallest range to a tower the model linearises about, m: closer than this the line-of-sight unit vector
+/// is meaningless (the UAV cannot be inside the antenna).
+const MIN_TOWER_RANGE_M: f64 = 1.0;
+
+/// A GNSS position fix in the local ENU frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GnssFix {
+    pub t_s: f64,
+    pub pos_m: [f64; 3],
+    /// Horizontal 1-sigma per axis, m.
+    pub sigma_h_m: f64,
+    /// Vertical 1-sigma, m.
+    pub sigma_v_m: f64,
+}
+
+/// One differential pseudorange: UAV minus base, same PCI and SFN.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TowerMeas {
+    pub pci: u16,
+    /// Tower position, ENU m.
+    pub tower_m: [f64; 3],
+    /// |r_base - r_m|, m (known: the base is surveyed).
+    pub base_range_m: f64,
+    /// c * dt_base, m (sent by the base; 0 for a GPS-disciplined base).
+    pub base_clock_m: f64,
+    /// rho_uav - rho_base, m.
+    pub drho_m: f64,
+}
+
+/// What the filter did with one epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EpochReport {
+    /// Towers applied.
+    pub used: u32,
+    /// Bit i set: tower i of the epoch's slice was applied.
+    pub used_mask: u32,
+    /// Towers rejected by a gate.
+    pub rejected: u32,
+    /// Bit i set: tower i of the epoch's slice was rejected.
+    pub rejected_mask: u32,
+    /// The GNSS fix was applied.
+    pub gnss_used: bool,
+    /// The GNSS fix was rejected by a gate.
+    pub gnss_rejected: bool,
+    /// Towers beyond MAX_TOWERS, ignored.
+    pub overflow: u32,
+    /// The joint normalised innovation of what was applied, and its degrees of freedom.
+    pub epoch_nis: f64,
+    pub epoch_dof: u32,
+    /// The whole-epoch check failed at first and removed measurements.
+    pub epoch_check_failed: bool,
+    /// The filter was initialised (position from the GNSS fix, or clock from the towers) this epoch.
+    pub initialised_position: bool,
+    pub initialised_clock: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Row {
+    Gnss(usize),
+    Tower(usize),
+}
+
+/// The EKF. `predict_to` then `update` each epoch; nothing happens before the first GNSS fix.
+#[derive(Debug, Clone)]
+pub struct Ekf {
+    model: Model,
+    x: State,
+    p: Cov,
+    t_s: f64,
+    position_ready: bool,
+    clock_ready: bool,
+    /// The last prediction and its transition, kept for the RTS smoother.
+    x_pred: State,
+    p_pred: Cov,
+    f_last: SMatrix<f64, N, N>,
+}
+
+impl Ekf {
+    pub fn new(model: Model) -> Self {
+        Ekf {
+            model,
+            x: State::zeros(),
+            p: Cov::identity(),
+            t_s: f64::NAN,
+            position_ready: false,
+            clock_ready: false,
+            x_pred: State::zeros(),
+            p_pred: Cov::identity(),
+            f_last: SMatrix::identity(),
+        }
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+    pub fn state(&self) -> &State {
+        &self.x
+    }
+    pub fn covariance(&self) -> &Cov {
+        &self.p
+    }
+    pub fn time_s(&self) -> f64 {
+        self.t_s
+    }
+    /// True once a GNSS fix has set the position.
+    pub fn is_initialised(&self) -> bool {
+        self.position_ready
+    }
+    /// True once a tower epoch has set the clock.
+    pub fn clock_initialised(&self) -> bool {
+        self.clock_ready
+    }
+    pub fn position(&self) -> [f64; 3] {
+        [self.x[0], self.x[1], self.x[2]]
+    }
+    /// The prediction of the last `predict_to`, its covariance and transition (for RTS smoothing).
+    pub fn prediction(&self) -> (&State, &Cov, &SMatrix<f64, N, N>) {
+        (&self.x_pred, &self.p_pred, &self.f_last)
+    }
+
+    /// Propagates the state to `t_s` (no-op before initialisation). Time must not go backwards.
+    pub fn predict_to(&mut self, t_s: f64) -> Result<()> {
+        if !t_s.is_finite() {
+            return Err(Error::invalid("epoch time", format!("{t_s}")));
+        }
+        if !self.position_ready {
+            self.t_s = t_s;
+            return Ok(());
+        }
+        let dt = t_s - self.t_s;
+        if dt < 0.0 {
+            return Err(Error::invalid(
+                "epoch time",
+                format!("{t_s} s is before the filter's time {} s", self.t_s),
+            ));
+        }
+        let f = self.model.transition(dt);
+        self.x = f * self.x;
+        self.p = f * self.p * f.transpose() + self.model.process_noise(dt);
+        symmetrise(&mut self.p);
+        self.t_s = t_s;
+        self.x_pred = self.x;
+        self.p_pred = self.p;
+        self.f_last = f;
+        Ok(())
+    }
+
+    fn init_from_fix(&mut self, fix: &GnssFix) {
+        self.x = State::zeros();
+        self.p = Cov::zeros();
+        for i in 0..3 {
+            self.x[i] = fix.pos_m[i];
+            self.p[(i + 3, i + 3)] = self.model.init_velocity_sigma_mps.powi(2);
+        }
+        self.p[(0, 0)] = fix.sigma_h_m * fix.sigma_h_m;
+        self.p[(1, 1)] = fix.sigma_h_m * fix.sigma_h_m;
+        self.p[(2, 2)] = fix.sigma_v_m * fix.sigma_v_m;
+        // The clock states are unknown until a tower epoch: kept decoupled with unit variance meanwhile.
+        self.p[(CLK, CLK)] = 1.0;
+        self.p[(DRIFT, DRIFT)] = self.model.init_drift_sigma_mps.powi(2);
+        self.t_s = fix.t_s;
+        self.position_ready = true;
+        self.x_pred = self.x;
+        self.p_pred = self.p;
+        self.f_last = SMatrix::identity();
+    }
+
+    /// Geometry row and predicted value of a tower measurement about the current state.
+    fn tower_row(&self, m: &TowerMeas) -> (SVector<f64, N>, f64) {
+        let d = [
+            self.x[0] - m.tower_m[0],
+            self.x[1] - m.tower_m[1],
+            self.x[2] - m.tower_m[2],
+        ];
+        let range = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+            .sqrt()
+            .max(MIN_TOWER_RANGE_M);
+        let mut h = SVector::<f64, N>::zeros();
+        for i in 0..3 {
+            h[i] = d[i] / range;
+        }
+        h[CLK] = 1.0;
+        (h, range - m.base_range_m + self.x[CLK] - m.base_clock_m)
+    }
+
+    fn init_clock(&mut self, towers: &[TowerMeas]) {
+        let mut res = [0.0f64; MAX_TOWERS];
+        let mut var_max = 0.0f64;
+        let n = towers.len().min(MAX_TOWERS);
+        for (r, m) in res.iter_mut().zip(&towers[..n]) {
+            let (h, pred) = self.tower_row(m);
+            // Residual with the clock term taken out of the prediction.
+            *r = m.drho_m - (pred - self.x[CLK]);
+            let mut v = 0.0;
+            for i in 0..3 {
+                for j in 0..3 {
+                    v += h[i] * self.p[(i, j)] * h[j];
+                }
+            }
+            var_max = var_max.max(v);
+        }
+        let r = &mut res[..n];
+        r.sort_unstable_by(f64::total_cmp);
+        let median = if n % 2 == 1 {
+            r[n / 2]
+        } else {
+            0.5 * (r[n / 2 - 1] + r[n / 2])
+        };
+        for i in 0..N {
+            self.p[(CLK, i)] = 0.0;
+            self.p[(i, CLK)] = 0.0;
+        }
+        self.x[CLK] = median;
+        self.p[(CLK, CLK)] = CLOCK_INIT_INFLATION * (var_max + self.model.r_diff_m2);
+        self.clock_ready = true;
+    }
+
+    /// Applies one epoch of measurements (after `predict_to` the epoch's time). `towers` beyond MAX_TOWERS
+    /// are ignored and counted. Before the first GNSS fix only a fix does anything (it initialises).
+    pub fn update(&mut self, gnss: Option<&GnssFix>, towers: &[TowerMeas]) -> EpochReport {
+        let mut rep = EpochReport {
+            overflow: towers.len().saturating_sub(MAX_TOWERS) as u32,
+            ..EpochReport::default()
+        };
+        let towers = &towers[..towers.len().min(MAX_TOWERS)];
+        if !self.position_ready {
+            if let Some(fix) = gnss {
+                self.init_from_fix(fix);
+                rep.initialised_position = true;
+                rep.gnss_used = true;
+            }
+            return rep;
+        }
+        if !self.clock_ready && !towers.is_empty() {
+            self.init_clock(towers);
+            rep.initialised_clock = true;
+        }
+
+        // Innovations, rows and variances about the prediction.
+        let mut rows = [Row::Gnss(0); MAX_MEAS];
+        let mut h = [SVector::<f64, N>::zeros(); MAX_MEAS];
+        let mut y = [0.0f64; MAX_MEAS];
+        let mut r = [0.0f64; MAX_MEAS];
+        let mut n = 0usize;
+        if let Some(fix) = gnss {
+            let sig = [fix.sigma_h_m, fix.sigma_h_m, fix.sigma_v_m];
+            for axis in 0..3 {
+                rows[n] = Row::Gnss(axis);
+                h[n][axis] = 1.0;
+                y[n] = fix.pos_m[axis] - self.x[axis];
+                r[n] = sig[axis] * sig[axis];
+                n += 1;
+            }
+        }
+        for (i, m) in towers.iter().enumerate() {
+            let (hi, pred) = self.tower_row(m);
+            rows[n] = Row::Tower(i);
+            h[n] = hi;
+            y[n] = m.drho_m - pred;
+            r[n] = self.model.r_diff_m2;
+            n += 1;
+        }
+        let mut ph = [SVector::<f64, N>::zeros(); MAX_MEAS];
+        for k in 0..n {
+            ph[k] = self.p * h[k];
+        }
+        let s = |a: usize, b: usize| h[a].dot(&ph[b]) + if a == b { r[a] } else { 0.0 };
+
+        // 1. Per-measurement gates.
+        let mut keep = [false; MAX_MEAS];
+        let mut k = 0;
+        while k < n {
+            match rows[k] {
+                Row::Gnss(_) => {
+                    let mut s3 = SMatrix::<f64, 3, 3>::zeros();
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            s3[(a, b)] = s(k + a, k + b);
+                        }
+                    }
+                    let y3 = nalgebra::Vector3::new(y[k], y[k + 1], y[k + 2]);
+                    let ok = s3
+                        .cholesky()
+                        .map(|c| y3.dot(&c.solve(&y3)) <= self.model.gate_3dof)
+                        .unwrap_or(false);
+                    keep[k..k + 3].fill(ok);
+                    k += 3;
+                }
+                Row::Tower(_) => {
+                    let nis = y[k] * y[k] / s(k, k);
+                    keep[k] = nis.is_finite() && nis <= self.model.gate_1dof;
+                    k += 1;
+                }
+            }
+        }
+
+        // 2. Whole-epoch check with data snooping.
+        let mut first_pass = true;
+        loop {
+            let idx = kept_indices(&keep, n);
+            let m = idx.len;
+            if m == 0 {
+                break;
+            }
+            let mut sm = [[0.0f64; MAX_MEAS]; MAX_MEAS];
+            for a in 0..m {
+                for b in 0..m {
+                    sm[a][b] = s(idx.i[a], idx.i[b]);
+                }
+            }
+            let mut ym = [0.0f64; MAX_MEAS];
+            for a in 0..m {
+                ym[a] = y[idx.i[a]];
+            }
+            let Some(chol) = cholesky(&sm, m) else {
+                // S not positive definite: numerically lost; apply nothing this epoch.
+                keep.fill(false);
+                break;
+            };
+            let alpha = chol_solve(&chol, m, &ym);
+            let nis: f64 = (0..m).map(|a| ym[a] * alpha[a]).sum();
+            if nis <= self.model.epoch_gate[m] {
+                rep.epoch_nis = nis;
+                rep.epoch_dof = m as u32;
+                break;
+            }
+            if first_pass {
+                rep.epoch_check_failed = true;
+                first_pass = false;
+            }
+            // Diagonal of S^-1 from the Cholesky factor: (S^-1)_aa = sum_j (L^-1)_ja^2.
+            let linv = chol_inverse_lower(&chol, m);
+            let mut worst = (0usize, -1.0f64);
+            for a in 0..m {
+                let d: f64 = (a..m).map(|j| linv[j][a] * linv[j][a]).sum();
+                let w = alpha[a].abs() / d.sqrt();
+                if w > worst.1 {
+                    worst = (a, w);
+                }
+            }
+            let bad = idx.i[worst.0];
+            match rows[bad] {
+                Row::Gnss(_) => {
+                    for (kk, row) in rows.iter().enumerate().take(n) {
+                        if matches!(row, Row::Gnss(_)) {
+                            keep[kk] = false;
+                        }
+                    }
+                }
+                Row::Tower(_) => keep[bad] = false,
+            }
+        }
+
+        // 3. Sequential Joseph-form scalar updates, re-linearised after each.
+        for k in 0..n {
+            if !keep[k] {
+                continue;
+            }
+            let (hk, yk) = match rows[k] {
+                Row::Gnss(axis) => {
+                    let fix = gnss.map(|f| f.pos_m[axis]).unwrap_or(self.x[axis]);
+                    (h[k], fix - self.x[axis])
+                }
+                Row::Tower(i) => {
+                    let (hi, pred) = self.tower_row(&towers[i]);
+                    (hi, towers[i].drho_m - pred)
+                }
+            };
+            self.scalar_update(&hk, yk, r[k]);
+        }
+        for (k, row) in rows.iter().enumerate().take(n) {
+            match *row {
+                Row::Gnss(_) => {
+                    rep.gnss_used = keep[k];
+                    rep.gnss_rejected = !keep[k];
+                }
+                Row::Tower(i) => {
+                    if keep[k] {
+                        rep.used += 1;
+                        rep.used_mask |= 1 << i;
+                    } else {
+                        rep.rejected += 1;
+                        rep.rejected_mask |= 1 << i;
+                    }
+                }
+            }
+        }
+        rep
+    }
+
+    /// Joseph form `P = (I - K h^T) P (I - K h^T)^T + K r K^T`, computed with rank-one products (O(n^2)).
+    fn scalar_update(&mut self, h: &SVector<f64, N>, y: f64, r: f64) {
+        let u = self.p * h;
+        let s = h.dot(&u) + r;
+        if !(s.is_finite() && s > 0.0) {
+            return;
+        }
+        let k = u / s;
+        // A = (I - K h^T) P = P - K u^T; then A (I - K h^T)^T = A - (A h) K^T.
+        let a = self.p - k * u.transpose();
+        let ah = a * h;
+        let p_new = a - ah * k.transpose() + k * k.transpose() * r;
+        let x_new = self.x + k * y;
+        if p_new.iter().all(|v| v.is_finite()) && (0..N).all(|i| p_new[(i, i)] > 0.0) {
+            self.p = p_new;
+            symmetrise(&mut self.p);
+            self.x = x_new;
+        }
+    }
+}
+
+fn symmetrise(p: &mut Cov) {
+    for i in 0..N {
+        for j in (i + 1)..N {
+            let v = 0.5 * (p[(i, j)] + p[(j, i)]);
+            p[(i, j)] = v;
+            p[(j, i)] = v;
+        }
+    }
+}
+
+struct Kept {
+    i: [usize; MAX_MEAS],
+    len: usize,
+}
+
+fn kept_indices(keep: &[bool; MAX_MEAS], n: usize) -> Kept {
+    let mut out = Kept {
+        i: [0; MAX_MEAS],
+        len: 0,
+    };
+    for (k, &kk) in keep.iter().enumerate().take(n) {
+        if kk {
+            out.i[out.len] = k;
+            out.len += 1;
+        }
+    }
+    out
+}
+
+type Sq = [[f64; MAX_MEAS]; MAX_MEAS];
+
+/// Lower Cholesky factor of the leading m x m block; None unless positive definite.
+fn cholesky(a: &Sq, m: usize) -> Option<Sq> {
+    let mut l = [[0.0; MAX_MEAS]; MAX_MEAS];
+    for i in 0..m {
+        for j in 0..=i {
+            let mut sum = a[i][j];
+            for k in 0..j {
+                sum -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if !(sum > 0.0 && sum.is_finite()) {
+                    return None;
+                }
+                l[i][i] = sum.sqrt();
+            } else {
+                l[i][j] = sum / l[j][j];
+            }
+        }
+    }
+    Some(l)
+}
+
+fn chol_solve(l: &Sq, m: usize, b: &[f64; MAX_MEAS]) -> [f64; MAX_MEAS] {
+    let mut z = [0.0; MAX_MEAS];
+    for i in 0..m {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i][k] * z[k];
+        }
+        z[i] = s / l[i][i];
+    }
+    let mut x = [0.0; MAX_MEAS];
+    for i in (0..m).rev() {
+        let mut s = z[i];
+        for k in (i + 1)..m {
+            s -= l[k][i] * x[k];
+        }
+        x[i] = s / l[i][i];
+    }
+    x
+}
+
+/// L^-1 of a lower Cholesky factor (lower triangular).
+fn chol_inverse_lower(l: &Sq, m: usize) -> Sq {
+    let mut inv = [[0.0; MAX_MEAS]; MAX_MEAS];
+    for j in 0..m {
+        inv[j][j] = 1.0 / l[j][j];
+        for i in (j + 1)..m {
+            let mut s = 0.0;
+            for k in j..i {
+                s -= l[i][k] * inv[k][j];
+            }
+            inv[i][j] = s / l[i][i];
+        }
+    }
+    inv
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::FilterConfig;
+
+    fn fix(t: f64, p: [f64; 3]) -> GnssFix {
+        GnssFix {
+            t_s: t,
+            pos_m: p,
+            sigma_h_m: 3.0,
+            sigma_v_m: 5.0,
+        }
+    }
+
+    #[test]
+    fn initialises_from_first_fix_only() {
+        let mut ekf = Ekf::new(FilterConfig::default().validate().unwrap());
+        let rep = ekf.update(None, &[]);
+        assert!(!ekf.is_initialised() && !rep.initialised_position);
+        ekf.predict_to(10.0).unwrap();
+        let rep = ekf.update(Some(&fix(10.0, [1.0, 2.0, 3.0])), &[]);
+        assert!(rep.initialised_position && ekf.is_initialised());
+        assert_eq!(ekf.position(), [1.0, 2.0, 3.0]);
+        assert!((ekf.covariance()[(0, 0)] - 9.0).abs() < 1e-12);
+        assert!(ekf.predict_to(9.0).is_err(), "time must not go backwards");
+    }
+
+    #[test]
+    fn gnss_outlier_is_gated() {
+        let mut ekf = Ekf::new(FilterConfig::default().validate().unwrap());
+        ekf.update(Some(&fix(0.0, [0.0; 3])), &[]);
+        ekf.predict_to(0.1).unwrap();
+        let rep = ekf.update(Some(&fix(0.1, [500.0, 0.0, 0.0])), &[]);
+        assert!(rep.gnss_rejected && !rep.gnss_used);
+        assert!(ekf.position()[0].abs() < 1.0);
+    }
+
+    #[test]
+    fn cholesky_solves() {
+        let mut a = [[0.0; MAX_MEAS]; MAX_MEAS];
+        a[0][0] = 4.0;
+        a[0][1] = 2.0;
+        a[1][0] = 2.0;
+        a[1][1] = 3.0;
+        let l = cholesky(&a, 2).unwrap();
+        let mut b = [0.0; MAX_MEAS];
+        b[0] = 2.0;
+        b[1] = 1.0;
+        let x = chol_solve(&l, 2, &b);
+        assert!((4.0 * x[0] + 2.0 * x[1] - 2.0).abs() < 1e-12);
+        assert!((2.0 * x[0] + 3.0 * x[1] - 1.0).abs() < 1e-12);
+        let li = chol_inverse_lower(&l, 2);
+        // (S^-1)_00 = 3/8.
+        let d0 = li[0][0] * li[0][0] + li[1][0] * li[1][0];
+        assert!((d0 - 0.375).abs() < 1e-12);
+    }
+}

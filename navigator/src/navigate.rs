@@ -1,0 +1,269 @@
+//! The navigation run: pairs UAV and base pseudoranges, groups them with GNSS fixes into epochs, drops the
+//! towers the table flags at the predicted position, and runs the EKF over the epochs in time order.
+//!
+//! Off the table (no row within `table_radius_m`) the configured [`OffTablePolicy`] applies. Towers in the
+//! pseudoranges but not in the tower list are skipped and listed once each in [`Counters::unknown_towers`].
+
+use crate::ekf::{Ekf, GnssFix, TowerMeas};
+use crate::error::Result;
+use crate::model::{Cov, Model, OffTablePolicy, State, MAX_TOWERS, N};
+use crate::pairing::{pair, PairStats, Paired};
+use crate::table::{Lookup, Table};
+use crate::track::TrackRow;
+use nalgebra::SMatrix;
+
+/// Measurements closer in time than this form one epoch, s: half an LTE frame, so one frame's rows of all
+/// cells (their frame starts differ by the towers' clock offsets and ranges, microseconds) fall together
+/// and consecutive 10 ms frames never do.
+pub const EPOCH_GROUP_S: f64 = 0.005;
+
+/// A tower: PCI and ENU position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tower {
+    pub pci: u16,
+    pub pos_m: [f64; 3],
+}
+
+/// Everything a run needs.
+#[derive(Debug, Clone, Copy)]
+pub struct Inputs<'a> {
+    pub gnss: &'a [GnssFix],
+    pub uav: &'a [TrackRow],
+    pub base: &'a [TrackRow],
+    pub towers: &'a [Tower],
+    pub base_m: [f64; 3],
+    pub base_clock_m: f64,
+    pub table: Option<&'a Table>,
+}
+
+/// The filter's output at one epoch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NavEpoch {
+    pub t_s: f64,
+    pub x: State,
+    pub p: Cov,
+    /// Towers applied, dropped by the table, rejected by a gate.
+    pub used: u32,
+    pub excluded: u32,
+    pub rejected: u32,
+    pub gnss_used: bool,
+    pub gnss_rejected: bool,
+    pub off_table: bool,
+    /// The filter (re)initialised a part of its state here: RTS smoothing does not cross this epoch.
+    pub reset: bool,
+}
+
+impl NavEpoch {
+    /// 1-sigma of x, y, z, m.
+    pub fn sigma_m(&self) -> [f64; 3] {
+        [
+            self.p[(0, 0)].sqrt(),
+            self.p[(1, 1)].sqrt(),
+            self.p[(2, 2)].sqrt(),
+        ]
+    }
+}
+
+/// One rejected measurement (a tower, or the GNSS fix when `pci` is None).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Rejection {
+    pub t_s: f64,
+    pub pci: Option<u16>,
+}
+
+/// What the run did, for the summary.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct Counters {
+    pub pairing: PairStats,
+    pub unknown_towers: Vec<u16>,
+    pub unknown_tower_rows: usize,
+    pub epochs: usize,
+    pub epochs_before_init: usize,
+    pub tower_used: usize,
+    pub tower_excluded: usize,
+    pub tower_rejected: usize,
+    pub tower_overflow: usize,
+    pub gnss_used: usize,
+    pub gnss_rejected: usize,
+    pub epoch_check_failures: usize,
+    pub off_table_epochs: usize,
+    /// Epochs with towers applied and no GNSS fix (coasting through an outage on cellular alone).
+    pub cellular_only_epochs: usize,
+}
+
+/// The prediction before an epoch's update, for the RTS smoother.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    pub x: State,
+    pub p: Cov,
+    pub f: SMatrix<f64, N, N>,
+}
+
+/// A run's result.
+#[derive(Debug, Clone, Default)]
+pub struct NavRun {
+    pub epochs: Vec<NavEpoch>,
+    /// One per epoch when smoothing was asked for, else empty.
+    pub predictions: Vec<Prediction>,
+    pub rejections: Vec<Rejection>,
+    pub counters: Counters,
+}
+
+enum Item {
+    Fix(usize),
+    Meas(usize),
+}
+
+/// Runs the filter over the inputs. Errors only on time going backwards inside the filter (the readers
+/// reject unsorted files first).
+pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> Result<NavRun> {
+    let (mut paired, pstats) = pair(inputs.uav, inputs.base);
+    let mut run = NavRun {
+        counters: Counters {
+            pairing: pstats,
+            ..Counters::default()
+        },
+        ..NavRun::default()
+    };
+    let c = &mut run.counters;
+    // Resolve towers once; unknown PCIs are dropped and listed once.
+    let mut known: Vec<(Paired, Tower)> = Vec::with_capacity(paired.len());
+    paired.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    for p in &paired {
+        match inputs.towers.iter().find(|t| t.pci == p.pci) {
+            Some(t) => known.push((*p, *t)),
+            None => {
+                c.unknown_tower_rows += 1;
+                if !c.unknown_towers.contains(&p.pci) {
+                    c.unknown_towers.push(p.pci);
+                }
+            }
+        }
+    }
+    // Merge fixes and measurements in time order, then group.
+    let mut items: Vec<(f64, Item)> = inputs
+        .gnss
+        .iter()
+        .enumerate()
+        .map(|(i, g)| (g.t_s, Item::Fix(i)))
+        .chain(
+            known
+                .iter()
+                .enumerate()
+                .map(|(i, (p, _))| (p.t_s, Item::Meas(i))),
+        )
+        .collect();
+    items.sort_by(|a, b| a.0.total_cmp(&b.0));
+
+    let mut ekf = Ekf::new(model.clone());
+    let mut towers: Vec<TowerMeas> = Vec::with_capacity(MAX_TOWERS * 2);
+    let mut k = 0;
+    while k < items.len() {
+        let t0 = items[k].0;
+        let mut fix: Option<&GnssFix> = None;
+        towers.clear();
+        while k < items.len() && items[k].0 - t0 < EPOCH_GROUP_S {
+            match items[k].1 {
+                Item::Fix(i) if fix.is_none() => fix = Some(&inputs.gnss[i]),
+                // A second fix inside one epoch starts the next epoch.
+                Item::Fix(_) => break,
+                Item::Meas(i) => {
+                    let (p, t) = &known[i];
+                    // The same PCI again: the next frame, which starts the next epoch.
+                    if towers.iter().any(|m| m.pci == p.pci) {
+                        break;
+                    }
+                    let base_range = dist(inputs.base_m, t.pos_m);
+                    towers.push(TowerMeas {
+                        pci: p.pci,
+                        tower_m: t.pos_m,
+                        base_range_m: base_range,
+                        base_clock_m: inputs.base_clock_m,
+                        drho_m: p.drho_m,
+                    });
+                }
+            }
+            k += 1;
+        }
+        c.epochs += 1;
+        ekf.predict_to(t0)?;
+        let was_init = ekf.is_initialised();
+        // Table exclusion at the predicted position.
+        let mut excluded = 0u32;
+        let mut off_table = false;
+        if was_init {
+            let pos = ekf.position();
+            match inputs.table.map(|t| t.lookup(pos, model.table_radius_m)) {
+                Some(Lookup::On { flagged, .. }) => {
+                    let before = towers.len();
+                    towers.retain(|m| !flagged.contains(&m.pci));
+                    excluded = (before - towers.len()) as u32;
+                }
+                Some(Lookup::Off) => {
+                    off_table = true;
+                    c.off_table_epochs += 1;
+                    if model.off_table == OffTablePolicy::ExcludeAll {
+                        excluded = towers.len() as u32;
+                        towers.clear();
+                    }
+                }
+                None => {}
+            }
+        }
+        let rep = ekf.update(fix, &towers);
+        if !ekf.is_initialised() {
+            c.epochs_before_init += 1;
+            continue;
+        }
+        if rep.initialised_position {
+            // The epoch that initialised: its towers are not applied (the clock comes with the next one).
+            excluded = 0;
+        }
+        c.tower_used += rep.used as usize;
+        c.tower_excluded += excluded as usize;
+        c.tower_rejected += rep.rejected as usize;
+        c.tower_overflow += rep.overflow as usize;
+        c.gnss_used += usize::from(rep.gnss_used);
+        c.gnss_rejected += usize::from(rep.gnss_rejected);
+        c.epoch_check_failures += usize::from(rep.epoch_check_failed);
+        if fix.is_none() && rep.used > 0 {
+            c.cellular_only_epochs += 1;
+        }
+        if rep.gnss_rejected {
+            run.rejections.push(Rejection { t_s: t0, pci: None });
+        }
+        for (i, m) in towers.iter().enumerate() {
+            if rep.rejected_mask & (1 << i) != 0 {
+                run.rejections.push(Rejection {
+                    t_s: t0,
+                    pci: Some(m.pci),
+                });
+            }
+        }
+        if keep_predictions {
+            let (x, p, f) = ekf.prediction();
+            run.predictions.push(Prediction {
+                x: *x,
+                p: *p,
+                f: *f,
+            });
+        }
+        run.epochs.push(NavEpoch {
+            t_s: t0,
+            x: *ekf.state(),
+            p: *ekf.covariance(),
+            used: rep.used,
+            excluded,
+            rejected: rep.rejected,
+            gnss_used: rep.gnss_used,
+            gnss_rejected: rep.gnss_rejected,
+            off_table,
+            reset: rep.initialised_position || rep.initialised_clock,
+        });
+    }
+    Ok(run)
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}

@@ -1,0 +1,145 @@
+//! A building map in the local ENU frame: the format-independent result of the readers (GeoJSON, CityJSON,
+//! box list), with the frame that maps it back to the world and the counts of what was skipped.
+
+use crate::building::Building;
+use crate::error::{Error, Result};
+use navigator::geodesy::{EnuFrame, Geodetic};
+use std::path::Path;
+
+/// Height given to a GeoJSON building with neither `height` nor `building:levels`, metres: a typical
+/// 3-storey European block (3 levels x [`LEVEL_HEIGHT_M`] plus roof), logged when used.
+pub const DEFAULT_HEIGHT_M: f64 = 10.0;
+/// Storey height used to convert OSM `building:levels` to metres (OSM wiki "Key:building:levels", 3 m).
+pub const LEVEL_HEIGHT_M: f64 = 3.0;
+
+/// How local coordinates relate to the world.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Frame {
+    /// ENU about a WGS-84 origin (GeoJSON maps, or any map with `--origin`).
+    Enu(EnuFrame),
+    /// A projected CRS in metres used directly: `local = projected - offset` (CityJSON in EPSG:7415 etc.).
+    Projected { crs: String, offset: [f64; 3] },
+    /// Coordinates are already local (synthetic box lists).
+    Local,
+}
+
+impl Frame {
+    /// Local -> world coordinates for GIS outputs: (lon, lat, alt) for `Enu`, projected x/y/z otherwise.
+    pub fn to_world(&self, p: [f64; 3]) -> [f64; 3] {
+        match self {
+            Frame::Enu(f) => {
+                let g = f.to_geodetic(p);
+                [g.lon_deg, g.lat_deg, g.alt_m]
+            }
+            Frame::Projected { offset, .. } => {
+                [p[0] + offset[0], p[1] + offset[1], p[2] + offset[2]]
+            }
+            Frame::Local => p,
+        }
+    }
+
+    /// The CRS name of [`Frame::to_world`]'s output.
+    pub fn world_crs(&self) -> String {
+        match self {
+            Frame::Enu(_) => "urn:ogc:def:crs:OGC:1.3:CRS84".into(),
+            Frame::Projected { crs, .. } => crs.clone(),
+            Frame::Local => "local".into(),
+        }
+    }
+
+    /// Converts a geodetic position to local coordinates; only an ENU frame can.
+    pub fn from_geodetic(&self, g: Geodetic) -> Result<[f64; 3]> {
+        match self {
+            Frame::Enu(f) => Ok(f.to_enu(g)),
+            _ => Err(Error::invalid(
+                "position",
+                "lat/lon given but the map is not in WGS-84 (give x_m,y_m,z_m in the map's local frame)",
+            )),
+        }
+    }
+}
+
+/// Features the reader skipped, by reason (each is also logged).
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SkipCounts {
+    /// Features that are not buildings (points, lines, roads, land use).
+    pub not_building: usize,
+    /// Footprints with fewer than 3 distinct points or zero area.
+    pub too_few_points: usize,
+    pub self_intersecting: usize,
+    /// Heights that are present but not numbers (or not positive).
+    pub bad_height: usize,
+    /// Non-finite coordinates, or CityJSON solids without a usable ground surface.
+    pub bad_geometry: usize,
+    /// Buildings given the default height.
+    pub height_defaulted: usize,
+}
+
+/// A map: buildings in the local frame.
+#[derive(Debug, Clone)]
+pub struct Map {
+    pub buildings: Vec<Building>,
+    pub frame: Frame,
+    pub skipped: SkipCounts,
+}
+
+impl Map {
+    /// Reads a map file, detecting its format from its content: CityJSON (`"type": "CityJSON"`), GeoJSON
+    /// (`FeatureCollection`/`Feature`) or a box list (`{"boxes": [...]}`). `origin` overrides the ENU origin
+    /// of GeoJSON maps (default: the centroid of the footprints' vertices at height 0).
+    pub fn load(path: &Path, origin: Option<Geodetic>) -> Result<Map> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| Error::format(path, format!("not valid JSON: {e}")))?;
+        let ty = v.get("type").and_then(|t| t.as_str()).unwrap_or("");
+        let map = match ty {
+            "CityJSON" => crate::map_cityjson::read(path, &v, origin)?,
+            "FeatureCollection" | "Feature" => crate::map_geojson::read(path, &v, origin)?,
+            _ if v.get("boxes").is_some() => crate::map_boxes::read(path, v)?,
+            _ => return Err(Error::format(
+                path,
+                "not a CityJSON, GeoJSON FeatureCollection or box list ({\"boxes\": [...]}) file",
+            )),
+        };
+        if map.buildings.is_empty() {
+            return Err(Error::format(
+                path,
+                format!("no usable building in the map (skipped: {:?})", map.skipped),
+            ));
+        }
+        tracing::info!(
+            "{}: {} buildings, skipped {:?}",
+            path.display(),
+            map.buildings.len(),
+            map.skipped
+        );
+        Ok(map)
+    }
+
+    /// `[xmin, ymin, zmin, xmax, ymax, zmax]` of all buildings.
+    pub fn extent(&self) -> [f64; 6] {
+        let mut e = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for b in &self.buildings {
+            let bb = b.footprint.bbox;
+            e[0] = e[0].min(bb[0]);
+            e[1] = e[1].min(bb[1]);
+            e[2] = e[2].min(b.z_min);
+            e[3] = e[3].max(bb[2]);
+            e[4] = e[4].max(bb[3]);
+            e[5] = e[5].max(b.z_max);
+        }
+        e
+    }
+
+    /// Index of a building containing `p`, if any.
+    pub fn building_at(&self, p: [f64; 3]) -> Option<usize> {
+        self.buildings.iter().position(|b| b.contains(p))
+    }
+}

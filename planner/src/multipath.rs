@@ -1,0 +1,155 @@
+//! Multipath volumes (paper III.B): the tower's image in a face, the boundary corners where tau = tau_max on
+//! the rays from the image through the face corners, and the convex hull of both; plus the exact first-order
+//! per-point test (reflection point on the face, tau in range) used by the refinements and as ground truth.
+//!
+//! Clipping: where `4 a cos(phi) - 2 tau_max <= 0` the ray from the image never reaches tau = tau_max (tau
+//! tends to `2 a cos(phi)` from below), so the boundary corner is put where the ray leaves the grid bounds.
+
+use crate::building::{add, dot, norm, scale, sub, Building, Face, V3};
+use crate::hull::ConvexHull;
+use crate::index::{BuildingIndex, Scratch};
+
+/// Offset off a face used when testing the visibility of a point on it, metres: clears the face's own
+/// building without reaching a neighbour.
+pub const FACE_PROBE_M: f64 = 0.01;
+
+/// A face's multipath volume for one tower.
+#[derive(Debug, Clone)]
+pub struct Volume {
+    pub tower: usize,
+    /// Index into the list of faces.
+    pub face: usize,
+    pub image: V3,
+    pub hull: ConvexHull,
+    /// How many boundary corners were clipped at the bounds.
+    pub clipped: usize,
+}
+
+/// Why no volume was made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoVolume {
+    /// The tower is behind or in the face's plane.
+    BackFacing,
+    /// The face's centre is not in line of sight from the tower.
+    Hidden,
+    /// The hull is flat (tau_max near 0, grazing geometry).
+    Degenerate,
+}
+
+/// Mirror image of `t` in the face plane and the distance `a` from `t` to the plane (> 0 if front-facing).
+pub fn image(face: &Face, t: V3) -> (V3, f64) {
+    let a = dot(face.normal, sub(t, face.origin));
+    (sub(t, scale(face.normal, 2.0 * a)), a)
+}
+
+/// Distance along unit `u` from `o` to where the ray leaves the box (the ray may start outside it).
+fn ray_box_far(o: V3, u: V3, lo: V3, hi: V3) -> Option<f64> {
+    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
+    for k in 0..3 {
+        if u[k] == 0.0 {
+            if o[k] < lo[k] || o[k] > hi[k] {
+                return None;
+            }
+        } else {
+            let (mut a, mut b) = ((lo[k] - o[k]) / u[k], (hi[k] - o[k]) / u[k]);
+            if a > b {
+                std::mem::swap(&mut a, &mut b);
+            }
+            t0 = t0.max(a);
+            t1 = t1.min(b);
+        }
+    }
+    (t0 <= t1).then_some(t1)
+}
+
+/// The paper's multipath volume of `face` for tower `t`; `bounds` = grid box used for clipping.
+#[allow(clippy::too_many_arguments)]
+pub fn volume(
+    faces: &[Face],
+    fi: usize,
+    ti: usize,
+    t: V3,
+    tau_max: f64,
+    bounds: (V3, V3),
+    buildings: &[Building],
+    index: &BuildingIndex,
+    s: &mut Scratch,
+) -> Result<Volume, NoVolume> {
+    let face = &faces[fi];
+    let (img, a) = image(face, t);
+    if a <= 0.0 {
+        return Err(NoVolume::BackFacing);
+    }
+    let n = face.corners.len() as f64;
+    let c = face
+        .corners
+        .iter()
+        .fold([0.0; 3], |acc, p| add(acc, scale(*p, 1.0 / n)));
+    if index.segment_blocked(buildings, t, add(c, scale(face.normal, FACE_PROBE_M)), s) {
+        return Err(NoVolume::Hidden);
+    }
+    let mut pts = face.corners.clone();
+    let mut clipped = 0;
+    for rb in &face.corners {
+        let w = sub(*rb, img);
+        let l = norm(w);
+        if l == 0.0 {
+            continue;
+        }
+        let u = scale(w, 1.0 / l);
+        let cos_phi = dot(u, sub(t, img)) / (2.0 * a);
+        let den = 4.0 * a * cos_phi - 2.0 * tau_max;
+        let far = ray_box_far(img, u, bounds.0, bounds.1).unwrap_or(l);
+        let d = if den <= 0.0 {
+            clipped += 1;
+            far.max(l)
+        } else {
+            // Also clip a finite boundary corner that lies beyond the bounds: the grid ends there.
+            ((4.0 * a * a - tau_max * tau_max) / den).min(far.max(l))
+        };
+        pts.push(add(img, scale(u, d)));
+    }
+    let hull = ConvexHull::new(&pts).ok_or(NoVolume::Degenerate)?;
+    Ok(Volume {
+        tower: ti,
+        face: fi,
+        image: img,
+        hull,
+        clipped,
+    })
+}
+
+/// The exact first-order test at `p`: the reflection of tower `t` off `face` reaches `p` through a point on
+/// the face, with relative delay in `[tau_min, tau_max]`. With `check_blocked`, both legs must be clear.
+#[allow(clippy::too_many_arguments)]
+pub fn exact_reflection(
+    face: &Face,
+    building: &Building,
+    t: V3,
+    p: V3,
+    tau_min: f64,
+    tau_max: f64,
+    check_blocked: Option<(&[Building], &BuildingIndex, &mut Scratch)>,
+) -> bool {
+    let (img, a) = image(face, t);
+    let hp = dot(face.normal, sub(p, face.origin));
+    if a <= 0.0 || hp <= 0.0 {
+        return false;
+    }
+    let tau = norm(sub(img, p)) - norm(sub(t, p));
+    if tau > tau_max || tau < tau_min {
+        return false;
+    }
+    // Reflection point: where p -> img crosses the plane.
+    let q = add(p, scale(sub(img, p), hp / (hp + a)));
+    if !building.face_contains(face, q) {
+        return false;
+    }
+    if let Some((bs, idx, s)) = check_blocked {
+        let q_off = add(q, scale(face.normal, FACE_PROBE_M));
+        if idx.segment_blocked(bs, t, q_off, s) || idx.segment_blocked(bs, q_off, p, s) {
+            return false;
+        }
+    }
+    true
+}

@@ -1,0 +1,354 @@
+//! The paper's Algorithm 1 table over the grid: per point the `nlos[m]` and `multipath[m]` flags, whether
+//! it is inside a building, and whether it is feasible; built column by column in parallel (rayon).
+
+use crate::building::{dot, norm, sub, Building, Face, V3};
+use crate::config::{MultipathMode, PlannerConfig};
+use crate::error::{Error, Result};
+use crate::feasibility;
+use crate::grid::Grid;
+use crate::index::{BuildingIndex, Scratch};
+use crate::multipath::{self, NoVolume, Volume};
+use rayon::prelude::*;
+
+/// Most towers a table holds (two 32-bit halves of a u64 per point).
+pub const MAX_TOWERS: usize = 32;
+/// Point state bit: inside a building (not a grid point of the configuration space).
+pub const INSIDE: u8 = 1;
+/// Point state bit: feasible (free and meets the uncertainty constraint).
+pub const FEASIBLE: u8 = 2;
+/// Width of the hull bins, in grid columns: ~16 m at 2 m resolution, a few hulls per bin.
+const BIN_COLS: usize = 8;
+/// Hull test tolerance, metres: points on a hull's surface count as inside.
+const HULL_TOL_M: f64 = 1e-9;
+
+/// A cell tower.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tower {
+    pub pci: u16,
+    pub pos: V3,
+}
+
+/// Counts that describe how the volumes came out.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct VolumeStats {
+    pub faces: usize,
+    pub volumes: usize,
+    pub back_facing: usize,
+    pub hidden: usize,
+    pub degenerate: usize,
+    pub clipped_corners: usize,
+}
+
+/// The populated table.
+#[derive(Debug, Clone)]
+pub struct Table {
+    pub grid: Grid,
+    pub towers: Vec<Tower>,
+    /// Bit m: NLOS for tower m; bit 32 + m: multipath for tower m.
+    pub flags: Vec<u64>,
+    pub state: Vec<u8>,
+    pub stats: VolumeStats,
+}
+
+impl Table {
+    pub fn nlos(&self, idx: usize) -> u32 {
+        self.flags[idx] as u32
+    }
+    pub fn multipath(&self, idx: usize) -> u32 {
+        (self.flags[idx] >> 32) as u32
+    }
+    pub fn clean(&self, idx: usize) -> u32 {
+        let all = if self.towers.len() == 32 {
+            u32::MAX
+        } else {
+            (1u32 << self.towers.len()) - 1
+        };
+        !(self.nlos(idx) | self.multipath(idx)) & all
+    }
+    pub fn is_free(&self, idx: usize) -> bool {
+        self.state[idx] & INSIDE == 0
+    }
+    pub fn is_feasible(&self, idx: usize) -> bool {
+        self.state[idx] & FEASIBLE != 0
+    }
+    pub fn free_points(&self) -> usize {
+        self.state.iter().filter(|s| **s & INSIDE == 0).count()
+    }
+    pub fn feasible_points(&self) -> usize {
+        self.state.iter().filter(|s| **s & FEASIBLE != 0).count()
+    }
+}
+
+/// Checks the towers: finite, at most [`MAX_TOWERS`], none inside a building.
+pub fn check_towers(towers: &[Tower], buildings: &[Building]) -> Result<()> {
+    if towers.is_empty() || towers.len() > MAX_TOWERS {
+        return Err(Error::invalid(
+            "--towers",
+            format!("{} towers; need 1 to {MAX_TOWERS}", towers.len()),
+        ));
+    }
+    for t in towers {
+        if t.pos.iter().any(|c| !c.is_finite()) {
+            return Err(Error::invalid(
+                "--towers",
+                format!("tower {} has a non-finite position", t.pci),
+            ));
+        }
+        if let Some(b) = buildings.iter().find(|b| b.contains(t.pos)) {
+            return Err(Error::invalid(
+                "--towers",
+                format!(
+                    "tower {} at ({:.1}, {:.1}, {:.1}) is inside building {}",
+                    t.pci, t.pos[0], t.pos[1], t.pos[2], b.id
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// All reflecting faces of the map.
+pub fn faces(buildings: &[Building]) -> Vec<Face> {
+    buildings
+        .iter()
+        .enumerate()
+        .flat_map(|(i, b)| b.faces(i))
+        .collect()
+}
+
+/// Builds every (tower, face) multipath volume.
+pub fn volumes(
+    buildings: &[Building],
+    index: &BuildingIndex,
+    faces: &[Face],
+    towers: &[Tower],
+    grid: &Grid,
+    tau_max: f64,
+) -> (Vec<Volume>, VolumeStats) {
+    let bounds = (grid.min, grid.max());
+    let pairs: Vec<(usize, usize)> = (0..towers.len())
+        .flat_map(|t| (0..faces.len()).map(move |f| (t, f)))
+        .collect();
+    let results: Vec<std::result::Result<Volume, NoVolume>> = pairs
+        .par_iter()
+        .map_init(Scratch::default, |s, &(t, f)| {
+            multipath::volume(
+                faces,
+                f,
+                t,
+                towers[t].pos,
+                tau_max,
+                bounds,
+                buildings,
+                index,
+                s,
+            )
+        })
+        .collect();
+    let mut stats = VolumeStats {
+        faces: faces.len(),
+        ..Default::default()
+    };
+    let mut vols = Vec::new();
+    for r in results {
+        match r {
+            Ok(v) => {
+                stats.clipped_corners += v.clipped;
+                vols.push(v);
+            }
+            Err(NoVolume::BackFacing) => stats.back_facing += 1,
+            Err(NoVolume::Hidden) => stats.hidden += 1,
+            Err(NoVolume::Degenerate) => stats.degenerate += 1,
+        }
+    }
+    stats.volumes = vols.len();
+    (vols, stats)
+}
+
+/// The per-point refinements applied inside a hull (all off = the paper).
+fn keep_in_hull(
+    cfg: &PlannerConfig,
+    v: &Volume,
+    face: &Face,
+    building: &Building,
+    t: V3,
+    p: V3,
+    buildings: &[Building],
+    index: &BuildingIndex,
+    s: &mut Scratch,
+) -> bool {
+    if let Some(tmin) = cfg.tau_min_m {
+        let tau = norm(sub(v.image, p)) - norm(sub(t, p));
+        if tau < tmin {
+            return false;
+        }
+    }
+    if cfg.multipath == MultipathMode::HullExact || cfg.blocked_reflections {
+        let tau_max = if cfg.multipath == MultipathMode::HullExact {
+            cfg.tau_max_m
+        } else {
+            f64::INFINITY
+        };
+        let check = cfg.blocked_reflections.then_some((buildings, index, s));
+        if cfg.multipath == MultipathMode::HullExact {
+            return multipath::exact_reflection(face, building, t, p, 0.0, tau_max, check);
+        }
+        // Blocked-reflection check alone: the legs through the plane point, without requiring it on the face.
+        if let Some((bs, idx, s)) = check {
+            let (img, a) = multipath::image(face, t);
+            let hp = dot(face.normal, sub(p, face.origin));
+            if hp > 0.0 && a > 0.0 {
+                let q = crate::building::add(p, crate::building::scale(sub(img, p), hp / (hp + a)));
+                let q = crate::building::add(
+                    q,
+                    crate::building::scale(face.normal, multipath::FACE_PROBE_M),
+                );
+                if idx.segment_blocked(bs, t, q, s) || idx.segment_blocked(bs, q, p, s) {
+                    return false;
+                }
+            }
+        }
+    }
+    true
+}
+
+/// Populates the table: inside-building points, NLOS (exact), multipath (hulls + refinements), feasibility.
+pub fn build(
+    buildings: &[Building],
+    index: &BuildingIndex,
+    grid: Grid,
+    towers: &[Tower],
+    cfg: &PlannerConfig,
+) -> Result<Table> {
+    cfg.validate()?;
+    check_towers(towers, buildings)?;
+    let faces = faces(buildings);
+    let (vols, stats) = volumes(buildings, index, &faces, towers, &grid, cfg.tau_max_m);
+    // Bin the hulls by grid column.
+    let (bx, by) = (grid.n[0].div_ceil(BIN_COLS), grid.n[1].div_ceil(BIN_COLS));
+    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bx * by];
+    let col_of = |x: f64, k: usize| {
+        ((x - grid.min[k]) / grid.res)
+            .floor()
+            .clamp(0.0, (grid.n[k] - 1) as f64) as usize
+    };
+    for (vi, v) in vols.iter().enumerate() {
+        let (h0, h1) = (v.hull.bbox_min, v.hull.bbox_max);
+        if h1[0] < grid.min[0]
+            || h1[1] < grid.min[1]
+            || h0[0] > grid.max()[0] + grid.res
+            || h0[1] > grid.max()[1] + grid.res
+        {
+            continue;
+        }
+        let (i0, i1) = (
+            col_of(h0[0], 0) / BIN_COLS,
+            (col_of(h1[0], 0) + 1).min(grid.n[0] - 1) / BIN_COLS,
+        );
+        let (j0, j1) = (
+            col_of(h0[1], 1) / BIN_COLS,
+            (col_of(h1[1], 1) + 1).min(grid.n[1] - 1) / BIN_COLS,
+        );
+        for bi in i0..=i1 {
+            for bj in j0..=j1 {
+                bins[bi * by + bj].push(vi as u32);
+            }
+        }
+    }
+    let nz = grid.n[2];
+    let mut flags = vec![0u64; grid.len()];
+    let mut state = vec![0u8; grid.len()];
+    let tower_pos: Vec<V3> = towers.iter().map(|t| t.pos).collect();
+    flags
+        .par_chunks_mut(nz)
+        .zip(state.par_chunks_mut(nz))
+        .enumerate()
+        .for_each_init(
+            || (Scratch::default(), Vec::new()),
+            |(s, cand), (col, (fl, st))| {
+                let xy = grid.column_xy(col);
+                // Inside buildings.
+                index.candidates([xy[0], xy[1], xy[0], xy[1]], cand);
+                for &b in cand.iter() {
+                    let bl = &buildings[b];
+                    if bl.footprint.contains(xy) {
+                        for k in grid.k_range(bl.z_min, bl.z_max) {
+                            st[k] |= INSIDE;
+                        }
+                    }
+                }
+                // Obstructed LOS, exact.
+                for (m, t) in towers.iter().enumerate() {
+                    index.column_shadow(buildings, xy, t.pos, s, |lo, hi| {
+                        for k in grid.k_range(lo, hi) {
+                            fl[k] |= 1u64 << m;
+                        }
+                    });
+                }
+                // Multipath volumes.
+                let (i, j) = (col / grid.n[1], col % grid.n[1]);
+                for &vi in &bins[(i / BIN_COLS) * by + j / BIN_COLS] {
+                    let v = &vols[vi as usize];
+                    let Some((lo, hi)) = v.hull.z_interval(xy[0], xy[1], HULL_TOL_M) else {
+                        continue;
+                    };
+                    let face = &faces[v.face];
+                    let t = towers[v.tower].pos;
+                    let bit = 1u64 << (32 + v.tower);
+                    for k in grid.k_range(lo, hi) {
+                        if fl[k] & bit != 0 || st[k] & INSIDE != 0 {
+                            continue;
+                        }
+                        let p = [xy[0], xy[1], grid.min[2] + grid.res * k as f64];
+                        if keep_in_hull(
+                            cfg,
+                            v,
+                            face,
+                            &buildings[face.building],
+                            t,
+                            p,
+                            buildings,
+                            index,
+                            s,
+                        ) {
+                            fl[k] |= bit;
+                        }
+                    }
+                }
+                // Feasibility.
+                let all = if towers.len() == 32 {
+                    u32::MAX
+                } else {
+                    (1u32 << towers.len()) - 1
+                };
+                for k in 0..nz {
+                    if st[k] & INSIDE != 0 {
+                        continue;
+                    }
+                    let clean = !((fl[k] as u32) | ((fl[k] >> 32) as u32)) & all;
+                    if clean == 0 {
+                        continue;
+                    }
+                    let p = [xy[0], xy[1], grid.min[2] + grid.res * k as f64];
+                    let j = feasibility::information(
+                        p,
+                        &tower_pos,
+                        clean,
+                        cfg.gnss_sigma_h_m,
+                        cfg.gnss_sigma_v_m,
+                        cfg.sigma_cell2_m2,
+                    );
+                    if feasibility::feasible(&j, cfg.lambda_bar_m2) {
+                        st[k] |= FEASIBLE;
+                    }
+                }
+            },
+        );
+    Ok(Table {
+        grid,
+        towers: towers.to_vec(),
+        flags,
+        state,
+        stats,
+    })
+}

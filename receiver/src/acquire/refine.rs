@@ -1,0 +1,138 @@
+//! Fine carrier offset and timing of an identified cell from its CRS in the central 6 RB: phase
+//! progression between CRS symbols over growing baselines, and the phase slope across CRS subcarriers.
+
+use super::demod::demod_symbol_at;
+use super::pss_search::SEARCH_RATE_HZ;
+use crate::lte::crs::{crs_symbols_in_slot, CrsTable};
+use crate::lte::numerology::{CyclicPrefix, Numerology};
+use crate::lte::ofdm::OfdmDemodulator;
+use super::delay::{ml_delay, PilotSymbol};
+use crate::Complex32;
+
+/// The SSS stage leaves the timing within a fraction of a sample; search +-1 sample (1.92 Msps).
+const CRS_DELAY_RANGE: f64 = 1.0;
+/// Grid step of the CRS delay search before parabolic refinement (1.92 Msps samples).
+const CRS_DELAY_STEP: f64 = 0.05;
+
+/// A baseline is used only if the previous stage's 1-sigma uncertainty is below this fraction of its
+/// unambiguous range (+-fs/(2*delta)): 1/5 keeps the wrong-unwrap probability below ~1e-6 (5 sigma).
+const UNWRAP_MARGIN: f64 = 0.2;
+
+/// One CRS symbol's flat channel estimate.
+#[derive(Debug, Clone, Copy)]
+struct Pilot {
+    /// Body start in samples (1.92 Msps).
+    t: f64,
+    /// Symbol index within the slot.
+    l: usize,
+    /// Slot number since the frame start of the capture's first frame (may be negative).
+    slot: i64,
+    h: Complex32,
+}
+
+/// Result of the refinement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Refined {
+    /// Carrier-offset correction to add, Hz.
+    pub dcfo_hz: f64,
+    /// Timing correction to add to the frame start, samples at 1.92 Msps.
+    pub dtau: f64,
+    /// Estimated 1-sigma of the final carrier offset, Hz.
+    pub cfo_sigma_hz: f64,
+}
+
+/// Refines carrier offset and timing of cell `pci` in `y` (1.92 Msps, coarse offset removed), whose
+/// subframe 0 starts at `frame_start` (1.92 Msps samples).
+pub fn refine(y: &[Complex32], pci: u16, cp: CyclicPrefix, frame_start: f64) -> Refined {
+    let num = Numerology::central_6rb(cp);
+    let crs = CrsTable::new(pci, &num);
+    let mut demod = OfdmDemodulator::new(&num);
+    let mut res = vec![Complex32::default(); num.n_sc()];
+    let slot_len = (num.samples_per_subframe() / 2) as f64;
+    // Slots from the first that fits to the last.
+    let first_slot = -((frame_start / slot_len).floor() as i64) - 1;
+    let last_slot = ((y.len() as f64 - frame_start) / slot_len).ceil() as i64 + 1;
+    let mut pilots = Vec::new();
+    let mut ls_symbols: Vec<PilotSymbol> = Vec::new();
+    for slot in first_slot..=last_slot {
+        let ns = slot.rem_euclid(20) as usize;
+        let slot_start = frame_start + slot as f64 * slot_len;
+        for &l in crs_symbols_in_slot(0, cp) {
+            let body = slot_start + num.symbol_body_start(l) as f64;
+            if !demod_symbol_at(&mut demod, &num, y, body, &mut res) {
+                continue;
+            }
+            let Some(c) = crs.symbol(0, ns, l) else {
+                continue;
+            };
+            let ls: PilotSymbol = c
+                .iter()
+                .map(|(k, v)| (num.subcarrier_freq_index(k) as f64, res[k] * v.conj()))
+                .collect();
+            let h = ls.iter().map(|x| x.1).sum::<Complex32>() / ls.len().max(1) as f32;
+            ls_symbols.push(ls);
+            pilots.push(Pilot {
+                t: body,
+                l,
+                slot,
+                h,
+            });
+        }
+    }
+    let dtau = ml_delay(&ls_symbols, num.fft_size as f64, CRS_DELAY_RANGE, CRS_DELAY_STEP);
+    let mut dcfo = 0.0f64;
+    let mut sigma = f64::INFINITY;
+    let syms = crs_symbols_in_slot(0, cp);
+    let (la, lb) = (syms[0], syms[syms.len() - 1]);
+    // Stage 1: first to last CRS symbol of a slot; stage 2: slot to slot; then half-frame and frame.
+    let stages: [&dyn Fn(&Pilot, &Pilot) -> bool; 4] = [
+        &|a, b| a.slot == b.slot && a.l == la && b.l == lb,
+        &|a, b| b.slot == a.slot + 1 && a.l == b.l,
+        &|a, b| b.slot == a.slot + 10 && a.l == b.l,
+        &|a, b| b.slot == a.slot + 20 && a.l == b.l,
+    ];
+    for pred in stages {
+        let mut r = Complex32::default();
+        let mut deltas = Vec::new();
+        let mut angles = Vec::new();
+        for (i, a) in pilots.iter().enumerate() {
+            for b in pilots[i + 1..].iter().take(64) {
+                if pred(a, b) {
+                    let rot = -2.0 * std::f64::consts::PI * dcfo * (b.t - a.t) / SEARCH_RATE_HZ;
+                    let z = b.h * a.h.conj() * Complex32::from_polar(1.0, rot as f32);
+                    r += z;
+                    deltas.push(b.t - a.t);
+                    angles.push(z);
+                }
+            }
+        }
+        if deltas.is_empty() {
+            break;
+        }
+        let delta = deltas.iter().sum::<f64>() / deltas.len() as f64;
+        let range = SEARCH_RATE_HZ / (2.0 * delta);
+        if sigma.is_finite() && sigma > UNWRAP_MARGIN * range {
+            break;
+        }
+        let mean = f64::from(r.arg());
+        dcfo += mean * SEARCH_RATE_HZ / (2.0 * std::f64::consts::PI * delta);
+        // Spread of the pair angles about their mean: the uncertainty of this stage.
+        let var = angles
+            .iter()
+            .map(|z| {
+                let d = (f64::from(z.arg()) - mean + std::f64::consts::PI)
+                    .rem_euclid(std::f64::consts::TAU)
+                    - std::f64::consts::PI;
+                d * d
+            })
+            .sum::<f64>()
+            / angles.len() as f64;
+        sigma = (var / angles.len() as f64).sqrt() * SEARCH_RATE_HZ
+            / (2.0 * std::f64::consts::PI * delta);
+    }
+    Refined {
+        dcfo_hz: dcfo,
+        dtau,
+        cfo_sigma_hz: sigma,
+    }
+}

@@ -1,0 +1,59 @@
+//! Detection thresholds from the noise-only distribution of a non-coherently accumulated correlation:
+//! K half-frames of |c|^2 normalised by their noise mean are Gamma(K, 1)/K distributed.
+
+/// Upper tail Q(K, x) = P(Gamma(K, 1) > x) for integer K >= 1: e^-x * sum_{i<K} x^i / i!.
+pub fn gamma_upper_tail(k: u32, x: f64) -> f64 {
+    if x <= 0.0 {
+        return 1.0;
+    }
+    // Sum in log space term by term to stay finite for large x and K.
+    let mut term = (-x).exp();
+    let mut sum = term;
+    for i in 1..k {
+        term *= x / f64::from(i);
+        sum += term;
+    }
+    sum.min(1.0)
+}
+
+/// The threshold theta on the mean-normalised statistic (Gamma(K,1)/K) such that
+/// P(stat > theta) = p for one cell under noise only.
+pub fn normalised_threshold(k: u32, p: f64) -> f64 {
+    let k = k.max(1);
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    while gamma_upper_tail(k, hi * f64::from(k)) > p {
+        hi *= 2.0;
+        if hi > 1e6 {
+            break;
+        }
+    }
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if gamma_upper_tail(k, mid * f64::from(k)) > p {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    hi
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exponential_tail_for_one_term() {
+        // K = 1: P(exp(1) > x) = e^-x.
+        assert!((gamma_upper_tail(1, 2.0) - (-2.0f64).exp()).abs() < 1e-12);
+        let t = normalised_threshold(1, 1e-6);
+        assert!((t - 1e6f64.ln()).abs() < 1e-6, "{t}");
+    }
+
+    #[test]
+    fn more_accumulation_lowers_the_threshold() {
+        let t4 = normalised_threshold(4, 1e-8);
+        let t16 = normalised_threshold(16, 1e-8);
+        assert!(t16 < t4 && t16 > 1.0, "{t4} {t16}");
+    }
+}

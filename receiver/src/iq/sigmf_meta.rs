@@ -1,0 +1,247 @@
+//! Reading SigMF metadata (`NAME.sigmf-meta`, SigMF 1.x core namespace) into a `CaptureInfo`, checked
+//! against the size of its data file.
+//!
+//! How "data shorter or longer than the meta says" is detected. SigMF 1.x has no global sample count: the
+//! last capture segment runs to the end of the data file, so the data length itself defines the capture.
+//! What the meta *does* claim, and what is checked:
+//! - the data (minus every capture's `core:header_bytes` and the global `core:trailing_bytes`) must be a
+//!   whole number of samples, else the file is truncated;
+//! - every capture segment's `core:sample_start` must lie inside the data (a segment starting at or past
+//!   the end means the data is shorter than the meta says);
+//! - every annotation's `core:sample_start + core:sample_count` must lie inside the data (same);
+//! - a global `core:sample_count`, which is not part of SigMF 1.2 but which some writers add, is honoured
+//!   where present: the data must hold exactly that many samples (shorter and longer are both errors).
+//!   Without it, extra data at the end cannot be told from a longer last segment, and is read.
+//!
+//! Also: captures must be sorted with the first at sample 0; `core:num_channels` other than 1 and
+//! `core:metadata_only` recordings are rejected; `core:dataset` (a data file of another name) is followed.
+
+use super::capture_info::{CaptureFormat, CaptureInfo, Segment};
+use super::Datatype;
+use crate::time::Timestamp;
+use crate::{Error, Result};
+use serde_json::{Map, Value};
+use std::path::{Path, PathBuf};
+
+/// Reads `meta_path`, finds its data file (`data_path` unless `core:dataset` names another) and checks
+/// the two against each other. `user_path` is what the user typed, kept in the returned info.
+pub(crate) fn open_sigmf(
+    user_path: &Path,
+    meta_path: &Path,
+    data_path: &Path,
+) -> Result<CaptureInfo> {
+    let text = std::fs::read_to_string(meta_path).map_err(|e| Error::io(meta_path, e))?;
+    let root: Value = serde_json::from_str(&text)
+        .map_err(|e| Error::format(meta_path, format!("malformed SigMF metadata JSON: {e}")))?;
+    let bad = |msg: String| Error::format(meta_path, msg);
+    let global = root
+        .get("global")
+        .and_then(Value::as_object)
+        .ok_or_else(|| bad("no \"global\" object".into()))?;
+
+    let dt_name = global
+        .get("core:datatype")
+        .ok_or_else(|| bad("global has no core:datatype".into()))?
+        .as_str()
+        .ok_or_else(|| bad("core:datatype is not a string".into()))?;
+    let datatype = Datatype::parse_sigmf(dt_name).map_err(|e| bad(e.to_string()))?;
+    let sample_rate = global
+        .get("core:sample_rate")
+        .ok_or_else(|| bad("global has no core:sample_rate".into()))?
+        .as_f64()
+        .ok_or_else(|| bad("core:sample_rate is not a number".into()))?;
+    if !(sample_rate.is_finite() && sample_rate > 0.0) {
+        return Err(bad(format!("core:sample_rate {sample_rate} must be > 0")));
+    }
+    if let Some(n) = get_u64(global, "core:num_channels", meta_path)? {
+        if n != 1 {
+            return Err(bad(format!(
+                "core:num_channels is {n}; cellnav reads single-channel recordings only"
+            )));
+        }
+    }
+    if global.get("core:metadata_only").and_then(Value::as_bool) == Some(true) {
+        return Err(bad(
+            "core:metadata_only is true: the recording has no samples".into(),
+        ));
+    }
+    let trailing = get_u64(global, "core:trailing_bytes", meta_path)?.unwrap_or(0);
+    let claimed_count = get_u64(global, "core:sample_count", meta_path)?;
+    let description = global
+        .get("core:description")
+        .and_then(Value::as_str)
+        .map(str::to_owned);
+    let data_path: PathBuf = match global.get("core:dataset").and_then(Value::as_str) {
+        Some(name) => meta_path
+            .parent()
+            .map(|d| d.join(name))
+            .unwrap_or_else(|| PathBuf::from(name)),
+        None => data_path.to_path_buf(),
+    };
+
+    // Capture segments: (sample_start, header_bytes, frequency, datetime).
+    let mut raw_segs: Vec<(u64, u64, Option<f64>, Option<Timestamp>)> = Vec::new();
+    match root.get("captures") {
+        None | Some(Value::Null) => raw_segs.push((0, 0, None, None)),
+        Some(Value::Array(caps)) => {
+            for (i, c) in caps.iter().enumerate() {
+                let c = c
+                    .as_object()
+                    .ok_or_else(|| bad(format!("captures[{i}] is not an object")))?;
+                let start = get_u64(c, "core:sample_start", meta_path)?
+                    .ok_or_else(|| bad(format!("captures[{i}] has no core:sample_start")))?;
+                let header = get_u64(c, "core:header_bytes", meta_path)?.unwrap_or(0);
+                let freq = match c.get("core:frequency") {
+                    None | Some(Value::Null) => None,
+                    Some(v) => Some(v.as_f64().filter(|f| f.is_finite()).ok_or_else(|| {
+                        bad(format!(
+                            "captures[{i}] core:frequency is not a finite number"
+                        ))
+                    })?),
+                };
+                let datetime = match c.get("core:datetime") {
+                    None | Some(Value::Null) => None,
+                    Some(v) => {
+                        let s = v.as_str().ok_or_else(|| {
+                            bad(format!("captures[{i}] core:datetime is not a string"))
+                        })?;
+                        Some(Timestamp::parse_rfc3339(s).ok_or_else(|| {
+                            bad(format!("captures[{i}] core:datetime {s:?} is not RFC 3339"))
+                        })?)
+                    }
+                };
+                if let Some(&(prev, ..)) = raw_segs.last() {
+                    if start <= prev {
+                        return Err(bad(format!(
+                            "captures are not sorted: captures[{i}] starts at sample {start}, \
+                             the one before at {prev}"
+                        )));
+                    }
+                }
+                raw_segs.push((start, header, freq, datetime));
+            }
+            if raw_segs.is_empty() {
+                raw_segs.push((0, 0, None, None));
+            }
+        }
+        Some(_) => return Err(bad("\"captures\" is not an array".into())),
+    }
+    if raw_segs[0].0 != 0 {
+        return Err(bad(format!(
+            "captures[0] starts at sample {}; the first capture segment must start at 0",
+            raw_segs[0].0
+        )));
+    }
+
+    let data_len = std::fs::metadata(&data_path)
+        .map_err(|e| Error::io(&data_path, e))?
+        .len();
+    let headers: u64 = raw_segs.iter().map(|s| s.1).sum();
+    let payload = data_len.checked_sub(headers + trailing).ok_or_else(|| {
+        Error::format(
+            &data_path,
+            format!(
+                "data shorter than the meta says: {data_len} bytes, less than the \
+                     {headers} header + {trailing} trailing bytes the meta declares"
+            ),
+        )
+    })?;
+    let bps = datatype.bytes_per_sample() as u64;
+    if payload % bps != 0 {
+        return Err(Error::format(
+            &data_path,
+            format!(
+                "truncated: {payload} bytes of sample data is not a whole number of {bps}-byte \
+                 {datatype} samples ({} left over)",
+                payload % bps
+            ),
+        ));
+    }
+    let samples = payload / bps;
+    if let Some(n) = claimed_count {
+        if n != samples {
+            let which = if samples < n { "shorter" } else { "longer" };
+            return Err(Error::format(
+                &data_path,
+                format!("data {which} than the meta says: it holds {samples} samples, core:sample_count is {n}"),
+            ));
+        }
+    }
+    for (i, s) in raw_segs.iter().enumerate().skip(1) {
+        if s.0 >= samples {
+            return Err(Error::format(
+                &data_path,
+                format!(
+                    "data shorter than the meta says: captures[{i}] starts at sample {} but the \
+                     data holds {samples} samples",
+                    s.0
+                ),
+            ));
+        }
+    }
+    check_annotations(&root, samples, meta_path, &data_path)?;
+
+    let mut segments = Vec::with_capacity(raw_segs.len());
+    let mut header_sum = 0;
+    for (i, &(start, header, freq, datetime)) in raw_segs.iter().enumerate() {
+        header_sum += header;
+        let end = raw_segs.get(i + 1).map_or(samples, |n| n.0);
+        segments.push(Segment {
+            sample_start: start,
+            samples: end - start,
+            center_frequency: freq,
+            datetime,
+            byte_offset: header_sum + start * bps,
+        });
+    }
+    Ok(CaptureInfo {
+        path: user_path.to_path_buf(),
+        data_path,
+        format: CaptureFormat::Sigmf,
+        datatype,
+        sample_rate,
+        center_frequency: segments[0].center_frequency,
+        samples,
+        datetime: segments[0].datetime,
+        segments,
+        non_finite: if datatype.is_float() { None } else { Some(0) },
+        description,
+    })
+}
+
+fn check_annotations(root: &Value, samples: u64, meta_path: &Path, data_path: &Path) -> Result<()> {
+    let Some(anns) = root.get("annotations").and_then(Value::as_array) else {
+        return Ok(());
+    };
+    for (i, a) in anns.iter().enumerate() {
+        let Some(a) = a.as_object() else {
+            return Err(Error::format(
+                meta_path,
+                format!("annotations[{i}] is not an object"),
+            ));
+        };
+        let start = get_u64(a, "core:sample_start", meta_path)?.unwrap_or(0);
+        let count = get_u64(a, "core:sample_count", meta_path)?.unwrap_or(0);
+        let end = start.saturating_add(count);
+        if end > samples {
+            return Err(Error::format(
+                data_path,
+                format!(
+                    "data shorter than the meta says: annotations[{i}] ends at sample {end} but the \
+                     data holds {samples} samples"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// An optional non-negative integer field; present but not such an integer is an error naming the key.
+fn get_u64(obj: &Map<String, Value>, key: &str, path: &Path) -> Result<Option<u64>> {
+    match obj.get(key) {
+        None | Some(Value::Null) => Ok(None),
+        Some(v) => v.as_u64().map(Some).ok_or_else(|| {
+            Error::format(path, format!("{key} is {v}, not a non-negative integer"))
+        }),
+    }
+}

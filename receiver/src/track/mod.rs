@@ -1,0 +1,380 @@
+//! Tracking of acquired cells and their pseudoranges: per cell and per 10 ms frame, the CRS of every
+//! subframe over the full bandwidth gives the first-arriving-path delay (DLL) and the carrier phase
+//! and frequency (FLL-assisted PLL); C/N0 and lock are judged on the same estimates.
+
+pub mod buffer;
+pub mod paths;
+pub mod pseudorange;
+
+use crate::acquire::demod::demod_symbol_at;
+use crate::lte::crs::{crs_symbols_in_slot, CrsTable};
+use crate::lte::numerology::{CyclicPrefix, Numerology, SUBCARRIER_SPACING_HZ};
+use crate::lte::ofdm::OfdmDemodulator;
+use crate::time::Timestamp;
+use crate::{Complex32, Error, Result};
+use paths::{estimate_paths, Cfr};
+use pseudorange::{pseudorange_m, time_of_sample, SPEED_OF_LIGHT};
+use serde::{Deserialize, Serialize};
+
+/// Settings of the trackers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackConfig {
+    /// DLL gain per frame (first order, 10 ms update): 0.5 gives a noise bandwidth of ~33 Hz, fast
+    /// enough for 1 g of UAV acceleration with the carrier aiding the rate.
+    pub dll_gain: f64,
+    /// PLL phase gain per frame.
+    pub pll_phase_gain: f64,
+    /// PLL frequency gain per frame: the fraction of the mean phase error per frame turned into a
+    /// frequency correction (with the phase gain, a second-order loop of ~10 Hz bandwidth).
+    pub pll_freq_gain: f64,
+    /// FLL gain per frame on the frequency error seen within the frame.
+    pub fll_gain: f64,
+    /// Delay search half-width while locked, samples at the capture rate.
+    pub window_samples: f64,
+    /// Summed pilot SNR (linear) below which a frame has no measurement: 30 (14.8 dB) keeps the
+    /// delay's Cramer-Rao sigma under ~1/10 of a sample at any LTE bandwidth.
+    pub min_total_snr: f64,
+    /// Consecutive frames without a measurement after which lock is declared lost (10 = 100 ms).
+    pub loss_frames: u32,
+    /// Consecutive frames with a measurement needed to declare lock (again).
+    pub lock_frames: u32,
+}
+
+impl Default for TrackConfig {
+    fn default() -> Self {
+        TrackConfig {
+            dll_gain: 0.5,
+            pll_phase_gain: 0.5,
+            pll_freq_gain: 0.1,
+            fll_gain: 0.5,
+            window_samples: 0.0,
+            min_total_snr: 30.0,
+            loss_frames: 10,
+            lock_frames: 2,
+        }
+    }
+}
+
+/// A cell to track: what acquisition found (or what the user gives).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackCell {
+    pub pci: u16,
+    pub n_rb: u16,
+    pub ports: u8,
+    pub cp: CyclicPrefix,
+    /// Start of a frame at the capture's rate (fractional sample index).
+    pub frame_start_sample: f64,
+    /// That frame's SFN.
+    pub sfn: u16,
+    /// Carrier offset, Hz.
+    pub cfo_hz: f64,
+}
+
+/// One tracked frame of one cell: a row of the `track` CSV.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Epoch {
+    /// Receive time of the frame's first sample.
+    pub t: Timestamp,
+    pub pci: u16,
+    pub sfn: u16,
+    /// The frame's first sample (first arriving path), fractional index at the capture's rate.
+    pub frame_start_sample: f64,
+    pub pseudorange_m: f64,
+    /// Carrier offset being tracked (Doppler plus oscillator error), Hz.
+    pub doppler_hz: f64,
+    pub cn0_dbhz: f64,
+    pub locked: bool,
+    /// Cramer-Rao standard deviation of this pseudorange, m.
+    pub sigma_m: f64,
+    /// Delay of the strongest path minus the first path, m (a multipath indicator).
+    pub strongest_minus_first_m: f64,
+}
+
+/// Lock state changes, carried with the data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LockEvent {
+    Locked { pci: u16, frame_start_sample: u64 },
+    Lost { pci: u16, frame_start_sample: u64 },
+}
+
+/// The numerology of a cell of `n_rb` sampled at `fs`: the FFT spans fs / 15 kHz, which must be a
+/// multiple of 128 (fs a multiple of 1.92 MHz) for the CP lengths to be whole samples.
+pub fn capture_numerology(n_rb: u16, cp: CyclicPrefix, fs: f64) -> Result<Numerology> {
+    let base = Numerology::new(n_rb, cp)?;
+    let n = fs / SUBCARRIER_SPACING_HZ;
+    let ni = n.round() as usize;
+    if (n - ni as f64).abs() > 1e-6 || ni % 128 != 0 || ni < base.fft_size {
+        return Err(Error::invalid(
+            "sample rate",
+            format!(
+                "{fs} Hz: tracking a {n_rb}-PRB cell needs a multiple of 1.92 Msps of at least {} Hz",
+                base.sample_rate_hz()
+            ),
+        ));
+    }
+    Ok(Numerology {
+        n_rb,
+        cp,
+        fft_size: ni,
+    })
+}
+
+/// Tracks one cell frame by frame.
+#[derive(Debug)]
+pub struct CellTracker {
+    cfg: TrackConfig,
+    cell: TrackCell,
+    num: Numerology,
+    crs: CrsTable,
+    demod: OfdmDemodulator,
+    fs: f64,
+    fc: Option<f64>,
+    t0: Timestamp,
+    /// Predicted start of the next frame (capture samples).
+    next_start: f64,
+    sfn: u16,
+    /// Carrier NCO: frequency (Hz) and phase (rad) at sample 0 of the capture.
+    cfo_hz: f64,
+    nco_phase0: f64,
+    /// Timing rate learnt by the DLL where no carrier frequency is known to aid it (samples/frame).
+    rate_samples: f64,
+    locked: bool,
+    hits: u32,
+    misses: u32,
+    ever_locked: bool,
+}
+
+impl CellTracker {
+    /// A tracker for `cell` in a capture at `fs` Hz (centre `fc` Hz if known) starting at `t0`.
+    pub fn new(cfg: &TrackConfig, cell: &TrackCell, fs: f64, fc: Option<f64>, t0: Timestamp) -> Result<Self> {
+        let num = capture_numerology(cell.n_rb, cell.cp, fs)?;
+        if !(cfg.dll_gain > 0.0 && cfg.dll_gain <= 1.0) {
+            return Err(Error::invalid("dll_gain", "must be in (0, 1]"));
+        }
+        Ok(CellTracker {
+            cfg: cfg.clone(),
+            crs: CrsTable::new(cell.pci, &num),
+            demod: OfdmDemodulator::new(&num),
+            num,
+            fs,
+            fc: fc.filter(|f| f.is_finite() && *f > 0.0),
+            t0,
+            next_start: cell.frame_start_sample,
+            sfn: cell.sfn % 1024,
+            cfo_hz: cell.cfo_hz,
+            nco_phase0: 0.0,
+            rate_samples: 0.0,
+            locked: false,
+            hits: 0,
+            misses: 0,
+            ever_locked: false,
+            cell: cell.clone(),
+        })
+    }
+
+    pub fn pci(&self) -> u16 {
+        self.cell.pci
+    }
+
+    /// Whether the cell was ever locked (a cell never locked was not found in the capture).
+    pub fn ever_locked(&self) -> bool {
+        self.ever_locked
+    }
+
+    fn frame_len(&self) -> f64 {
+        self.num.samples_per_frame() as f64
+    }
+
+    fn window(&self) -> f64 {
+        let cp = self.num.cp_len(1) as f64;
+        if self.locked {
+            if self.cfg.window_samples > 0.0 {
+                self.cfg.window_samples
+            } else {
+                // Half the CP: multipath beyond it is rare, and the DLL keeps the error well inside.
+                (cp / 2.0).max(4.0)
+            }
+        } else {
+            cp
+        }
+    }
+
+    /// The sample range `[a, b)` the next frame needs.
+    pub fn needs(&self) -> (u64, u64) {
+        let margin = self.window().ceil() + 2.0;
+        let a = (self.next_start - margin).floor().max(0.0) as u64;
+        let b = (self.next_start + self.frame_len() + margin).ceil().max(0.0) as u64;
+        (a, b)
+    }
+
+    /// Processes the next frame from `buf`, which holds samples `[buf_start, buf_start + len)` and
+    /// must cover `needs()`. Returns the frame's epoch (None when the frame has no measurement) and any
+    /// lock event. Advances to the next frame in every case.
+    pub fn process_frame(&mut self, buf: &[Complex32], buf_start: u64) -> (Option<Epoch>, Option<LockEvent>) {
+        let (a, b) = self.needs();
+        let s = self.next_start;
+        let frame_len = self.frame_len();
+        let mut measured: Option<(f64, paths::DelayEstimate, f64, f64)> = None;
+        if a >= buf_start && b <= buf_start + buf.len() as u64 {
+            measured = self.measure(buf, buf_start, s);
+        }
+        let mut event = None;
+        let epoch = match measured {
+            Some((d, est, fll_hz, phase_err)) => {
+                self.misses = 0;
+                self.hits += 1;
+                if !self.locked && self.hits >= self.cfg.lock_frames {
+                    self.locked = true;
+                    self.ever_locked = true;
+                    event = Some(LockEvent::Locked {
+                        pci: self.cell.pci,
+                        frame_start_sample: s.max(0.0) as u64,
+                    });
+                }
+                // Carrier loops: FLL on the in-frame frequency error, PLL on the mean phase error.
+                let t_frame = frame_len / self.fs;
+                let df = self.cfg.fll_gain * fll_hz
+                    + self.cfg.pll_freq_gain * phase_err / (2.0 * std::f64::consts::PI * t_frame);
+                self.cfo_hz += df;
+                // Keep the NCO phase continuous at this frame's start despite the new frequency.
+                self.nco_phase0 += self.cfg.pll_phase_gain * phase_err
+                    - 2.0 * std::f64::consts::PI * df * s / self.fs;
+                let start = s + d;
+                let t = time_of_sample(self.t0, start, self.fs);
+                let n = self.num.fft_size as f64;
+                let var_samples = n * n
+                    / (8.0 * std::f64::consts::PI.powi(2) * est.total_snr * est.rms_freq.powi(2)).max(1e-30);
+                let per_pilot_snr = est.total_snr / self.pilots_per_frame() as f64;
+                let cn0 = per_pilot_snr * self.num.n_sc() as f64 * SUBCARRIER_SPACING_HZ;
+                // DLL: move the window towards the first path.
+                self.next_start = s + frame_len + self.rate() + self.cfg.dll_gain * d;
+                if self.fc.is_none() {
+                    self.rate_samples += 0.1 * self.cfg.dll_gain * d;
+                }
+                Some(Epoch {
+                    t,
+                    pci: self.cell.pci,
+                    sfn: self.sfn,
+                    frame_start_sample: start,
+                    pseudorange_m: pseudorange_m(t, self.sfn),
+                    doppler_hz: self.cfo_hz,
+                    cn0_dbhz: 10.0 * cn0.max(1e-30).log10(),
+                    locked: self.locked,
+                    sigma_m: var_samples.sqrt() * SPEED_OF_LIGHT / self.fs,
+                    strongest_minus_first_m: (est.strongest - est.first_path) * SPEED_OF_LIGHT / self.fs,
+                })
+            }
+            None => {
+                self.hits = 0;
+                self.misses += 1;
+                if self.locked && self.misses >= self.cfg.loss_frames {
+                    self.locked = false;
+                    event = Some(LockEvent::Lost {
+                        pci: self.cell.pci,
+                        frame_start_sample: s.max(0.0) as u64,
+                    });
+                }
+                self.next_start = s + frame_len + self.rate();
+                None
+            }
+        };
+        self.sfn = (self.sfn + 1) % 1024;
+        (epoch, event)
+    }
+
+    /// Samples per frame beyond the nominal: the carrier offset compresses or stretches time by
+    /// -cfo/fc (a common reference for LO and sample clock, and Doppler alike).
+    fn rate(&self) -> f64 {
+        match self.fc {
+            Some(fc) => -self.cfo_hz / fc * self.frame_len(),
+            None => self.rate_samples,
+        }
+    }
+
+    fn pilots_per_frame(&self) -> usize {
+        let ports = if self.cell.ports >= 2 { 2 } else { 1 };
+        ports * 2 * crs_symbols_in_slot(0, self.num.cp).len() * 10 * 2 * usize::from(self.num.n_rb)
+    }
+
+    /// Demodulates the CRS of every subframe of the frame starting at `s` and estimates the first path
+    /// (delay relative to s), the in-frame frequency error and the mean phase error.
+    fn measure(&mut self, buf: &[Complex32], buf_start: u64, s: f64) -> Option<(f64, paths::DelayEstimate, f64, f64)> {
+        let num = self.num.clone();
+        let per_slot = num.cp.symbols_per_slot();
+        let sub_len = num.samples_per_subframe() as f64;
+        let n_ports: u8 = if self.cell.ports >= 2 { 2 } else { 1 };
+        let mut res = vec![Complex32::default(); num.n_sc()];
+        let mut symbols: Vec<Cfr> = Vec::new();
+        let mut times: Vec<(f64, usize)> = Vec::new();
+        let w_nco = 2.0 * std::f64::consts::PI * self.cfo_hz / self.fs;
+        let mut tmp = vec![Complex32::default(); num.fft_size + 2];
+        for sf in 0..10usize {
+            for l_sf in 0..num.symbols_per_subframe() {
+                let l = l_sf % per_slot;
+                if !crs_symbols_in_slot(0, num.cp).contains(&l) {
+                    continue;
+                }
+                let body = s + sf as f64 * sub_len + num.symbol_body_start(l_sf) as f64;
+                let bi = body.round();
+                if bi < buf_start as f64 {
+                    return None;
+                }
+                let off = (bi - buf_start as f64) as usize;
+                if off + num.fft_size > buf.len() {
+                    return None;
+                }
+                // Remove the carrier with the NCO (phase continuous over the capture), then demodulate.
+                tmp.truncate(0);
+                for (i, v) in buf[off..off + num.fft_size].iter().enumerate() {
+                    let n_abs = bi + i as f64;
+                    let ph = -(self.nco_phase0 + w_nco * n_abs);
+                    tmp.push(v * Complex32::from_polar(1.0, ph.rem_euclid(std::f64::consts::TAU) as f32));
+                }
+                let body_local = body - bi;
+                if !demod_symbol_at(&mut self.demod, &num, &tmp, body_local, &mut res) {
+                    return None;
+                }
+                for port in 0..n_ports {
+                    let Some(c) = self.crs.in_subframe(port, sf, l_sf) else {
+                        continue;
+                    };
+                    let cfr: Cfr = c
+                        .iter()
+                        .map(|(k, v)| (num.subcarrier_freq_index(k) as f64, res[k] * v.conj()))
+                        .collect();
+                    symbols.push(cfr);
+                    times.push((body, usize::from(port)));
+                }
+            }
+        }
+        let w = self.window();
+        let est = estimate_paths(&symbols, num.fft_size as f64, -w, w, self.cfg.min_total_snr)?;
+        // Carrier: the first path's complex amplitude per symbol (port 0 only: port 1 has its own
+        // channel phase).
+        let wd = 2.0 * std::f64::consts::PI * est.first_path / num.fft_size as f64;
+        let amps: Vec<(f64, Complex32)> = symbols
+            .iter()
+            .zip(&times)
+            .filter(|(_, t)| t.1 == 0)
+            .map(|(sym, t)| {
+                let a: Complex32 = sym
+                    .iter()
+                    .map(|&(f, z)| z * Complex32::from_polar(1.0, (wd * f) as f32))
+                    .sum();
+                (t.0, a)
+            })
+            .collect();
+        let mut r = Complex32::default();
+        let mut dt_sum = 0.0;
+        for p in amps.windows(2) {
+            r += p[1].1 * p[0].1.conj();
+            dt_sum += p[1].0 - p[0].0;
+        }
+        let dt = dt_sum / (amps.len().saturating_sub(1)).max(1) as f64;
+        let fll_hz = f64::from(r.arg()) * self.fs / (2.0 * std::f64::consts::PI * dt.max(1.0));
+        let mean: Complex32 = amps.iter().map(|p| p.1).sum();
+        let phase_err = f64::from(mean.arg());
+        Some((est.first_path, est, fll_hz, phase_err))
+    }
+}

@@ -1,0 +1,49 @@
+//! The capture arguments that every command reading I/Q shares: the path and, for raw files, the
+//! sample format, rate and centre frequency.
+
+use anyhow::Context;
+use receiver::iq::{self, CaptureReader, Datatype, RawOptions};
+use std::path::PathBuf;
+
+/// A capture on the command line.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CaptureArgs {
+    /// The capture: NAME.sigmf-meta, NAME.sigmf-data, NAME (with NAME.sigmf-meta beside it), FILE.wav,
+    /// or a raw file with --format and --rate.
+    pub capture: PathBuf,
+    /// Raw files only: sample format (sc16, fc32, fc64, sc8, cu8).
+    #[arg(long)]
+    pub format: Option<String>,
+    /// Raw files only: sample rate, Hz.
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Raw files only: centre frequency, Hz.
+    #[arg(long)]
+    pub freq: Option<f64>,
+}
+
+impl CaptureArgs {
+    /// The raw-file options, validated: --format and --rate go together, and only with raw files.
+    pub fn raw_options(&self) -> anyhow::Result<Option<RawOptions>> {
+        let name = self.capture.display().to_string();
+        match (&self.format, self.rate) {
+            (Some(f), Some(rate)) => Ok(Some(RawOptions {
+                format: Datatype::parse_raw(f).with_context(|| name.clone())?,
+                sample_rate: rate,
+                center_frequency: self.freq,
+            })),
+            (None, None) if self.freq.is_none() => Ok(None),
+            (Some(_), None) => anyhow::bail!("{name}: --format needs --rate HZ"),
+            (None, _) => anyhow::bail!("{name}: --rate/--freq need --format (raw files only)"),
+        }
+    }
+
+    /// Opens the capture for chunked reading.
+    pub fn open(&self) -> anyhow::Result<CaptureReader> {
+        let raw = self.raw_options()?;
+        if self.capture.as_os_str() == "-" {
+            anyhow::bail!("this command reads files, not stdin ('-'): give the capture's path");
+        }
+        Ok(iq::open(&self.capture, raw.as_ref())?)
+    }
+}
