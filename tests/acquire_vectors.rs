@@ -33,7 +33,9 @@ fn run(path: &Path) -> (f64, Vec<CellReport>) {
 /// and the MIB (N_RB, ports, SFN) exact; no cell that is not in the truth.
 #[test]
 fn srsran_vectors_every_cell_with_timing_cfo_and_mib() {
-    let Some(shared) = common::shared() else { return };
+    let Some(shared) = common::shared() else {
+        return;
+    };
     let dir = shared.join("vectors/lte");
     let mut names: Vec<_> = std::fs::read_dir(&dir)
         .expect("vectors dir")
@@ -46,7 +48,8 @@ fn srsran_vectors_every_cell_with_timing_cfo_and_mib() {
     for truth_path in names {
         let stem = truth_path.to_string_lossy().replace(".truth.json", "");
         let truth: Truth =
-            serde_json::from_str(&std::fs::read_to_string(&truth_path).expect("truth")).expect("json");
+            serde_json::from_str(&std::fs::read_to_string(&truth_path).expect("truth"))
+                .expect("json");
         let (fs, cells) = run(Path::new(&format!("{stem}.sigmf-meta")));
         let frame_len = fs * 0.01;
         assert_eq!(
@@ -63,9 +66,23 @@ fn srsran_vectors_every_cell_with_timing_cfo_and_mib() {
             // Timing modulo a frame (a capture may show the truth's frame or the next one).
             let d = (c.frame_start_sample - t.frame_start_sample).rem_euclid(frame_len);
             let d = d.min(frame_len - d);
-            assert!(d <= 1.0, "{stem} PCI {}: frame start {} vs {}", t.pci, c.frame_start_sample, t.frame_start_sample);
-            assert!((c.cfo_hz - truth.cfo_hz).abs() <= 50.0, "{stem} PCI {}: CFO {}", t.pci, c.cfo_hz);
-            let mib = c.mib.as_ref().unwrap_or_else(|| panic!("{stem} PCI {}: no MIB", t.pci));
+            assert!(
+                d <= 1.0,
+                "{stem} PCI {}: frame start {} vs {}",
+                t.pci,
+                c.frame_start_sample,
+                t.frame_start_sample
+            );
+            assert!(
+                (c.cfo_hz - truth.cfo_hz).abs() <= 50.0,
+                "{stem} PCI {}: CFO {}",
+                t.pci,
+                c.cfo_hz
+            );
+            let mib = c
+                .mib
+                .as_ref()
+                .unwrap_or_else(|| panic!("{stem} PCI {}: no MIB", t.pci));
             assert!(mib.crc_ok);
             assert_eq!(mib.n_rb, t.n_rb, "{stem}");
             assert_eq!(mib.ports, t.ports, "{stem}");
@@ -81,7 +98,9 @@ fn srsran_vectors_every_cell_with_timing_cfo_and_mib() {
 /// srsRAN's real test capture: PCI 150, 2 ports, MIB 50 PRB, PHICH normal, Ng = 1, SFN/4 = 7.
 #[test]
 fn real_capture_pci150_mib() {
-    let Some(shared) = common::shared() else { return };
+    let Some(shared) = common::shared() else {
+        return;
+    };
     let (_, cells) = run(&shared.join("vectors/real/srsran_testdata_pci150_1p92.sigmf-meta"));
     let c = cells.iter().find(|c| c.pci == 150).expect("PCI 150 found");
     let mib = c.mib.as_ref().expect("MIB decoded");
@@ -93,8 +112,11 @@ fn real_capture_pci150_mib() {
 /// The Amarisoft capture: 10 ms only, PCI 1, 1 port.
 #[test]
 fn real_capture_amarisoft_pci1() {
-    let Some(shared) = common::shared() else { return };
-    let (_, cells) = run(&shared.join("vectors/real/srsran_testdata_amarisoft_pci1_1p92.sigmf-meta"));
+    let Some(shared) = common::shared() else {
+        return;
+    };
+    let (_, cells) =
+        run(&shared.join("vectors/real/srsran_testdata_amarisoft_pci1_1p92.sigmf-meta"));
     let c = cells.iter().find(|c| c.pci == 1).expect("PCI 1 found");
     assert_eq!(c.mib.as_ref().map(|m| m.ports), Some(1));
 }
@@ -103,7 +125,9 @@ fn real_capture_amarisoft_pci1() {
 /// finds nothing in them. Each PCI below was found with a CRC-passing MIB when this test was written.
 #[test]
 fn real_over_the_air_captures_decode_mibs() {
-    let Some(shared) = common::shared() else { return };
+    let Some(shared) = common::shared() else {
+        return;
+    };
     let expect: [(&str, u16); 6] = [
         ("f796_s1.92_bw1.2_0.08s_rtlsdr", 360),
         ("f806_s1.92_bw1.2_0.08s_rtlsdr", 300),
@@ -114,11 +138,16 @@ fn real_over_the_air_captures_decode_mibs() {
     ];
     for (name, pci) in expect {
         let (_, cells) = run(&shared.join(format!("vectors/real/{name}.sigmf-meta")));
-        let c = cells
-            .iter()
-            .find(|c| c.pci == pci)
-            .unwrap_or_else(|| panic!("{name}: PCI {pci} not found in {:?}", cells.iter().map(|c| c.pci).collect::<Vec<_>>()));
-        assert!(c.mib.as_ref().is_some_and(|m| m.crc_ok), "{name}: PCI {pci} without MIB");
+        let c = cells.iter().find(|c| c.pci == pci).unwrap_or_else(|| {
+            panic!(
+                "{name}: PCI {pci} not found in {:?}",
+                cells.iter().map(|c| c.pci).collect::<Vec<_>>()
+            )
+        });
+        assert!(
+            c.mib.as_ref().is_some_and(|m| m.crc_ok),
+            "{name}: PCI {pci} without MIB"
+        );
     }
 }
 
@@ -132,7 +161,11 @@ fn noise_only_capture_finds_no_cell() {
             .map(|_| receiver::Complex32::new(rng.gen::<f32>() - 0.5, rng.gen::<f32>() - 0.5))
             .collect();
         let cells = acquire(&x, 1.92e6, &AcquireConfig::default()).expect("runs");
-        assert!(cells.is_empty(), "trial {trial}: false cells {:?}", cells.iter().map(|c| c.pci).collect::<Vec<_>>());
+        assert!(
+            cells.is_empty(),
+            "trial {trial}: false cells {:?}",
+            cells.iter().map(|c| c.pci).collect::<Vec<_>>()
+        );
     }
 }
 

@@ -8,8 +8,10 @@ use std::time::Instant;
 
 /// Arguments of `cellnav acquire`.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Examples:\n  cellnav acquire ../shared/vectors/lte/srsran_twocell_n25.sigmf-meta --json\n  \
-    cellnav acquire rtl.cu8 --format cu8 --rate 1.92e6 --cfo-max 150e3")]
+#[command(
+    after_help = "Examples:\n  cellnav acquire ../shared/vectors/lte/srsran_twocell_n25.sigmf-meta --json\n  \
+    cellnav acquire rtl.cu8 --format cu8 --rate 1.92e6 --cfo-max 150e3"
+)]
 pub struct Args {
     #[command(flatten)]
     pub capture: CaptureArgs,
@@ -30,7 +32,10 @@ pub struct Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let name = args.capture.capture.display().to_string();
     if !(args.max_ms.is_finite() && args.max_ms >= 5.0) {
-        anyhow::bail!("--max-ms {}: must be at least 5 (one half-frame)", args.max_ms);
+        anyhow::bail!(
+            "--max-ms {}: must be at least 5 (one half-frame)",
+            args.max_ms
+        );
     }
     let cfg = AcquireConfig {
         cfo_max_hz: args.cfo_max,

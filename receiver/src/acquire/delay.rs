@@ -27,11 +27,7 @@ pub fn ml_delay(symbols: &[PilotSymbol], n_fft: f64, range: f64, step: f64) -> f
     let n = (range / step).ceil() as i64;
     let taus: Vec<f64> = (-n..=n).map(|i| i as f64 * step).collect();
     let scores: Vec<f64> = taus.iter().map(|&t| score(symbols, n_fft, t)).collect();
-    let Some((bi, _)) = scores
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(b.1))
-    else {
+    let Some((bi, _)) = scores.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) else {
         return 0.0;
     };
     if bi == 0 || bi + 1 == scores.len() {
@@ -39,7 +35,11 @@ pub fn ml_delay(symbols: &[PilotSymbol], n_fft: f64, range: f64, step: f64) -> f
     }
     let (a, b, c) = (scores[bi - 1], scores[bi], scores[bi + 1]);
     let den = a - 2.0 * b + c;
-    let off = if den.abs() > 0.0 { 0.5 * (a - c) / den } else { 0.0 };
+    let off = if den.abs() > 0.0 {
+        0.5 * (a - c) / den
+    } else {
+        0.0
+    };
     taus[bi] + off.clamp(-1.0, 1.0) * step
 }
 

@@ -39,7 +39,12 @@ struct FrameObs {
 
 /// Decodes the MIB of cell `pci` in `y` (1.92 Msps, carrier offset removed) whose first subframe 0 at
 /// index >= 0 starts at `frame_start` (fractional samples). None if no CRC passes.
-pub fn decode_mib(y: &[Complex32], pci: u16, cp: CyclicPrefix, frame_start: f64) -> Option<MibResult> {
+pub fn decode_mib(
+    y: &[Complex32],
+    pci: u16,
+    cp: CyclicPrefix,
+    frame_start: f64,
+) -> Option<MibResult> {
     let num = Numerology::central_6rb(cp);
     let crs = CrsTable::new(pci, &num);
     let mut demod = OfdmDemodulator::new(&num);

@@ -139,7 +139,8 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
     })?;
     let surface = searcher.search(&y);
     let cells_searched = (3 * surface.cfos.len() * HALF_FRAME) as f64;
-    let theta = threshold::normalised_threshold(surface.half_frames, cfg.false_alarm / cells_searched);
+    let theta =
+        threshold::normalised_threshold(surface.half_frames, cfg.false_alarm / cells_searched);
     tracing::debug!(
         theta,
         half_frames = surface.half_frames,
@@ -151,9 +152,9 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
     // Each peak is examined at most once; a few more than max_cells allow for rejected candidates.
     for _ in 0..(4 * cfg.max_cells) {
         let mut best: Option<(usize, usize, f32)> = None;
-        for root in 0..3 {
-            for (lag, &s) in surface.stat[root].iter().enumerate() {
-                let near = taken[root].iter().any(|&t| {
+        for (root, (stat, taken)) in surface.stat.iter().zip(&taken).enumerate() {
+            for (lag, &s) in stat.iter().enumerate() {
+                let near = taken.iter().any(|&t| {
                     let d = lag.abs_diff(t);
                     d.min(HALF_FRAME - d) <= PEAK_EXCLUSION
                 });
@@ -175,7 +176,11 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
         // The strongest confirmed cell fixes the receiver's carrier offset for all others.
         if let Some(first) = cells.first() {
             if (cell.cfo_hz - first.cfo_hz).abs() > CFO_COMMON_TOL_HZ {
-                tracing::debug!(pci = cell.pci, cfo = cell.cfo_hz, "rejected: carrier offset unlike the strongest cell's");
+                tracing::debug!(
+                    pci = cell.pci,
+                    cfo = cell.cfo_hz,
+                    "rejected: carrier offset unlike the strongest cell's"
+                );
                 continue;
             }
         }

@@ -150,13 +150,17 @@ impl PssSearcher {
         let mut acc = vec![0.0f32; n_hyp * HALF_FRAME];
         let n_lags = (y.len() + 1).saturating_sub(TEMPLATE_LEN);
         let mut count = vec![0u32; HALF_FRAME];
-        for lag in 0..n_lags.min(HALF_FRAME) {
-            count[lag] = ((n_lags - 1 - lag) / HALF_FRAME + 1) as u32;
+        for (lag, c) in count.iter_mut().enumerate().take(n_lags.min(HALF_FRAME)) {
+            *c = ((n_lags - 1 - lag) / HALF_FRAME + 1) as u32;
         }
         let mut blk = vec![Complex32::default(); BLOCK];
         let mut prod = vec![Complex32::default(); BLOCK];
-        let mut scratch =
-            vec![Complex32::default(); self.fft.get_inplace_scratch_len().max(self.ifft.get_inplace_scratch_len())];
+        let mut scratch = vec![
+            Complex32::default();
+            self.fft
+                .get_inplace_scratch_len()
+                .max(self.ifft.get_inplace_scratch_len())
+        ];
         let mut start = 0;
         while start < n_lags {
             blk.fill(Complex32::default());

@@ -1,12 +1,12 @@
 //! Fine carrier offset and timing of an identified cell from its CRS in the central 6 RB: phase
 //! progression between CRS symbols over growing baselines, and the phase slope across CRS subcarriers.
 
+use super::delay::{ml_delay, PilotSymbol};
 use super::demod::demod_symbol_at;
 use super::pss_search::SEARCH_RATE_HZ;
 use crate::lte::crs::{crs_symbols_in_slot, CrsTable};
 use crate::lte::numerology::{CyclicPrefix, Numerology};
 use crate::lte::ofdm::OfdmDemodulator;
-use super::delay::{ml_delay, PilotSymbol};
 use crate::Complex32;
 
 /// The SSS stage leaves the timing within a fraction of a sample; search +-1 sample (1.92 Msps).
@@ -29,6 +29,9 @@ struct Pilot {
     slot: i64,
     h: Complex32,
 }
+
+/// Which pilot pairs form one baseline stage.
+type PairRule<'a> = dyn Fn(&Pilot, &Pilot) -> bool + 'a;
 
 /// Result of the refinement.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -79,13 +82,18 @@ pub fn refine(y: &[Complex32], pci: u16, cp: CyclicPrefix, frame_start: f64) -> 
             });
         }
     }
-    let dtau = ml_delay(&ls_symbols, num.fft_size as f64, CRS_DELAY_RANGE, CRS_DELAY_STEP);
+    let dtau = ml_delay(
+        &ls_symbols,
+        num.fft_size as f64,
+        CRS_DELAY_RANGE,
+        CRS_DELAY_STEP,
+    );
     let mut dcfo = 0.0f64;
     let mut sigma = f64::INFINITY;
     let syms = crs_symbols_in_slot(0, cp);
     let (la, lb) = (syms[0], syms[syms.len() - 1]);
     // Stage 1: first to last CRS symbol of a slot; stage 2: slot to slot; then half-frame and frame.
-    let stages: [&dyn Fn(&Pilot, &Pilot) -> bool; 4] = [
+    let stages: [&PairRule<'_>; 4] = [
         &|a, b| a.slot == b.slot && a.l == la && b.l == lb,
         &|a, b| b.slot == a.slot + 1 && a.l == b.l,
         &|a, b| b.slot == a.slot + 10 && a.l == b.l,

@@ -2,12 +2,12 @@
 //! demodulated, the fractional timing taken from the PSS phase slope, and N_ID_1, the subframe parity
 //! and the CP type decided by the SSS, combined coherently over all occurrences.
 
+use super::delay::{ml_delay, PilotSymbol};
 use super::pss_search::{HALF_FRAME, SEARCH_RATE_HZ, TEMPLATE_LEN};
 use crate::lte::numerology::{CyclicPrefix, Numerology};
 use crate::lte::ofdm::OfdmDemodulator;
 use crate::lte::pss::{pss_sequence, pss_symbol_in_slot, sync_subcarrier, SYNC_LEN};
 use crate::lte::sss::{sss_sequence, N_ID_1_MAX};
-use super::delay::{ml_delay, PilotSymbol};
 use crate::Complex32;
 
 /// The PSS peak is at the best integer lag, so the true start lies within +-0.5 sample of it; search
@@ -124,7 +124,12 @@ fn detect_sss_cp(
                 .collect()
         })
         .collect();
-    let tau = ml_delay(&pilots, num.fft_size as f64, PSS_DELAY_RANGE, PSS_DELAY_STEP);
+    let tau = ml_delay(
+        &pilots,
+        num.fft_size as f64,
+        PSS_DELAY_RANGE,
+        PSS_DELAY_STEP,
+    );
     let mut sig = 0.0f64;
     let mut noise = 0.0f64;
     for o in &mut occ {
@@ -134,8 +139,13 @@ fn detect_sss_cp(
             o.pss[n] *= rot;
             o.sss[n] *= rot;
         }
-        let h: Complex32 =
-            o.pss.iter().zip(&p).map(|(a, b)| a * b.conj()).sum::<Complex32>() / SYNC_LEN as f32;
+        let h: Complex32 = o
+            .pss
+            .iter()
+            .zip(&p)
+            .map(|(a, b)| a * b.conj())
+            .sum::<Complex32>()
+            / SYNC_LEN as f32;
         o.h = h;
         sig += f64::from(h.norm_sqr());
         noise += o
@@ -178,8 +188,8 @@ fn detect_sss_cp(
     // subframe 5 and subframe 0's PSS lay one half-frame earlier.
     let pss_body0 = occ[0].pss_body as f64 - (parity * HALF_FRAME) as f64 + tau;
     let frame_len = (2 * HALF_FRAME) as f64;
-    let frame_start = (pss_body0 - num.symbol_body_start(pss_symbol_in_slot(cp)) as f64)
-        .rem_euclid(frame_len);
+    let frame_start =
+        (pss_body0 - num.symbol_body_start(pss_symbol_in_slot(cp)) as f64).rem_euclid(frame_len);
     let sync = SyncResult {
         n_id_1,
         n_id_2,

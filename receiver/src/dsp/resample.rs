@@ -93,7 +93,12 @@ mod tests {
 
     #[test]
     fn downsampling_keeps_in_band_tone_and_timing() {
-        for (fs_in, f) in [(7.68e6, 300e3), (19.2e6, -450e3), (2.4e6, 100e3), (30.72e6, 900e3)] {
+        for (fs_in, f) in [
+            (7.68e6, 300e3),
+            (19.2e6, -450e3),
+            (2.4e6, 100e3),
+            (30.72e6, 900e3),
+        ] {
             // A whole number of tone periods avoids spectral leakage in the check.
             let n = (fs_in * 0.01) as usize;
             let x = tone(n, f, fs_in);

@@ -38,10 +38,13 @@ impl SampleWindow {
         if chunk.first_sample > end {
             let gap = chunk.first_sample - end;
             self.gap_samples += gap;
-            self.data
-                .resize(self.data.len() + usize::try_from(gap).unwrap_or(0), Complex32::default());
+            self.data.resize(
+                self.data.len() + usize::try_from(gap).unwrap_or(0),
+                Complex32::default(),
+            );
         }
-        let skip = usize::try_from(self.end().saturating_sub(chunk.first_sample)).unwrap_or(usize::MAX);
+        let skip =
+            usize::try_from(self.end().saturating_sub(chunk.first_sample)).unwrap_or(usize::MAX);
         if skip < chunk.samples.len() {
             self.data.extend_from_slice(&chunk.samples[skip..]);
         }

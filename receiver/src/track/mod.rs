@@ -8,7 +8,7 @@ pub mod pseudorange;
 
 use crate::acquire::demod::demod_symbol_at;
 use crate::lte::crs::{crs_symbols_in_slot, CrsTable};
-use crate::lte::numerology::{CyclicPrefix, Numerology, SUBCARRIER_SPACING_HZ};
+use crate::lte::numerology::{CyclicPrefix, Numerology, STANDARD_N_RB, SUBCARRIER_SPACING_HZ};
 use crate::lte::ofdm::OfdmDemodulator;
 use crate::time::Timestamp;
 use crate::{Complex32, Error, Result};
@@ -98,23 +98,29 @@ pub enum LockEvent {
     Lost { pci: u16, frame_start_sample: u64 },
 }
 
-/// The numerology of a cell of `n_rb` sampled at `fs`: the FFT spans fs / 15 kHz, which must be a
-/// multiple of 128 (fs a multiple of 1.92 MHz) for the CP lengths to be whole samples.
+/// The numerology used to track a cell of `n_rb` sampled at `fs`: the FFT spans fs / 15 kHz, which must
+/// be a multiple of 128 (fs a multiple of 1.92 MHz) for the CP lengths to be whole samples. A capture
+/// narrower than the cell keeps the central resource blocks of the largest standard bandwidth whose
+/// standard rate fits in fs (the CRS of the central RBs do not depend on the cell's bandwidth, TS
+/// 36.211 6.10.1.2: m' = m + N_RB^max - N_RB).
 pub fn capture_numerology(n_rb: u16, cp: CyclicPrefix, fs: f64) -> Result<Numerology> {
-    let base = Numerology::new(n_rb, cp)?;
+    Numerology::new(n_rb, cp)?;
     let n = fs / SUBCARRIER_SPACING_HZ;
     let ni = n.round() as usize;
-    if (n - ni as f64).abs() > 1e-6 || ni % 128 != 0 || ni < base.fft_size {
+    if (n - ni as f64).abs() > 1e-6 || !ni.is_multiple_of(128) {
         return Err(Error::invalid(
             "sample rate",
-            format!(
-                "{fs} Hz: tracking a {n_rb}-PRB cell needs a multiple of 1.92 Msps of at least {} Hz",
-                base.sample_rate_hz()
-            ),
+            format!("{fs} Hz: tracking needs a multiple of 1.92 Msps (resample the capture first)"),
         ));
     }
+    let fits = STANDARD_N_RB
+        .iter()
+        .copied()
+        .filter(|&r| Numerology::new(r, cp).is_ok_and(|m| m.fft_size <= ni))
+        .max()
+        .unwrap_or(6);
     Ok(Numerology {
-        n_rb,
+        n_rb: n_rb.min(fits),
         cp,
         fft_size: ni,
     })
@@ -147,7 +153,13 @@ pub struct CellTracker {
 
 impl CellTracker {
     /// A tracker for `cell` in a capture at `fs` Hz (centre `fc` Hz if known) starting at `t0`.
-    pub fn new(cfg: &TrackConfig, cell: &TrackCell, fs: f64, fc: Option<f64>, t0: Timestamp) -> Result<Self> {
+    pub fn new(
+        cfg: &TrackConfig,
+        cell: &TrackCell,
+        fs: f64,
+        fc: Option<f64>,
+        t0: Timestamp,
+    ) -> Result<Self> {
         let num = capture_numerology(cell.n_rb, cell.cp, fs)?;
         if !(cfg.dll_gain > 0.0 && cfg.dll_gain <= 1.0) {
             return Err(Error::invalid("dll_gain", "must be in (0, 1]"));
@@ -204,14 +216,20 @@ impl CellTracker {
     pub fn needs(&self) -> (u64, u64) {
         let margin = self.window().ceil() + 2.0;
         let a = (self.next_start - margin).floor().max(0.0) as u64;
-        let b = (self.next_start + self.frame_len() + margin).ceil().max(0.0) as u64;
+        let b = (self.next_start + self.frame_len() + margin)
+            .ceil()
+            .max(0.0) as u64;
         (a, b)
     }
 
     /// Processes the next frame from `buf`, which holds samples `[buf_start, buf_start + len)` and
     /// must cover `needs()`. Returns the frame's epoch (None when the frame has no measurement) and any
     /// lock event. Advances to the next frame in every case.
-    pub fn process_frame(&mut self, buf: &[Complex32], buf_start: u64) -> (Option<Epoch>, Option<LockEvent>) {
+    pub fn process_frame(
+        &mut self,
+        buf: &[Complex32],
+        buf_start: u64,
+    ) -> (Option<Epoch>, Option<LockEvent>) {
         let (a, b) = self.needs();
         let s = self.next_start;
         let frame_len = self.frame_len();
@@ -244,7 +262,8 @@ impl CellTracker {
                 let t = time_of_sample(self.t0, start, self.fs);
                 let n = self.num.fft_size as f64;
                 let var_samples = n * n
-                    / (8.0 * std::f64::consts::PI.powi(2) * est.total_snr * est.rms_freq.powi(2)).max(1e-30);
+                    / (8.0 * std::f64::consts::PI.powi(2) * est.total_snr * est.rms_freq.powi(2))
+                        .max(1e-30);
                 let per_pilot_snr = est.total_snr / self.pilots_per_frame() as f64;
                 let cn0 = per_pilot_snr * self.num.n_sc() as f64 * SUBCARRIER_SPACING_HZ;
                 // DLL: move the window towards the first path.
@@ -262,7 +281,8 @@ impl CellTracker {
                     cn0_dbhz: 10.0 * cn0.max(1e-30).log10(),
                     locked: self.locked,
                     sigma_m: var_samples.sqrt() * SPEED_OF_LIGHT / self.fs,
-                    strongest_minus_first_m: (est.strongest - est.first_path) * SPEED_OF_LIGHT / self.fs,
+                    strongest_minus_first_m: (est.strongest - est.first_path) * SPEED_OF_LIGHT
+                        / self.fs,
                 })
             }
             None => {
@@ -299,7 +319,12 @@ impl CellTracker {
 
     /// Demodulates the CRS of every subframe of the frame starting at `s` and estimates the first path
     /// (delay relative to s), the in-frame frequency error and the mean phase error.
-    fn measure(&mut self, buf: &[Complex32], buf_start: u64, s: f64) -> Option<(f64, paths::DelayEstimate, f64, f64)> {
+    fn measure(
+        &mut self,
+        buf: &[Complex32],
+        buf_start: u64,
+        s: f64,
+    ) -> Option<(f64, paths::DelayEstimate, f64, f64)> {
         let num = self.num.clone();
         let per_slot = num.cp.symbols_per_slot();
         let sub_len = num.samples_per_subframe() as f64;
@@ -329,7 +354,9 @@ impl CellTracker {
                 for (i, v) in buf[off..off + num.fft_size].iter().enumerate() {
                     let n_abs = bi + i as f64;
                     let ph = -(self.nco_phase0 + w_nco * n_abs);
-                    tmp.push(v * Complex32::from_polar(1.0, ph.rem_euclid(std::f64::consts::TAU) as f32));
+                    tmp.push(
+                        v * Complex32::from_polar(1.0, ph.rem_euclid(std::f64::consts::TAU) as f32),
+                    );
                 }
                 let body_local = body - bi;
                 if !demod_symbol_at(&mut self.demod, &num, &tmp, body_local, &mut res) {

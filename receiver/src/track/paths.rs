@@ -156,7 +156,13 @@ pub fn estimate_paths(
         for i in 0..delays.len() {
             subtract(&mut resid, n_fft, delays[i], &amps[i], -1.0);
             let w = (n_fft / span).max(0.25);
-            let t = argmax(&resid, n_fft, (delays[i] - w).max(lo), (delays[i] + w).min(hi), 16);
+            let t = argmax(
+                &resid,
+                n_fft,
+                (delays[i] - w).max(lo),
+                (delays[i] + w).min(hi),
+                16,
+            );
             let a: Vec<Complex32> = resid.iter().map(|s| amplitude(s, n_fft, t)).collect();
             subtract(&mut resid, n_fft, t, &a, 1.0);
             delays[i] = t;
