@@ -2,6 +2,7 @@
 //! subframe over the full bandwidth gives the first-arriving-path delay (DLL) and the carrier phase
 //! and frequency (FLL-assisted PLL); C/N0 and lock are judged on the same estimates.
 
+pub mod bias;
 pub mod buffer;
 pub mod paths;
 pub mod pseudorange;

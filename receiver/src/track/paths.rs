@@ -10,6 +10,9 @@ pub const MAX_PATHS: usize = 3;
 /// A path counts as the first arriving one only if its power is at least this fraction of the
 /// strongest's (-12 dB): weaker early "paths" are mostly sidelobes or noise.
 pub const FIRST_PATH_MIN_REL: f64 = 0.063;
+/// Fitted paths stay at least this fraction of the delay resolution (N / pilot span) apart: closer
+/// paths are not identifiable, and letting the fit split one lobe into two makes spurious early paths.
+const MIN_SEPARATION: f64 = 0.5;
 /// Coordinate-descent sweeps of the joint path refinement.
 const REFINE_SWEEPS: usize = 4;
 /// Golden-section iterations of each one-dimensional delay refinement (window / 1.6^n).
@@ -43,6 +46,106 @@ pub struct DelayEstimate {
     pub total_snr: f64,
     /// RMS frequency spread of the pilots, in subcarrier spacings (for the Cramer-Rao bound).
     pub rms_freq: f64,
+}
+
+/// Least-squares complex amplitudes of paths at `delays` in one symbol: the normal equations
+/// (A^H A) x = A^H y solved by Gaussian elimination, lightly regularised so that coinciding delays
+/// cannot make them singular.
+fn ls_amplitudes(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> Vec<Complex32> {
+    use num_complex::Complex64;
+    let p = delays.len();
+    let mut g = vec![Complex64::new(0.0, 0.0); p * p];
+    let mut b = vec![Complex64::new(0.0, 0.0); p];
+    let mut col = vec![Complex64::new(0.0, 0.0); p];
+    for &(f, z) in cfr {
+        for (c, d) in col.iter_mut().zip(delays) {
+            *c = Complex64::from_polar(1.0, -2.0 * std::f64::consts::PI * f * d / n_fft);
+        }
+        let z = Complex64::new(f64::from(z.re), f64::from(z.im));
+        for r in 0..p {
+            b[r] += col[r].conj() * z;
+            for c in 0..p {
+                g[r * p + c] += col[r].conj() * col[c];
+            }
+        }
+    }
+    let reg = 1e-9 * cfr.len() as f64;
+    for r in 0..p {
+        g[r * p + r] += reg;
+    }
+    // Gaussian elimination with partial pivoting.
+    for c in 0..p {
+        let piv = (c..p)
+            .max_by(|&x, &y| g[x * p + c].norm().total_cmp(&g[y * p + c].norm()))
+            .unwrap_or(c);
+        if piv != c {
+            for k in 0..p {
+                g.swap(c * p + k, piv * p + k);
+            }
+            b.swap(c, piv);
+        }
+        let d = g[c * p + c];
+        for r in c + 1..p {
+            let m = g[r * p + c] / d;
+            for k in c..p {
+                let v = g[c * p + k];
+                g[r * p + k] -= m * v;
+            }
+            let v = b[c];
+            b[r] -= m * v;
+        }
+    }
+    let mut x = vec![Complex64::new(0.0, 0.0); p];
+    for r in (0..p).rev() {
+        let mut acc = b[r];
+        for k in r + 1..p {
+            acc -= g[r * p + k] * x[k];
+        }
+        x[r] = acc / g[r * p + r];
+    }
+    x.iter()
+        .map(|v| Complex32::new(v.re as f32, v.im as f32))
+        .collect()
+}
+
+/// Residual energy after the least-squares fit of paths at `delays` in every symbol.
+fn projection_cost(symbols: &[Cfr], n_fft: f64, delays: &[f64]) -> f64 {
+    let mut cost = 0.0f64;
+    for s in symbols {
+        let a = ls_amplitudes(s, n_fft, delays);
+        for &(f, z) in s {
+            let mut m = Complex32::default();
+            for (p, d) in delays.iter().enumerate() {
+                let ph = -2.0 * std::f64::consts::PI * f * d / n_fft;
+                m += a[p] * Complex32::from_polar(1.0, ph as f32);
+            }
+            cost += f64::from((z - m).norm_sqr());
+        }
+    }
+    cost
+}
+
+/// Minimises `f` on [a, b] by golden-section search.
+fn golden_min(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {
+    let g = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+    let (mut fc, mut fd) = (f(c), f(d));
+    for _ in 0..GOLDEN_ITERS {
+        if fc < fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - g * (b - a);
+            fc = f(c);
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + g * (b - a);
+            fd = f(d);
+        }
+    }
+    0.5 * (a + b)
 }
 
 /// Per-symbol complex amplitude of a path at `delay` (samples, N-point FFT), from residual `cfr`.
@@ -143,32 +246,68 @@ pub fn estimate_paths(
         let a: Vec<Complex32> = resid.iter().map(|s| amplitude(s, n_fft, t)).collect();
         let p_energy: f64 = a.iter().map(|v| f64::from(v.norm_sqr())).sum::<f64>()
             * (n_pilots as f64 / symbols.len() as f64);
-        // Stop once a new "path" holds under 1% of the energy (noise or sidelobe residue).
-        if !delays.is_empty() && p_energy < 0.01 * total_e {
+        // Stop once a new "path" holds under 1% of the energy (noise or sidelobe residue), or sits
+        // unresolvably close to one already found.
+        let res = n_fft / span;
+        if !delays.is_empty()
+            && (p_energy < 0.01 * total_e
+                || delays
+                    .iter()
+                    .any(|d: &f64| (d - t).abs() < MIN_SEPARATION * res))
+        {
             break;
         }
         subtract(&mut resid, n_fft, t, &a, 1.0);
         delays.push(t);
         amps.push(a);
     }
-    // Joint refinement: each path re-fitted with the others removed.
+    // Joint refinement by variable projection: each delay in turn is searched while the amplitudes of
+    // all paths are re-solved by least squares at every trial, which converges even for paths closer
+    // than the resolution (where fitting one path with the others frozen crawls).
+    let w = (n_fft / span).max(0.25);
     for _ in 0..REFINE_SWEEPS {
         for i in 0..delays.len() {
-            subtract(&mut resid, n_fft, delays[i], &amps[i], -1.0);
-            let w = (n_fft / span).max(0.25);
-            let t = argmax(
-                &resid,
-                n_fft,
-                (delays[i] - w).max(lo),
-                (delays[i] + w).min(hi),
-                16,
-            );
-            let a: Vec<Complex32> = resid.iter().map(|s| amplitude(s, n_fft, t)).collect();
-            subtract(&mut resid, n_fft, t, &a, 1.0);
-            delays[i] = t;
-            amps[i] = a;
+            let (mut a, mut b) = ((delays[i] - w).max(lo), (delays[i] + w).min(hi));
+            // Keep the separation from the neighbours on each side.
+            let sep = MIN_SEPARATION * n_fft / span;
+            for (j, &dj) in delays.iter().enumerate() {
+                if j == i {
+                    continue;
+                }
+                if dj < delays[i] {
+                    a = a.max(dj + sep);
+                } else {
+                    b = b.min(dj - sep);
+                }
+            }
+            if a >= b {
+                continue;
+            }
+            delays[i] = golden_min(a, b, |t| {
+                let mut d = delays.clone();
+                d[i] = t;
+                projection_cost(symbols, n_fft, &d)
+            });
         }
     }
+    resid = symbols.to_vec();
+    for s in resid.iter_mut() {
+        let a = ls_amplitudes(s, n_fft, &delays);
+        for (f, z) in s.iter_mut() {
+            for (p, d) in delays.iter().enumerate() {
+                let ph = -2.0 * std::f64::consts::PI * *f * d / n_fft;
+                *z -= a[p] * Complex32::from_polar(1.0, ph as f32);
+            }
+        }
+    }
+    amps = symbols
+        .iter()
+        .map(|s| ls_amplitudes(s, n_fft, &delays))
+        .collect::<Vec<_>>();
+    // amps is per symbol; turn it into per path for the power figures below.
+    let amps: Vec<Vec<Complex32>> = (0..delays.len())
+        .map(|p| amps.iter().map(|a| a[p]).collect())
+        .collect();
     let noise_var = resid
         .iter()
         .flatten()
