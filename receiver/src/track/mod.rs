@@ -127,6 +127,35 @@ pub fn capture_numerology(n_rb: u16, cp: CyclicPrefix, fs: f64) -> Result<Numero
     })
 }
 
+/// Coherently averages the CRS symbols that share a pilot pattern (same subcarriers), each turned to
+/// the running sum's phase first: a frame's 20-40 symbols become 2-4, with the same total SNR, so the
+/// path fit costs a tenth. The carrier phase between symbols does not matter; the channel's shape
+/// over 10 ms does (a UAV's path Doppler spread averages the reflections down, which only helps).
+/// Symbols of different ports never mix: each antenna has its own channel.
+fn combine_same_pilots(symbols: &[Cfr], ports: &[usize]) -> Vec<Cfr> {
+    let mut groups: Vec<(usize, Cfr)> = Vec::new();
+    for (s, &port) in symbols.iter().zip(ports) {
+        let slot = groups.iter_mut().find(|(p, g)| {
+            *p == port && g.len() == s.len() && g.first().map(|p| p.0) == s.first().map(|p| p.0)
+        });
+        match slot {
+            Some((_, g)) => {
+                let c: Complex32 = g.iter().zip(s).map(|(a, b)| b.1 * a.1.conj()).sum();
+                let rot = if c.norm() > 0.0 {
+                    c.conj() / c.norm()
+                } else {
+                    Complex32::new(1.0, 0.0)
+                };
+                for (a, b) in g.iter_mut().zip(s) {
+                    a.1 += b.1 * rot;
+                }
+            }
+            None => groups.push((port, s.clone())),
+        }
+    }
+    groups.into_iter().map(|g| g.1).collect()
+}
+
 /// Tracks one cell frame by frame.
 #[derive(Debug)]
 pub struct CellTracker {
@@ -335,13 +364,16 @@ impl CellTracker {
         let mut times: Vec<(f64, usize)> = Vec::new();
         let w_nco = 2.0 * std::f64::consts::PI * self.cfo_hz / self.fs;
         let mut tmp = vec![Complex32::default(); num.fft_size + 2];
+        let stretch = 1.0 + self.rate() / self.frame_len();
         for sf in 0..10usize {
             for l_sf in 0..num.symbols_per_subframe() {
                 let l = l_sf % per_slot;
                 if !crs_symbols_in_slot(0, num.cp).contains(&l) {
                     continue;
                 }
-                let body = s + sf as f64 * sub_len + num.symbol_body_start(l_sf) as f64;
+                // The frame is stretched by the code Doppler (rate): symbols drift within it.
+                let nominal = sf as f64 * sub_len + num.symbol_body_start(l_sf) as f64;
+                let body = s + nominal * stretch;
                 let bi = body.round();
                 if bi < buf_start as f64 {
                     return None;
@@ -377,7 +409,9 @@ impl CellTracker {
             }
         }
         let w = self.window();
-        let est = estimate_paths(&symbols, num.fft_size as f64, -w, w, self.cfg.min_total_snr)?;
+        let ports: Vec<usize> = times.iter().map(|t| t.1).collect();
+        let groups = combine_same_pilots(&symbols, &ports);
+        let est = estimate_paths(&groups, num.fft_size as f64, -w, w, self.cfg.min_total_snr)?;
         // Carrier: the first path's complex amplitude per symbol (port 0 only: port 1 has its own
         // channel phase).
         let wd = 2.0 * std::f64::consts::PI * est.first_path / num.fft_size as f64;
