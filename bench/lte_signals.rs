@@ -43,6 +43,18 @@ fn generator(c: &mut Criterion) {
             }
         })
     });
+    let mut bare = DownlinkGenerator::new(&CellConfig {
+        filler_load: 0.0,
+        ..cfg
+    })
+    .expect("valid");
+    g.bench_function("frame_100prb_2ports_no_filler", |b| {
+        b.iter(|| {
+            for sf in 0..10 {
+                bare.subframe(black_box(5), sf, &mut grids);
+            }
+        })
+    });
     g.finish();
 }
 

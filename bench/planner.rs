@@ -90,13 +90,39 @@ fn bench(c: &mut Criterion) {
         grid.nearest([-240.0, -150.0, 10.0]).expect("a"),
         grid.nearest([240.0, 150.0, 30.0]).expect("b"),
     );
+    let t2 = Instant::now();
+    let astar = search::shortest(&space, a, b, search::Heuristic::StraightLine);
+    let ta = t2.elapsed().as_secs_f64();
+    let t4 = Instant::now();
+    let grid26 = search::shortest(&space, a, b, search::Heuristic::Grid26);
+    let tg = t4.elapsed().as_secs_f64();
+    let t3 = Instant::now();
+    let dij = search::shortest(&space, a, b, search::Heuristic::Zero);
+    let td = t3.elapsed().as_secs_f64();
+    if let (Some(x), Some(y)) = (&astar, &dij) {
+        println!(
+            "A*: {:.1} m, {} settled, {:.3} s; Dijkstra: {:.1} m, {} settled, {:.3} s ({:.2} M nodes/s)",
+            x.length_m, x.settled, ta, y.length_m, y.settled, td, y.settled as f64 / td / 1e6
+        );
+    }
+    if let Some(x) = &grid26 {
+        println!(
+            "A* grid-26 heuristic: {:.1} m, {} settled, {:.3} s",
+            x.length_m, x.settled, tg
+        );
+    } else {
+        println!("no path between the benchmark's start and target");
+    }
     let mut g = c.benchmark_group("planner");
     g.sample_size(10);
     g.bench_function("astar_delft", |bch| {
-        bch.iter(|| search::shortest(&space, a, b, true))
+        bch.iter(|| search::shortest(&space, a, b, search::Heuristic::StraightLine))
+    });
+    g.bench_function("astar_grid26_delft", |bch| {
+        bch.iter(|| search::shortest(&space, a, b, search::Heuristic::Grid26))
     });
     g.bench_function("dijkstra_delft", |bch| {
-        bch.iter(|| search::shortest(&space, a, b, false))
+        bch.iter(|| search::shortest(&space, a, b, search::Heuristic::Zero))
     });
     g.bench_function("table_delft", |bch| {
         bch.iter(|| table::build(&m.buildings, &idx, grid, &towers, &cfg))

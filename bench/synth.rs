@@ -11,9 +11,21 @@ use receiver::synth::{build, lte_source, CellSpec, SynthConfig, TapSpec};
 fn config() -> SynthConfig {
     let taps = |s: f64| {
         vec![
-            TapSpec { delay_ns: 120.0 * s, gain_db: -3.0, phase_deg: 40.0 },
-            TapSpec { delay_ns: 450.0 * s, gain_db: -8.0, phase_deg: -120.0 },
-            TapSpec { delay_ns: 900.0 * s, gain_db: -14.0, phase_deg: 10.0 },
+            TapSpec {
+                delay_ns: 120.0 * s,
+                gain_db: -3.0,
+                phase_deg: 40.0,
+            },
+            TapSpec {
+                delay_ns: 450.0 * s,
+                gain_db: -8.0,
+                phase_deg: -120.0,
+            },
+            TapSpec {
+                delay_ns: 900.0 * s,
+                gain_db: -14.0,
+                phase_deg: 10.0,
+            },
         ]
     };
     SynthConfig {
@@ -28,8 +40,19 @@ fn config() -> SynthConfig {
         datatype: OutputDatatype::Ci16,
         carrier_phase: false,
         cells: vec![
-            CellSpec { ports: 2, cfo: 1500.0, taps: taps(1.0), ..CellSpec::new(17, 100) },
-            CellSpec { power_db: -3.0, delay: 1234.5, cfo: -800.0, taps: taps(1.7), ..CellSpec::new(250, 100) },
+            CellSpec {
+                ports: 2,
+                cfo: 1500.0,
+                taps: taps(1.0),
+                ..CellSpec::new(17, 100)
+            },
+            CellSpec {
+                power_db: -3.0,
+                delay: 1234.5,
+                cfo: -800.0,
+                taps: taps(1.7),
+                ..CellSpec::new(250, 100)
+            },
         ],
     }
 }

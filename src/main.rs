@@ -28,6 +28,8 @@ enum Command {
     Synth(cli::synth::Args),
     /// Blind search for every LTE cell in a capture, with its MIB.
     Acquire(cli::acquire::Args),
+    /// Track cells and write their pseudoranges (one row per cell per frame).
+    Track(cli::track::Args),
     /// EKF over GNSS fixes and base-differenced LTE pseudoranges.
     Navigate(cli::navigate::Args),
     /// Plan a route that keeps the towers it uses in line of sight and clear of strong multipath.
@@ -36,8 +38,49 @@ enum Command {
     Demo(cli::demo::Args),
 }
 
+/// The error and its causes on one line, each cause once (a cause already quoted by its parent's
+/// message, as `path: reason` errors do, is not repeated).
+fn one_line(e: &anyhow::Error) -> String {
+    let mut msg = String::new();
+    for cause in e.chain() {
+        let s = cause.to_string().replace('\n', " ");
+        if msg.contains(&s) {
+            continue;
+        }
+        if !msg.is_empty() {
+            msg.push_str(": ");
+        }
+        msg.push_str(&s);
+    }
+    msg
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(
+                e.kind(),
+                ErrorKind::DisplayHelp
+                    | ErrorKind::DisplayVersion
+                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ) {
+                e.exit();
+            }
+            // Usage errors on one line, exit 2 like every other user error.
+            let text = e.to_string();
+            let head: Vec<&str> = text
+                .lines()
+                .take_while(|l| !l.trim().is_empty() && !l.starts_with("Usage:"))
+                .map(str::trim)
+                .collect();
+            let head = head.join(" ");
+            let head = head.strip_prefix("error: ").unwrap_or(&head);
+            eprintln!("error: {head} (see 'cellnav --help')");
+            return ExitCode::from(2);
+        }
+    };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log));
     tracing_subscriber::fmt()
@@ -49,6 +92,7 @@ fn main() -> ExitCode {
         Command::Info(a) => cli::info::run(a),
         Command::Synth(a) => cli::synth::run(a),
         Command::Acquire(a) => cli::acquire::run(a),
+        Command::Track(a) => cli::track::run(a),
         Command::Navigate(a) => cli::navigate::run(a),
         Command::Plan(a) => cli::plan::run(a),
         Command::Demo(a) => cli::demo::run(a),
@@ -56,9 +100,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            // One line: the chain of causes joined, naming the input.
-            let msg = format!("{e:#}").replace('\n', " ");
-            eprintln!("error: {msg}");
+            eprintln!("error: {}", one_line(&e));
             ExitCode::from(2)
         }
     }

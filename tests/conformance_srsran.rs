@@ -14,6 +14,8 @@
 //! (sd 1/sqrt(N)); so sigma = (1 - rho^2) / (2 rho sqrt(N)). 4 sigma: a correct implementation fails about
 //! once in 30 000 subframes. A wrong sequence gives rho ~ 1/sqrt(N), below every bound used here.
 
+mod common;
+
 use num_complex::Complex32;
 use receiver::iq::read_capture;
 use receiver::lte::chest::estimate_at;
@@ -26,7 +28,6 @@ use receiver::lte::{
     PhichDuration, PhichResource, ResourceGrid,
 };
 use serde_json::Value;
-use std::path::PathBuf;
 
 /// Required rho on the clean captures (the acceptance figure).
 const CLEAN_MIN_RHO: f32 = 0.99;
@@ -42,31 +43,6 @@ const PORT1_PHASE: f32 = 1.1;
 const CHEST_HALF_WINDOW: usize = 6;
 /// The real capture's channel is frequency selective: a narrower estimate.
 const CHEST_HALF_WINDOW_REAL: usize = 1;
-
-fn shared_dir() -> Option<PathBuf> {
-    let mut dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    // This is the root package: its manifest dir is the workspace root. Walk up to be safe.
-    loop {
-        if dir.join("Cargo.toml").is_file() && dir.join("receiver").is_dir() {
-            break;
-        }
-        if !dir.pop() {
-            break;
-        }
-    }
-    let shared = dir.join("..").join("shared");
-    if shared.is_dir() {
-        Some(shared)
-    } else if std::env::var_os("CELLNAV_REQUIRE_SHARED").is_some() {
-        panic!(
-            "../shared not found at {} and CELLNAV_REQUIRE_SHARED is set",
-            shared.display()
-        );
-    } else {
-        println!("skipped: ../shared not found");
-        None
-    }
-}
 
 /// A cell's truth from `NAME.truth.json`.
 #[derive(Debug, Clone)]
@@ -365,7 +341,9 @@ fn strong_cell_re_power(cap: &Capture, cell: &CellTruth, rel_other_db: f32) -> f
 
 #[test]
 fn srsran_clean_captures_match_at_0p99() {
-    let Some(shared) = shared_dir() else { return };
+    let Some(shared) = common::shared() else {
+        return;
+    };
     for name in ["srsran_pci123_n25_clean", "srsran_pci333_n75_clean"] {
         let cap = load(&shared, name);
         assert!(cap.clean);
@@ -386,7 +364,9 @@ fn srsran_clean_captures_match_at_0p99() {
 
 #[test]
 fn srsran_noisy_captures_match_at_their_snr_bound() {
-    let Some(shared) = shared_dir() else { return };
+    let Some(shared) = common::shared() else {
+        return;
+    };
     for name in [
         "srsran_pci0_n6_snr0",
         "srsran_pci301_n15_2ports",
@@ -400,9 +380,14 @@ fn srsran_noisy_captures_match_at_their_snr_bound() {
     }
 }
 
+/// Two cells: each is interference for the other, modelled as a fully loaded carrier at its relative
+/// power. The model is conservative where srsRAN leaves REs empty (it schedules no PDSCH in the central
+/// 6 PRBs of subframes 0 and 5): there the measured rho exceeds the expected one (e.g. cell 250's PSS).
 #[test]
 fn srsran_two_cells_match_at_their_sinr_bound() {
-    let Some(shared) = shared_dir() else { return };
+    let Some(shared) = common::shared() else {
+        return;
+    };
     let name = "srsran_twocell_n25";
     let cap = load(&shared, name);
     let strong = cap.cells[0].clone();
@@ -439,7 +424,9 @@ fn decode_mib(
 
 #[test]
 fn srsran_mib_decodes_at_truth_timing() {
-    let Some(shared) = shared_dir() else { return };
+    let Some(shared) = common::shared() else {
+        return;
+    };
     for name in [
         "srsran_pci123_n25_clean",
         "srsran_pci333_n75_clean",
@@ -497,7 +484,9 @@ fn pss_time(n_id_2: u8, num: &Numerology) -> Vec<Complex32> {
 
 #[test]
 fn real_capture_pci150_mib_decodes() {
-    let Some(shared) = shared_dir() else { return };
+    let Some(shared) = common::shared() else {
+        return;
+    };
     let path = shared
         .join("vectors")
         .join("real")

@@ -15,7 +15,10 @@ fn signal(n: usize) -> Vec<Complex32> {
     (0..n)
         .map(|k| {
             let t = k as f32;
-            Complex32::new(0.6 * (t * 0.0123).sin() + 0.3 * (t * 0.77).cos(), 0.5 * (t * 0.031).cos() - 0.4 * (t * 0.29).sin())
+            Complex32::new(
+                0.6 * (t * 0.0123).sin() + 0.3 * (t * 0.77).cos(),
+                0.5 * (t * 0.031).cos() - 0.4 * (t * 0.29).sin(),
+            )
         })
         .collect()
 }
@@ -87,7 +90,11 @@ fn raw_reader_decodes_every_uhd_format() {
         let mut bytes = Vec::new();
         encode(dt, &x, &mut bytes);
         std::fs::write(&path, bytes).expect("write");
-        let opts = RawOptions { format: dt, sample_rate: 3.84e6, center_frequency: Some(7.5e8) };
+        let opts = RawOptions {
+            format: dt,
+            sample_rate: 3.84e6,
+            center_frequency: Some(7.5e8),
+        };
         let mut r = iq::open(&path, Some(&opts)).expect("open raw");
         assert_eq!(r.info().samples, 1000);
         assert_eq!(r.info().center_frequency, Some(7.5e8));
@@ -95,8 +102,13 @@ fn raw_reader_decodes_every_uhd_format() {
         let y = r.read_all().expect("read");
         assert_close(dt, &x, &y);
         // Without options a raw file is a clear error, not a guess.
-        let err = iq::open(&path, None).expect_err("needs options").to_string();
-        assert!(err.contains(&path.display().to_string()) && err.contains("--format"), "{err}");
+        let err = iq::open(&path, None)
+            .expect_err("needs options")
+            .to_string();
+        assert!(
+            err.contains(&path.display().to_string()) && err.contains("--format"),
+            "{err}"
+        );
     }
 }
 
@@ -117,13 +129,19 @@ fn writer_round_trips_cf32_exactly_and_ci16_within_a_code() {
         assert_eq!((st.samples, st.clipped), (20_000, 0));
         let (info, y) = iq::read_capture(&base).expect("read back");
         assert_eq!(info.sample_rate, 15.36e6);
-        assert_eq!(info.datetime, Timestamp::parse_rfc3339("2026-12-01T12:00:00.000000001Z"));
+        assert_eq!(
+            info.datetime,
+            Timestamp::parse_rfc3339("2026-12-01T12:00:00.000000001Z")
+        );
         if dt == Datatype::Cf32Le {
             assert_eq!(y, x);
         } else {
             // 32767 per unit written, 32768 per unit read: rounding plus a 1/32768 relative step.
             for (a, b) in x.iter().zip(&y) {
-                assert!((a - b).norm() <= (0.5 * 1.5 + a.norm()) / 32768.0, "{a} vs {b}");
+                assert!(
+                    (a - b).norm() <= (0.5 * 1.5 + a.norm()) / 32768.0,
+                    "{a} vs {b}"
+                );
             }
         }
     }
@@ -137,7 +155,12 @@ fn read_chunked(r: &mut CaptureReader, max: usize) -> Vec<Complex32> {
     while let Some(c) = r.next_chunk(max).expect("chunk") {
         assert_eq!(c.first_sample, out.len() as u64);
         assert!(!c.samples.is_empty() && c.samples.len() <= max);
-        assert_eq!(c.time, t0.at_sample(c.first_sample, fs), "chunk time at {}", c.first_sample);
+        assert_eq!(
+            c.time,
+            t0.at_sample(c.first_sample, fs),
+            "chunk time at {}",
+            c.first_sample
+        );
         assert_eq!(c.gap_before, None);
         out.extend_from_slice(&c.samples);
     }
@@ -147,11 +170,26 @@ fn read_chunked(r: &mut CaptureReader, max: usize) -> Vec<Complex32> {
 #[test]
 fn chunked_reads_equal_read_all_for_any_chunk_size_and_after_seek() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let x = signal(10_007);
-    for dt in [Datatype::Ci16Le, Datatype::Cf32Le, Datatype::Cu8, Datatype::Cf64Be] {
-        let meta = write_sigmf(&dir.path().join(format!("c_{dt}")), dt, &x, basic_meta(dt, 7.68e6));
-        let all = iq::open(&meta, None).expect("open").read_all().expect("all");
-        for max in [1, 7, 1000, 4096, 10_007, 1 << 20] {
+    // Longer than the reader's internal 16 Ki-sample conversion block, and not a multiple of it.
+    const N: usize = 40_009;
+    let x = signal(N);
+    for dt in [
+        Datatype::Ci16Le,
+        Datatype::Cf32Le,
+        Datatype::Cu8,
+        Datatype::Cf64Be,
+    ] {
+        let meta = write_sigmf(
+            &dir.path().join(format!("c_{dt}")),
+            dt,
+            &x,
+            basic_meta(dt, 7.68e6),
+        );
+        let all = iq::open(&meta, None)
+            .expect("open")
+            .read_all()
+            .expect("all");
+        for max in [1, 7, 1000, 16_385, N, 1 << 20] {
             let mut r = iq::open(&meta, None).expect("open");
             assert_eq!(read_chunked(&mut r, max), all, "{dt} chunk {max}");
         }
@@ -163,9 +201,9 @@ fn chunked_reads_equal_read_all_for_any_chunk_size_and_after_seek() {
         assert_eq!(c.samples, all[5000..5010]);
         r.seek(3).expect("seek back");
         assert_eq!(r.read_all().expect("rest"), all[3..]);
-        r.seek(10_007).expect("seek to end");
+        r.seek(N as u64).expect("seek to end");
         assert!(r.next_chunk(10).expect("end").is_none());
-        assert!(r.seek(10_008).is_err(), "seek past the end must fail");
+        assert!(r.seek(N as u64 + 1).is_err(), "seek past the end must fail");
     }
 }
 
@@ -204,7 +242,12 @@ fn chunks_never_span_segments_and_take_their_segment_time() {
     let mut firsts = Vec::new();
     while let Some(c) = r.next_chunk(600).expect("chunk") {
         let end = c.end_sample();
-        assert!(!(c.first_sample < 1000 && end > 1000) && !(c.first_sample < 2500 && end > 2500));
+        let spans = |b: u64| c.first_sample < b && end > b;
+        assert!(
+            !spans(1000) && !spans(2500),
+            "chunk {}..{end} spans a segment boundary",
+            c.first_sample
+        );
         let want = if c.first_sample < 1000 {
             t1.at_sample(c.first_sample, 1e6)
         } else {
@@ -223,7 +266,15 @@ fn chunks_never_span_segments_and_take_their_segment_time() {
 fn write_wav(path: &Path, float: bool, fs: u32, x: &[Complex32], auxi: Option<([u16; 8], u32)>) {
     let (fmt_tag, bits): (u16, u16) = if float { (3, 32) } else { (1, 16) };
     let mut data = Vec::new();
-    encode(if float { Datatype::Cf32Le } else { Datatype::Ci16Le }, x, &mut data);
+    encode(
+        if float {
+            Datatype::Cf32Le
+        } else {
+            Datatype::Ci16Le
+        },
+        x,
+        &mut data,
+    );
     let block = 2 * bits / 8;
     let mut fmt = Vec::new();
     fmt.extend_from_slice(&fmt_tag.to_le_bytes());
@@ -243,7 +294,11 @@ fn write_wav(path: &Path, float: bool, fs: u32, x: &[Complex32], auxi: Option<([
     };
     chunk(b"fmt ", &fmt);
     if let Some((st, hz)) = auxi {
-        let mut a: Vec<u8> = st.iter().chain(st.iter()).flat_map(|w| w.to_le_bytes()).collect();
+        let mut a: Vec<u8> = st
+            .iter()
+            .chain(st.iter())
+            .flat_map(|w| w.to_le_bytes())
+            .collect();
         a.extend_from_slice(&hz.to_le_bytes());
         a.resize(164, 0);
         chunk(b"auxi", &a);
@@ -270,8 +325,15 @@ fn wav_iq_reads_pcm16_and_float_with_auxi_frequency_and_time() {
         assert_eq!(info.center_frequency, Some(1.8153e9));
         let want_t = Timestamp::parse_rfc3339("2026-12-01T12:00:30.25Z").expect("t");
         let t = info.datetime.expect("auxi time");
-        assert!(t.secs == want_t.secs && (t.frac - want_t.frac).abs() < 1e-9, "{t:?}");
-        let dt = if float { Datatype::Cf32Le } else { Datatype::Ci16Le };
+        assert!(
+            t.secs == want_t.secs && (t.frac - want_t.frac).abs() < 1e-9,
+            "{t:?}"
+        );
+        let dt = if float {
+            Datatype::Cf32Le
+        } else {
+            Datatype::Ci16Le
+        };
         assert_eq!(info.datatype, dt);
         let all = r.read_all().expect("all");
         assert_close(dt, &x, &all);
@@ -298,7 +360,12 @@ fn non_finite_samples_are_zeroed_counted_per_chunk_and_by_scan() {
     x[500] = Complex32::new(0.0, f32::INFINITY);
     x[999] = Complex32::new(f32::NEG_INFINITY, f32::NAN);
     for dt in [Datatype::Cf32Le, Datatype::Cf32Be, Datatype::Cf64Le] {
-        let meta = write_sigmf(&dir.path().join(format!("nan_{dt}")), dt, &x, basic_meta(dt, 1e6));
+        let meta = write_sigmf(
+            &dir.path().join(format!("nan_{dt}")),
+            dt,
+            &x,
+            basic_meta(dt, 1e6),
+        );
         let mut r = iq::open(&meta, None).expect("open");
         assert_eq!(r.info().non_finite, None, "not known before a scan");
         assert_eq!(r.scan_non_finite().expect("scan"), 3);

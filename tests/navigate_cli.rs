@@ -1,5 +1,6 @@
 //! `cellnav navigate` end to end on simulated files: outputs, truth comparison, and bad input giving a
 //! one-line error with the file and line, exit code 2.
+#![allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 
 use navigator::export::{gnss_csv, track_csv};
 use navigator::sim::{simulate, SimConfig};

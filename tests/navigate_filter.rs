@@ -1,5 +1,6 @@
 //! Validation of the navigator against the measurement-level simulator (`navigator::sim`): consistency
 //! (NEES), +-3 sigma coverage, fault rejection, table exclusion, GNSS-outage coasting and RTS gain.
+#![allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 
 use navigator::chi2::chi2_quantile;
 use navigator::model::{FilterConfig, State};

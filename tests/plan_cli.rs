@@ -1,4 +1,5 @@
 //! `cellnav plan` end to end: the SPEC 6 files on a synthetic city, and bad flags as one-line errors.
+#![allow(clippy::unwrap_used)]
 
 use std::process::Command;
 

@@ -1,33 +1,15 @@
 //! Map readers on the shared real maps and on bad input: what must load, what must be skipped or refused.
 
+#![allow(clippy::unwrap_used)]
+
+mod common;
+
 use planner::map::Map;
 use std::path::PathBuf;
 
-fn shared() -> Option<PathBuf> {
-    let mut dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    while !dir.join("Cargo.toml").is_file()
-        || !std::fs::read_to_string(dir.join("Cargo.toml"))
-            .unwrap_or_default()
-            .contains("[workspace]")
-    {
-        if !dir.pop() {
-            break;
-        }
-    }
-    let s = dir.join("../shared");
-    if s.is_dir() {
-        Some(s)
-    } else if std::env::var_os("CELLNAV_REQUIRE_SHARED").is_some() {
-        panic!("../shared not found and CELLNAV_REQUIRE_SHARED is set");
-    } else {
-        println!("skipped: ../shared not found");
-        None
-    }
-}
-
 #[test]
 fn delft_cityjson_loads_all_160_buildings_in_its_projected_frame() {
-    let Some(s) = shared() else { return };
+    let Some(s) = common::shared() else { return };
     let m = Map::load(&s.join("maps/delft.city.json"), None).unwrap();
     assert_eq!(m.buildings.len(), 160, "skipped {:?}", m.skipped);
     let e = m.extent();
@@ -52,7 +34,7 @@ fn delft_cityjson_loads_all_160_buildings_in_its_projected_frame() {
 
 #[test]
 fn brussels_geojson_skips_points_and_keeps_58_buildings() {
-    let Some(s) = shared() else { return };
+    let Some(s) = common::shared() else { return };
     let m = Map::load(&s.join("maps/brussels_place_saint_jean.geojson"), None).unwrap();
     assert_eq!(
         m.buildings.len()
@@ -72,7 +54,7 @@ fn brussels_geojson_skips_points_and_keeps_58_buildings() {
 
 #[test]
 fn ny_geojson_reads_string_heights() {
-    let Some(s) = shared() else { return };
+    let Some(s) = common::shared() else { return };
     let m = Map::load(&s.join("maps/ny.geojson"), None).unwrap();
     assert_eq!(m.buildings.len(), 15);
     assert_eq!(m.skipped.height_defaulted, 0);

@@ -1,11 +1,12 @@
 //! Graph search: A* returns Dijkstra's cost on many random problems, diagonal steps never clip a building
 //! corner, and infeasible requests are explained.
+#![allow(clippy::unwrap_used)]
 
 use planner::config::PlannerConfig;
 use planner::grid::Grid;
 use planner::index::BuildingIndex;
 use planner::map::Map;
-use planner::search::{self, Space};
+use planner::search::{self, Heuristic, Space};
 use planner::table::Tower;
 use rand::{Rng, SeedableRng};
 
@@ -46,21 +47,23 @@ fn astar_cost_equals_dijkstra_on_random_problems() {
             .collect();
         let space = Space::new(&grid, &usable, &m.buildings, &idx);
         let (a, b) = (rng.gen_range(0..grid.len()), rng.gen_range(0..grid.len()));
-        let d = search::shortest(&space, a, b, false);
-        let s = search::shortest(&space, a, b, true);
-        assert_eq!(d.is_some(), s.is_some());
-        if let (Some(d), Some(s)) = (d, s) {
-            assert!(
-                (d.length_m - s.length_m).abs() < 1e-9 * d.length_m.max(1.0),
-                "{} vs {}",
-                d.length_m,
-                s.length_m
-            );
-            assert!(s.settled <= d.settled);
-            compared += 1;
+        let d = search::shortest(&space, a, b, Heuristic::Zero);
+        for h in [Heuristic::StraightLine, Heuristic::Grid26] {
+            let s = search::shortest(&space, a, b, h);
+            assert_eq!(d.is_some(), s.is_some());
+            if let (Some(d), Some(s)) = (&d, s) {
+                assert!(
+                    (d.length_m - s.length_m).abs() < 1e-9 * d.length_m.max(1.0),
+                    "{h:?}: {} vs {}",
+                    d.length_m,
+                    s.length_m
+                );
+                assert!(s.settled <= d.settled);
+                compared += 1;
+            }
         }
     }
-    assert!(compared > 20, "{compared}");
+    assert!(compared > 40, "{compared}");
 }
 
 #[test]
@@ -74,7 +77,13 @@ fn diagonal_step_does_not_clip_a_building_corner() {
     let (a, b) = (grid.index(0, 0, 0), grid.index(2, 2, 0));
     let mid = grid.index(1, 1, 0);
     assert!(m.building_at(grid.point(mid)).is_some());
-    let p = search::shortest(&space, grid.index(0, 1, 0), grid.index(2, 1, 0), true).unwrap();
+    let p = search::shortest(
+        &space,
+        grid.index(0, 1, 0),
+        grid.index(2, 1, 0),
+        Heuristic::StraightLine,
+    )
+    .unwrap();
     // (0,1) -> (2,1) cannot pass through the box at (1,1): it goes around, longer than 4 m.
     assert!(p.length_m > 4.0 + 1e-9, "{}", p.length_m);
     let mut s = planner::index::Scratch::default();

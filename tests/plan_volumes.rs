@@ -1,6 +1,10 @@
 //! NLOS and multipath volumes: the fast table against brute-force per-point labels, the paper's boundary
 //! corner formula, degenerate volumes; and on Delft the precision/recall of the hull labels.
 
+#![allow(clippy::unwrap_used)]
+
+mod common;
+
 use planner::building::{norm, sub};
 use planner::config::{MultipathMode, PlannerConfig};
 use planner::exact;
@@ -8,7 +12,6 @@ use planner::grid::Grid;
 use planner::index::{BuildingIndex, Scratch};
 use planner::map::Map;
 use planner::table::{self, Tower};
-use std::path::PathBuf;
 
 fn boxes(text: &str) -> Map {
     let p = std::env::temp_dir().join(format!(
@@ -184,18 +187,6 @@ fn tower_inside_building_is_refused_by_name() {
     assert!(e.contains("MiB"), "{e}");
 }
 
-fn shared() -> Option<PathBuf> {
-    let s = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared");
-    if s.is_dir() {
-        Some(s)
-    } else if std::env::var_os("CELLNAV_REQUIRE_SHARED").is_some() {
-        panic!("../shared not found and CELLNAV_REQUIRE_SHARED is set");
-    } else {
-        println!("skipped: ../shared not found");
-        None
-    }
-}
-
 /// Six towers around the Delft buildings (local frame), used by the Delft tests and the benchmark.
 pub fn delft_towers() -> Vec<Tower> {
     [
@@ -217,7 +208,7 @@ pub fn delft_towers() -> Vec<Tower> {
 
 #[test]
 fn delft_hull_labels_against_exact_first_order_labels() {
-    let Some(s) = shared() else { return };
+    let Some(s) = common::shared() else { return };
     let m = Map::load(&s.join("maps/delft.city.json"), None).unwrap();
     let idx = BuildingIndex::new(&m.buildings);
     let grid = Grid::new([-130.0, -100.0, 0.0, 130.0, 100.0, 40.0], 2.0).unwrap();

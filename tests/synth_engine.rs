@@ -7,7 +7,8 @@ use receiver::synth::build::cell_seed;
 use receiver::synth::config::OutputDatatype;
 use receiver::synth::engine::capture_numerology;
 use receiver::synth::{
-    build, CellSpec, GridSource, RandomQpskSource, StaticChannel, SynthCell, SynthConfig, Synthesizer, TapSpec,
+    build, CellSpec, GridSource, RandomQpskSource, StaticChannel, SynthCell, SynthConfig,
+    Synthesizer, TapSpec,
 };
 
 fn config(cells: Vec<CellSpec>) -> SynthConfig {
@@ -99,9 +100,31 @@ fn corr_gain(x: &ResourceGrid, y: &ResourceGrid) -> (f64, Complex64) {
 fn clean_capture_demodulated_at_truth_timing_equals_the_generator_grids() {
     // (cell, capture rate, start offset): standard rate; an offset start; a 25 PRB cell at 15.36 Msps.
     let cases = [
-        (CellSpec { sfn: 5, ports: 2, ..CellSpec::new(301, 15) }, None, 0u64),
-        (CellSpec { sfn: 1023, ..CellSpec::new(0, 6) }, None, 3000),
-        (CellSpec { delay: 37.0, ..CellSpec::new(123, 25) }, Some(15.36e6), 1000),
+        (
+            CellSpec {
+                sfn: 5,
+                ports: 2,
+                ..CellSpec::new(301, 15)
+            },
+            None,
+            0u64,
+        ),
+        (
+            CellSpec {
+                sfn: 1023,
+                ..CellSpec::new(0, 6)
+            },
+            None,
+            3000,
+        ),
+        (
+            CellSpec {
+                delay: 37.0,
+                ..CellSpec::new(123, 25)
+            },
+            Some(15.36e6),
+            1000,
+        ),
     ];
     for (cell, rate, offset) in cases {
         let mut cfg = config(vec![cell.clone()]);
@@ -125,7 +148,11 @@ fn clean_capture_demodulated_at_truth_timing_equals_the_generator_grids() {
             let want = summed_grid(reference.as_mut(), tc.sfn_at_frame_start, sf);
             let (corr, gain) = corr_gain(&want, &y);
             assert!(corr > 0.999, "PCI {} subframe {sf}: corr {corr}", cell.pci);
-            assert!((gain - Complex64::new(1.0, 0.0)).norm() < 1e-3, "PCI {} gain {gain}", cell.pci);
+            assert!(
+                (gain - Complex64::new(1.0, 0.0)).norm() < 1e-3,
+                "PCI {} gain {gain}",
+                cell.pci
+            );
         }
     }
 }
@@ -142,7 +169,10 @@ fn offset_start_puts_the_frame_start_where_the_shared_vectors_do() {
 
 #[test]
 fn quarter_sample_delay_shows_as_the_right_phase_ramp() {
-    let cell = CellSpec { delay: 10.25, ..CellSpec::new(17, 25) };
+    let cell = CellSpec {
+        delay: 10.25,
+        ..CellSpec::new(17, 25)
+    };
     let cfg = config(vec![cell.clone()]);
     let mut b = build(&cfg, "t", &mut qpsk).expect("builds");
     assert_eq!(b.truth.cells[0].frame_start_sample, 10.25);
@@ -155,10 +185,15 @@ fn quarter_sample_delay_shows_as_the_right_phase_ramp() {
     for l in 0..num.symbols_per_subframe() {
         for k in 0..num.n_sc() {
             let h = y.get(k, l) / want.get(k, l);
-            let expected = -std::f64::consts::TAU * num.subcarrier_freq_index(k) as f64 * 0.25 / 512.0;
+            let expected =
+                -std::f64::consts::TAU * num.subcarrier_freq_index(k) as f64 * 0.25 / 512.0;
             let err = (f64::from(h.arg()) - expected).abs();
             worst = worst.max(err);
-            assert!((f64::from(h.norm()) - 1.0).abs() < 1e-3, "|H| {} at k {k}", h.norm());
+            assert!(
+                (f64::from(h.norm()) - 1.0).abs() < 1e-3,
+                "|H| {} at k {k}",
+                h.norm()
+            );
         }
     }
     // The ramp spans +-0.46 rad across the band; the synthesis must follow it to 1 mrad.
@@ -168,8 +203,12 @@ fn quarter_sample_delay_shows_as_the_right_phase_ramp() {
 #[test]
 fn cfo_measured_by_cp_correlation_equals_the_configured_value() {
     for cfo in [1500.0, -7321.5] {
-        let cell = CellSpec { cfo, ..CellSpec::new(77, 6) };
-        let mut b = build(&config(vec![cell]), "t", &mut receiver::synth::lte_source).expect("builds");
+        let cell = CellSpec {
+            cfo,
+            ..CellSpec::new(77, 6)
+        };
+        let mut b =
+            build(&config(vec![cell]), "t", &mut receiver::synth::lte_source).expect("builds");
         let x = collect(&mut b.synth);
         let num = Numerology::new(6, receiver::lte::CyclicPrefix::Normal).expect("standard");
         let (n, s) = (num.fft_size, num.samples_per_subframe());
@@ -185,7 +224,10 @@ fn cfo_measured_by_cp_correlation_equals_the_configured_value() {
             }
         }
         let est = acc.arg() / std::f64::consts::TAU * 1.92e6 / n as f64;
-        assert!((est - cfo).abs() < 1.0, "configured {cfo} Hz, measured {est} Hz");
+        assert!(
+            (est - cfo).abs() < 1.0,
+            "configured {cfo} Hz, measured {est} Hz"
+        );
     }
 }
 
@@ -193,8 +235,15 @@ fn cfo_measured_by_cp_correlation_equals_the_configured_value() {
 fn measured_per_re_snr_equals_the_configured_one_within_0p3_db() {
     // Two cells (the weaker at -6 dB) in a capture at twice the widest cell's rate: the SNR is the
     // strongest cell's, per subcarrier of the same (capture-size) FFT.
-    let strong = CellSpec { ports: 2, ..CellSpec::new(17, 25) };
-    let weak = CellSpec { power_db: -6.0, delay: 100.0, ..CellSpec::new(250, 25) };
+    let strong = CellSpec {
+        ports: 2,
+        ..CellSpec::new(17, 25)
+    };
+    let weak = CellSpec {
+        power_db: -6.0,
+        delay: 100.0,
+        ..CellSpec::new(250, 25)
+    };
     for snr in [-5.0, 3.0, 20.0] {
         let mut cfg = config(vec![weak.clone(), strong.clone()]);
         cfg.sample_rate = Some(15.36e6);
@@ -225,17 +274,32 @@ fn measured_per_re_snr_equals_the_configured_one_within_0p3_db() {
         }
         let measured = 10.0 * (ps / pn).log10();
         assert!(cnt > 0);
-        assert!((measured - snr).abs() < 0.3, "configured {snr} dB, measured {measured} dB");
+        assert!(
+            (measured - snr).abs() < 0.3,
+            "configured {snr} dB, measured {measured} dB"
+        );
     }
 }
 
 #[test]
 fn configured_taps_give_the_configured_channel_response() {
     let taps = vec![
-        TapSpec { delay_ns: 300.0, gain_db: -6.0, phase_deg: 90.0 },
-        TapSpec { delay_ns: 1500.0, gain_db: -10.0, phase_deg: -30.0 },
+        TapSpec {
+            delay_ns: 300.0,
+            gain_db: -6.0,
+            phase_deg: 90.0,
+        },
+        TapSpec {
+            delay_ns: 1500.0,
+            gain_db: -10.0,
+            phase_deg: -30.0,
+        },
     ];
-    let cell = CellSpec { taps: taps.clone(), delay: 3.4, ..CellSpec::new(42, 25) };
+    let cell = CellSpec {
+        taps: taps.clone(),
+        delay: 3.4,
+        ..CellSpec::new(42, 25)
+    };
     let cfg = config(vec![cell.clone()]);
     let mut b = build(&cfg, "t", &mut qpsk).expect("builds");
     let x = collect(&mut b.synth);
@@ -281,9 +345,19 @@ fn a_tap_beyond_the_cyclic_prefix_is_a_true_delayed_copy() {
         sfn: 3,
     };
     let total = 76_800;
-    let with_tap = StaticChannel { taps: vec![(20e-6, g)], ..StaticChannel::los(2.0 / fs) };
-    let mut a = Synthesizer::new(fs, 512, 0, total, vec![cell(with_tap, 1.0, Complex32::new(1.0, 0.0))], None)
-        .expect("engine");
+    let with_tap = StaticChannel {
+        taps: vec![(20e-6, g)],
+        ..StaticChannel::los(2.0 / fs)
+    };
+    let mut a = Synthesizer::new(
+        fs,
+        512,
+        0,
+        total,
+        vec![cell(with_tap, 1.0, Complex32::new(1.0, 0.0))],
+        None,
+    )
+    .expect("engine");
     let gw = Complex32::new(g.re as f32, g.im as f32);
     let mut b = Synthesizer::new(
         fs,
@@ -298,9 +372,16 @@ fn a_tap_beyond_the_cyclic_prefix_is_a_true_delayed_copy() {
     )
     .expect("engine");
     let (xa, xb) = (collect(&mut a), collect(&mut b));
-    let worst = xa.iter().zip(&xb).map(|(p, q)| (p - q).norm()).fold(0.0f32, f32::max);
+    let worst = xa
+        .iter()
+        .zip(&xb)
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0f32, f32::max);
     let rms = (xa.iter().map(|v| v.norm_sqr()).sum::<f32>() / xa.len() as f32).sqrt();
-    assert!(worst < 1e-4 * rms.max(1e-3) * 100.0, "max difference {worst} (rms {rms})");
+    assert!(
+        rms > 0.01 && worst < 1e-4 * rms,
+        "max difference {worst} (rms {rms})"
+    );
 }
 
 #[test]
@@ -310,7 +391,12 @@ fn doppler_drifts_the_delay_and_the_truth_follows() {
     let rate = -2000.0 / 1e8;
     // A receiver offset of -2 kHz cancels the carrier part, so no inter-carrier leakage blurs the
     // delay estimate: what remains is the code Doppler alone.
-    let cell = CellSpec { doppler: 2000.0, cfo: -2000.0, delay: 40.0, ..CellSpec::new(5, 25) };
+    let cell = CellSpec {
+        doppler: 2000.0,
+        cfo: -2000.0,
+        delay: 40.0,
+        ..CellSpec::new(5, 25)
+    };
     let mut cfg = config(vec![cell.clone()]);
     cfg.center_frequency = Some(1e8);
     cfg.start_offset = 1;
@@ -318,7 +404,11 @@ fn doppler_drifts_the_delay_and_the_truth_follows() {
     // The first frame is sent at capture index -1 and arrives 40 samples (plus 2e-5 of drift) later.
     let tc = &b.truth.cells[0];
     let want = -1.0 + 40.0 + rate * (-1.0 / fs) * fs;
-    assert!((tc.frame_start_sample - want).abs() < 1e-6, "{} vs {want}", tc.frame_start_sample);
+    assert!(
+        (tc.frame_start_sample - want).abs() < 1e-6,
+        "{} vs {want}",
+        tc.frame_start_sample
+    );
     let x = collect(&mut b.synth);
     let num = Numerology::new(25, cell.cp).expect("standard");
     let mut src = qpsk(&cell, cell_seed(cfg.seed, 5)).expect("source");
@@ -344,6 +434,9 @@ fn doppler_drifts_the_delay_and_the_truth_follows() {
             }
         }
         let measured = at as f64 - acc.arg() * 512.0 / std::f64::consts::TAU - tx as f64;
-        assert!((measured - d).abs() < 0.005, "subframe {j}: delay {measured} samples, want {d}");
+        assert!(
+            (measured - d).abs() < 0.005,
+            "subframe {j}: delay {measured} samples, want {d}"
+        );
     }
 }

@@ -106,6 +106,7 @@ pub fn chi2_quantile(p: f64, dof: f64) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 mod tests {
     use super::*;
 

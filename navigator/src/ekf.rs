@@ -156,14 +156,13 @@ impl Ekf {
                 format!("{t_s} s is before the filter's time {} s", self.t_s),
             ));
         }
-        let f = self.model.transition(dt);
-        self.x = f * self.x;
-        self.p = f * self.p * f.transpose() + self.model.process_noise(dt);
+        propagate(&mut self.x, &mut self.p, dt);
+        self.model.add_process_noise(&mut self.p, dt);
         symmetrise(&mut self.p);
         self.t_s = t_s;
         self.x_pred = self.x;
         self.p_pred = self.p;
-        self.f_last = f;
+        self.f_last = self.model.transition(dt);
         Ok(())
     }
 
@@ -284,9 +283,9 @@ impl Ekf {
         }
         let mut ph = [SVector::<f64, N>::zeros(); MAX_MEAS];
         for k in 0..n {
-            ph[k] = self.p * h[k];
+            ph[k] = p_times_h(&self.p, &h[k]);
         }
-        let s = |a: usize, b: usize| h[a].dot(&ph[b]) + if a == b { r[a] } else { 0.0 };
+        let s = |a: usize, b: usize| h_dot(&h[a], &ph[b]) + if a == b { r[a] } else { 0.0 };
 
         // 1. Per-measurement gates.
         let mut keep = [false; MAX_MEAS];
@@ -325,21 +324,22 @@ impl Ekf {
                 break;
             }
             let mut sm = [[0.0f64; MAX_MEAS]; MAX_MEAS];
-            for a in 0..m {
-                for b in 0..m {
-                    sm[a][b] = s(idx.i[a], idx.i[b]);
+            for (row, &ia) in sm.iter_mut().zip(&idx.i[..m]) {
+                for (v, &ib) in row.iter_mut().zip(&idx.i[..m]) {
+                    *v = s(ia, ib);
                 }
             }
             let mut ym = [0.0f64; MAX_MEAS];
             for a in 0..m {
                 ym[a] = y[idx.i[a]];
             }
-            let Some(chol) = cholesky(&sm, m) else {
+            if !cholesky_in_place(&mut sm, m) {
                 // S not positive definite: numerically lost; apply nothing this epoch.
                 keep.fill(false);
                 break;
-            };
-            let alpha = chol_solve(&chol, m, &ym);
+            }
+            let chol = &sm;
+            let alpha = chol_solve(chol, m, &ym);
             let nis: f64 = (0..m).map(|a| ym[a] * alpha[a]).sum();
             if nis <= self.model.epoch_gate[m] {
                 rep.epoch_nis = nis;
@@ -351,7 +351,7 @@ impl Ekf {
                 first_pass = false;
             }
             // Diagonal of S^-1 from the Cholesky factor: (S^-1)_aa = sum_j (L^-1)_ja^2.
-            let linv = chol_inverse_lower(&chol, m);
+            let linv = chol_inverse_lower(chol, m);
             let mut worst = (0usize, -1.0f64);
             for a in 0..m {
                 let d: f64 = (a..m).map(|j| linv[j][a] * linv[j][a]).sum();
@@ -410,23 +410,70 @@ impl Ekf {
         rep
     }
 
-    /// Joseph form `P = (I - K h^T) P (I - K h^T)^T + K r K^T`, computed with rank-one products (O(n^2)).
+    /// Joseph form `P = (I - K h^T) P (I - K h^T)^T + K r K^T`. Expanded with `u = P h`, `s = h^T u + r`,
+    /// it is `P - K u^T - u K^T + s K K^T` for any gain K: evaluated so (O(n^2), one pass, symmetric by
+    /// construction) it keeps the Joseph form's first-order insensitivity to errors in K.
     fn scalar_update(&mut self, h: &SVector<f64, N>, y: f64, r: f64) {
-        let u = self.p * h;
-        let s = h.dot(&u) + r;
+        let u = p_times_h(&self.p, h);
+        let s = h_dot(h, &u) + r;
         if !(s.is_finite() && s > 0.0) {
             return;
         }
         let k = u / s;
-        // A = (I - K h^T) P = P - K u^T; then A (I - K h^T)^T = A - (A h) K^T.
-        let a = self.p - k * u.transpose();
-        let ah = a * h;
-        let p_new = a - ah * k.transpose() + k * k.transpose() * r;
-        let x_new = self.x + k * y;
-        if p_new.iter().all(|v| v.is_finite()) && (0..N).all(|i| p_new[(i, i)] > 0.0) {
+        let mut p_new = self.p;
+        for j in 0..N {
+            for i in 0..=j {
+                let v = self.p[(i, j)] - k[i] * u[j] - u[i] * k[j] + s * k[i] * k[j];
+                p_new[(i, j)] = v;
+                p_new[(j, i)] = v;
+            }
+        }
+        if (0..N).all(|i| p_new[(i, i)] > 0.0 && p_new[(i, i)].is_finite()) {
             self.p = p_new;
-            symmetrise(&mut self.p);
-            self.x = x_new;
+            self.x += k * y;
+        }
+    }
+}
+
+/// The state entries a measurement row can touch: position and clock bias (GNSS rows are unit vectors on
+/// the position, tower rows `[u^T, 0, 0, 0, 1, 0]`). Products with rows skip the other, always-zero entries.
+const ROW_SUPPORT: [usize; 4] = [0, 1, 2, CLK];
+
+/// `P h` for a measurement row h.
+fn p_times_h(p: &Cov, h: &SVector<f64, N>) -> SVector<f64, N> {
+    debug_assert!((0..N).all(|i| ROW_SUPPORT.contains(&i) || h[i] == 0.0));
+    let mut u = SVector::<f64, N>::zeros();
+    for &j in &ROW_SUPPORT {
+        let hj = h[j];
+        for i in 0..N {
+            u[i] += p[(i, j)] * hj;
+        }
+    }
+    u
+}
+
+/// `h . v` for a measurement row h.
+fn h_dot(h: &SVector<f64, N>, v: &SVector<f64, N>) -> f64 {
+    ROW_SUPPORT.iter().map(|&j| h[j] * v[j]).sum()
+}
+
+/// `x = F x`, `P = F P F^T` for the paper's F (identity plus T on the position-velocity and clock-drift
+/// couplings), without the dense products.
+fn propagate(x: &mut State, p: &mut Cov, t: f64) {
+    const PAIRS: [(usize, usize); 4] = [(0, 3), (1, 4), (2, 5), (CLK, DRIFT)];
+    for (a, b) in PAIRS {
+        x[a] += t * x[b];
+    }
+    // F P: row a += T row b.
+    for (a, b) in PAIRS {
+        for j in 0..N {
+            p[(a, j)] += t * p[(b, j)];
+        }
+    }
+    // (F P) F^T: column a += T column b.
+    for (a, b) in PAIRS {
+        for i in 0..N {
+            p[(i, a)] += t * p[(i, b)];
         }
     }
 }
@@ -462,26 +509,24 @@ fn kept_indices(keep: &[bool; MAX_MEAS], n: usize) -> Kept {
 
 type Sq = [[f64; MAX_MEAS]; MAX_MEAS];
 
-/// Lower Cholesky factor of the leading m x m block; None unless positive definite.
-fn cholesky(a: &Sq, m: usize) -> Option<Sq> {
-    let mut l = [[0.0; MAX_MEAS]; MAX_MEAS];
+/// Lower Cholesky factor of the leading m x m block, in place (the upper triangle is left as it was);
+/// false unless positive definite.
+fn cholesky_in_place(a: &mut Sq, m: usize) -> bool {
     for i in 0..m {
         for j in 0..=i {
-            let mut sum = a[i][j];
-            for k in 0..j {
-                sum -= l[i][k] * l[j][k];
-            }
+            let dot: f64 = a[i][..j].iter().zip(&a[j][..j]).map(|(x, y)| x * y).sum();
+            let sum = a[i][j] - dot;
             if i == j {
                 if !(sum > 0.0 && sum.is_finite()) {
-                    return None;
+                    return false;
                 }
-                l[i][i] = sum.sqrt();
+                a[i][i] = sum.sqrt();
             } else {
-                l[i][j] = sum / l[j][j];
+                a[i][j] = sum / a[j][j];
             }
         }
     }
-    Some(l)
+    true
 }
 
 fn chol_solve(l: &Sq, m: usize, b: &[f64; MAX_MEAS]) -> [f64; MAX_MEAS] {
@@ -521,6 +566,7 @@ fn chol_inverse_lower(l: &Sq, m: usize) -> Sq {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 mod tests {
     use super::*;
     use crate::model::FilterConfig;
@@ -558,13 +604,52 @@ mod tests {
     }
 
     #[test]
+    fn structured_prediction_equals_dense_f_p_ft() {
+        let model = FilterConfig::default().validate().unwrap();
+        let mut p = Cov::from_fn(|i, j| {
+            if i == j {
+                4.0 + i as f64
+            } else {
+                0.3 / (1.0 + (i + j) as f64)
+            }
+        });
+        let mut x = State::from_fn(|i, _| i as f64 - 2.5);
+        let f = model.transition(0.37);
+        let (xd, pd) = (f * x, f * p * f.transpose());
+        propagate(&mut x, &mut p, 0.37);
+        assert!((x - xd).norm() < 1e-12 && (p - pd).norm() < 1e-12);
+    }
+
+    #[test]
+    fn joseph_update_matches_the_textbook_form() {
+        let model = FilterConfig::default().validate().unwrap();
+        let mut ekf = Ekf::new(model);
+        ekf.p = Cov::from_fn(|i, j| {
+            if i == j {
+                9.0 + i as f64
+            } else {
+                0.5 / (1.0 + (i + j) as f64)
+            }
+        });
+        let p0 = ekf.p;
+        let h = SVector::<f64, N>::from_fn(|i, _| [0.6, 0.8, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0][i]);
+        ekf.scalar_update(&h, 1.5, 10.0);
+        let k = p0 * h / (h.dot(&(p0 * h)) + 10.0);
+        let ikh = Cov::identity() - k * h.transpose();
+        let want = ikh * p0 * ikh.transpose() + k * k.transpose() * 10.0;
+        assert!((ekf.p - want).norm() < 1e-10);
+        assert!((ekf.x - k * 1.5).norm() < 1e-12);
+    }
+
+    #[test]
     fn cholesky_solves() {
         let mut a = [[0.0; MAX_MEAS]; MAX_MEAS];
         a[0][0] = 4.0;
         a[0][1] = 2.0;
         a[1][0] = 2.0;
         a[1][1] = 3.0;
-        let l = cholesky(&a, 2).unwrap();
+        assert!(cholesky_in_place(&mut a, 2));
+        let l = a;
         let mut b = [0.0; MAX_MEAS];
         b[0] = 2.0;
         b[1] = 1.0;

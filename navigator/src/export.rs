@@ -214,6 +214,7 @@ pub fn geojson(epochs: &[NavEpoch], frame: &EnuFrame) -> String {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 mod tests {
     use super::*;
 

@@ -513,6 +513,7 @@ pub fn interpolate(truth: &[(f64, [f64; 3])], t: f64) -> Option<[f64; 3]> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 mod tests {
     use super::*;
     use std::io::Write;

@@ -188,23 +188,29 @@ impl Model {
     /// The paper's Q for a step of `t` seconds, the clock block multiplied by c^2 (state in metres).
     pub fn process_noise(&self, t: f64) -> Cov {
         let mut q = Cov::zeros();
+        self.add_process_noise(&mut q, t);
+        q
+    }
+
+    /// `p += Q(t)`, touching only Q's non-zero entries.
+    pub fn add_process_noise(&self, q: &mut Cov, t: f64) {
         let (t2, t3) = (t * t, t * t * t);
         for i in 0..3 {
             let qi = self.q_accel[i];
-            q[(i, i)] = qi * t3 / 3.0;
-            q[(i, i + 3)] = qi * t2 / 2.0;
-            q[(i + 3, i)] = qi * t2 / 2.0;
-            q[(i + 3, i + 3)] = qi * t;
+            q[(i, i)] += qi * t3 / 3.0;
+            q[(i, i + 3)] += qi * t2 / 2.0;
+            q[(i + 3, i)] += qi * t2 / 2.0;
+            q[(i + 3, i + 3)] += qi * t;
         }
-        q[(CLK, CLK)] = self.s_clk_m2ps * t + self.s_drift_m2ps3 * t3 / 3.0;
-        q[(CLK, DRIFT)] = self.s_drift_m2ps3 * t2 / 2.0;
-        q[(DRIFT, CLK)] = q[(CLK, DRIFT)];
-        q[(DRIFT, DRIFT)] = self.s_drift_m2ps3 * t;
-        q
+        q[(CLK, CLK)] += self.s_clk_m2ps * t + self.s_drift_m2ps3 * t3 / 3.0;
+        q[(CLK, DRIFT)] += self.s_drift_m2ps3 * t2 / 2.0;
+        q[(DRIFT, CLK)] += self.s_drift_m2ps3 * t2 / 2.0;
+        q[(DRIFT, DRIFT)] += self.s_drift_m2ps3 * t;
     }
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 mod tests {
     use super::*;
 

@@ -91,6 +91,7 @@ pub fn pair(uav: &[TrackRow], base: &[TrackRow]) -> (Vec<Paired>, PairStats) {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 mod tests {
     use super::*;
 

@@ -97,6 +97,7 @@ impl Table {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 mod tests {
     use super::*;
 

@@ -18,10 +18,13 @@ pub const LAMBDA_BAR_M2: f64 = 50.0;
 
 /// Which search.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum Algorithm {
     Dijkstra,
+    /// A* with the straight-line heuristic (SPEC 5).
     Astar,
+    /// A* with the free-space 26-neighbour grid distance (tighter, same cost).
+    AstarGrid,
 }
 
 /// How points are put in a multipath volume.

@@ -57,6 +57,7 @@ pub fn feasible(j: &Matrix4<f64>, lambda_bar: f64) -> bool {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -71,7 +72,7 @@ mod tests {
         let l = lambda_max(&j1).unwrap();
         // Clock variance ~ 2 sigma_cell^2 + GNSS variance along h (mostly horizontal here: 9 m^2).
         assert!(l > 10.0 && l < 30.0, "{l}");
-        assert_eq!(feasible(&j1, l * 1.01), true);
-        assert_eq!(feasible(&j1, l * 0.99), false);
+        assert!(feasible(&j1, l * 1.01));
+        assert!(!feasible(&j1, l * 0.99));
     }
 }

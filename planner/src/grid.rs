@@ -55,7 +55,7 @@ impl Grid {
         let points = counts.iter().product::<f64>();
         let limit = (available_mib() as f64 * MEMORY_SHARE) as u64;
         let need = points * BYTES_PER_POINT as f64 / (1024.0 * 1024.0);
-        if !(points < u32::MAX as f64) || need > limit as f64 {
+        if points.is_nan() || points >= u32::MAX as f64 || need > limit as f64 {
             return Err(Error::TooLarge {
                 points: points.min(u64::MAX as f64) as u64,
                 need_mib: need.min(u64::MAX as f64) as u64,
@@ -126,7 +126,7 @@ impl Grid {
         let lo = ((z_lo - self.min[2]) / self.res).ceil().max(0.0);
         let hi = ((z_hi - self.min[2]) / self.res).floor() + 1.0;
         let hi = hi.min(self.n[2] as f64);
-        if !(hi > lo) {
+        if hi <= lo || hi.is_nan() || lo.is_nan() {
             return 0..0;
         }
         lo as usize..hi as usize

@@ -122,7 +122,20 @@ impl ConvexHull {
 
     /// The `[z_lo, z_hi]` of the hull's intersection with the vertical line at (x, y), if any.
     pub fn z_interval(&self, x: f64, y: f64, tol: f64) -> Option<(f64, f64)> {
-        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        self.z_interval_within(x, y, tol, f64::NEG_INFINITY, f64::INFINITY)
+    }
+
+    /// [`ConvexHull::z_interval`] clipped to `[z_min, z_max]`, returning early once it is empty (most hulls
+    /// tested against a column miss it).
+    pub fn z_interval_within(
+        &self,
+        x: f64,
+        y: f64,
+        tol: f64,
+        z_min: f64,
+        z_max: f64,
+    ) -> Option<(f64, f64)> {
+        let (mut lo, mut hi) = (z_min, z_max);
         for (n, o) in &self.planes {
             let rhs = o + tol - n[0] * x - n[1] * y;
             if n[2].abs() < 1e-12 {
@@ -133,6 +146,9 @@ impl ConvexHull {
                 hi = hi.min(rhs / n[2]);
             } else {
                 lo = lo.max(rhs / n[2]);
+            }
+            if lo > hi {
+                return None;
             }
         }
         (lo <= hi && lo.is_finite() && hi.is_finite()).then_some((lo, hi))
@@ -148,6 +164,7 @@ fn far_from(pts: &[V3], f: impl Fn(V3) -> f64) -> Option<usize> {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

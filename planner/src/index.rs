@@ -214,11 +214,13 @@ impl BuildingIndex {
     /// For the vertical column at `xy` and a tower at `t`, calls `f(z_lo, z_hi)` for every height interval of
     /// the column whose segment to the tower crosses a building (exact for prisms: over a footprint crossing
     /// `[s0, s1]` the blocked base heights are `[min L(s), max U(s)]` with `L(s) = (z_min - s z_t)/(1 - s)`,
-    /// `U(s) = (z_max - s z_t)/(1 - s)`, both monotone in `s`, so their extremes sit at `s0` or `s1`).
+    /// `U(s) = (z_max - s z_t)/(1 - s)`, both monotone in `s`, so their extremes sit at `s0` or `s1`). Only base
+    /// heights >= `z_floor` are asked for, which lets cells under the lowest ray be skipped.
     pub fn column_shadow(
         &self,
         buildings: &[Building],
         xy: [f64; 2],
+        z_floor: f64,
         t: V3,
         s: &mut Scratch,
         mut f: impl FnMut(f64, f64),
@@ -232,7 +234,13 @@ impl BuildingIndex {
         } = s;
         let gen = *gen;
         let tz = t[2];
-        self.traverse(xy, [t[0], t[1]], |cell, _, _| {
+        self.traverse(xy, [t[0], t[1]], |cell, t_in, t_out| {
+            // The lowest ray of the column (from z_floor) is above every roof of this cell: no shadow here.
+            let low =
+                (z_floor * (1.0 - t_in) + t_in * tz).min(z_floor * (1.0 - t_out) + t_out * tz);
+            if low > self.cell_top[cell] {
+                return false;
+            }
             for &bi in &self.cells[cell] {
                 let bi = bi as usize;
                 if stamp[bi] == gen {

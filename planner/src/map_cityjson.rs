@@ -22,6 +22,10 @@ const GROUND_TOL_M: f64 = 0.01;
 const KEY_RES_M: f64 = 1e-3;
 
 type Key = (i64, i64);
+/// A building before frame conversion: id, rings in source coordinates, z_min, z_max.
+type RawBuilding = (String, Vec<Vec<[f64; 2]>>, f64, f64);
+/// Source x/y -> local x/y.
+type ToLocal = Box<dyn Fn([f64; 2]) -> [f64; 2]>;
 
 /// Collects the rings (lists of vertex indices) of every surface of a geometry, whatever its nesting.
 fn surfaces(v: &Value, depth: usize, out: &mut Vec<Vec<Vec<usize>>>) -> Option<()> {
@@ -161,7 +165,7 @@ pub(crate) fn read(path: &Path, v: &Value, origin: Option<Geodetic>) -> Result<M
         .ok_or_else(|| fmt("no \"CityObjects\" object"))?;
     let mut skipped = SkipCounts::default();
     // (id, rings in source coordinates, z_min, z_max)
-    let mut raw: Vec<(String, Vec<Vec<[f64; 2]>>, f64, f64)> = Vec::new();
+    let mut raw: Vec<RawBuilding> = Vec::new();
     let mut keys: Vec<&String> = objects.keys().collect();
     keys.sort();
     for id in keys {
@@ -270,7 +274,7 @@ pub(crate) fn read(path: &Path, v: &Value, origin: Option<Geodetic>) -> Result<M
         }
     }
     let centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
-    let (frame, to_local): (Frame, Box<dyn Fn([f64; 2]) -> [f64; 2]>) = if geographic {
+    let (frame, to_local): (Frame, ToLocal) = if geographic {
         let o = origin.unwrap_or(Geodetic {
             lat_deg: centre[1],
             lon_deg: centre[0],

@@ -130,9 +130,12 @@ pub fn plan(
     let t1 = Instant::now();
     let free: Vec<bool> = table.state.iter().map(|s| s & table::INSIDE == 0).collect();
     let free_space = Space::new(&grid, &free, &map.buildings, &index);
-    let shortest = search::shortest(&free_space, si, ti, true).ok_or_else(|| {
-        Error::Infeasible("start and target are not connected even ignoring the constraints".into())
-    })?;
+    let shortest =
+        search::shortest(&free_space, si, ti, search::Heuristic::Grid26).ok_or_else(|| {
+            Error::Infeasible(
+                "start and target are not connected even ignoring the constraints".into(),
+            )
+        })?;
     timings.push(("shortest".to_string(), t1.elapsed().as_secs_f64()));
     let t2 = Instant::now();
     let usable: Vec<bool> = table
@@ -141,7 +144,12 @@ pub fn plan(
         .map(|s| s & table::FEASIBLE != 0)
         .collect();
     let space = Space::new(&grid, &usable, &map.buildings, &index);
-    let path = search::shortest(&space, si, ti, cfg.algorithm == Algorithm::Astar);
+    let heuristic = match cfg.algorithm {
+        Algorithm::Dijkstra => search::Heuristic::Zero,
+        Algorithm::Astar => search::Heuristic::StraightLine,
+        Algorithm::AstarGrid => search::Heuristic::Grid26,
+    };
+    let path = search::shortest(&space, si, ti, heuristic);
     timings.push((
         format!("{:?}", cfg.algorithm).to_lowercase(),
         t2.elapsed().as_secs_f64(),

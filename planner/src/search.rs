@@ -60,7 +60,15 @@ impl<'a> Space<'a> {
                 let xy = grid.column_xy(c);
                 let r = grid.res;
                 index.candidates([xy[0] - r, xy[1] - r, xy[0] + r, xy[1] + r], &mut cand);
+                // Only buildings whose box reaches the square a step from this column can sweep through.
                 cand.iter()
+                    .filter(|&&b| {
+                        let bb = buildings[b].footprint.bbox;
+                        bb[0] <= xy[0] + r
+                            && bb[2] >= xy[0] - r
+                            && bb[1] <= xy[1] + r
+                            && bb[3] >= xy[1] - r
+                    })
                     .map(|&b| buildings[b].z_max)
                     .fold(f64::NEG_INFINITY, f64::max)
             })
@@ -85,8 +93,20 @@ impl<'a> Space<'a> {
     }
 }
 
-/// Dijkstra (`heuristic = false`) or A* (`true`) from `start` to `goal` over usable nodes.
-pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: bool) -> Option<Path> {
+/// The A* heuristic (both consistent, so A* returns Dijkstra's cost).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Heuristic {
+    /// None: Dijkstra.
+    Zero,
+    /// Straight-line distance (SPEC 5).
+    StraightLine,
+    /// Free-space 26-neighbour grid distance: sqrt(3) d3 + sqrt(2) (d2 - d3) + (d1 - d2) with the axis
+    /// distances sorted d1 >= d2 >= d3. Exact without obstacles, so A* settles far fewer nodes.
+    Grid26,
+}
+
+/// Dijkstra (`Heuristic::Zero`) or A* from `start` to `goal` over usable nodes.
+pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: Heuristic) -> Option<Path> {
     let g = space.grid;
     let n = g.len();
     if start >= n || goal >= n || !space.usable[start] || !space.usable[goal] {
@@ -97,11 +117,19 @@ pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: bool) -> Op
     let mut done = vec![false; n];
     let mut heap = BinaryHeap::new();
     let goal_p = g.point(goal);
-    let h = |i: usize| {
-        if heuristic {
-            norm(sub(g.point(i), goal_p))
-        } else {
-            0.0
+    let h = |i: usize| match heuristic {
+        Heuristic::Zero => 0.0,
+        Heuristic::StraightLine => norm(sub(g.point(i), goal_p)),
+        Heuristic::Grid26 => {
+            let p = g.point(i);
+            let mut d = [
+                (p[0] - goal_p[0]).abs(),
+                (p[1] - goal_p[1]).abs(),
+                (p[2] - goal_p[2]).abs(),
+            ];
+            d.sort_by(f64::total_cmp);
+            // Slightly below exact so rounding never makes it exceed the true grid distance.
+            (d[0] * 3f64.sqrt() + (d[1] - d[0]) * 2f64.sqrt() + (d[2] - d[1])) * (1.0 - 1e-12)
         }
     };
     let mut offsets = Vec::with_capacity(26);

@@ -166,6 +166,7 @@ pub fn volumes(
 }
 
 /// The per-point refinements applied inside a hull (all off = the paper).
+#[allow(clippy::too_many_arguments)]
 fn keep_in_hull(
     cfg: &PlannerConfig,
     v: &Volume,
@@ -259,6 +260,9 @@ pub fn build(
     let mut flags = vec![0u64; grid.len()];
     let mut state = vec![0u8; grid.len()];
     let tower_pos: Vec<V3> = towers.iter().map(|t| t.pos).collect();
+    let refined = cfg.tau_min_m.is_some()
+        || cfg.multipath == MultipathMode::HullExact
+        || cfg.blocked_reflections;
     flags
         .par_chunks_mut(nz)
         .zip(state.par_chunks_mut(nz))
@@ -279,7 +283,7 @@ pub fn build(
                 }
                 // Obstructed LOS, exact.
                 for (m, t) in towers.iter().enumerate() {
-                    index.column_shadow(buildings, xy, t.pos, s, |lo, hi| {
+                    index.column_shadow(buildings, xy, grid.min[2], t.pos, s, |lo, hi| {
                         for k in grid.k_range(lo, hi) {
                             fl[k] |= 1u64 << m;
                         }
@@ -287,11 +291,23 @@ pub fn build(
                 }
                 // Multipath volumes.
                 let (i, j) = (col / grid.n[1], col % grid.n[1]);
+                let (z_lo, z_hi) = (grid.min[2] - grid.res, grid.min[2] + grid.res * nz as f64);
+                // A tower whose multipath bit is already set over the whole column needs no more hulls.
+                let mut full = 0u32;
                 for &vi in &bins[(i / BIN_COLS) * by + j / BIN_COLS] {
                     let v = &vols[vi as usize];
-                    let Some((lo, hi)) = v.hull.z_interval(xy[0], xy[1], HULL_TOL_M) else {
+                    if full & (1 << v.tower) != 0 {
+                        continue;
+                    }
+                    let Some((lo, hi)) = v
+                        .hull
+                        .z_interval_within(xy[0], xy[1], HULL_TOL_M, z_lo, z_hi)
+                    else {
                         continue;
                     };
+                    if !refined && grid.k_range(lo, hi) == (0..nz) {
+                        full |= 1 << v.tower;
+                    }
                     let face = &faces[v.face];
                     let t = towers[v.tower].pos;
                     let bit = 1u64 << (32 + v.tower);

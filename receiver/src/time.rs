@@ -24,7 +24,8 @@ impl Timestamp {
 
     /// Parses an RFC 3339 / ISO 8601 datetime such as SigMF's `core:datetime` ("2026-12-01T12:00:00.000Z").
     pub fn parse_rfc3339(s: &str) -> Option<Self> {
-        let dt = time::OffsetDateTime::parse(s, &time::format_description::well_known::Rfc3339).ok()?;
+        let dt =
+            time::OffsetDateTime::parse(s, &time::format_description::well_known::Rfc3339).ok()?;
         Some(Timestamp::new(
             dt.unix_timestamp(),
             f64::from(dt.nanosecond()) * 1e-9,

@@ -15,10 +15,10 @@ pub struct CaptureArgs {
     #[arg(long)]
     pub format: Option<String>,
     /// Raw files only: sample rate, Hz.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub rate: Option<f64>,
     /// Raw files only: centre frequency, Hz.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub freq: Option<f64>,
 }
 
@@ -42,7 +42,7 @@ impl CaptureArgs {
     pub fn open(&self) -> anyhow::Result<CaptureReader> {
         let raw = self.raw_options()?;
         if self.capture.as_os_str() == "-" {
-            anyhow::bail!("this command reads files, not stdin ('-'): give the capture's path");
+            anyhow::bail!("reads files, not stdin ('-'): give the capture's path");
         }
         Ok(iq::open(&self.capture, raw.as_ref())?)
     }

@@ -8,7 +8,9 @@ use std::path::PathBuf;
 
 /// Arguments of `cellnav demo`.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Example:\n  cellnav demo --out /tmp/demo\n\nWrites DIR/demo.sigmf-data, DIR/demo.sigmf-meta, DIR/demo.truth.json and prints the capture's info JSON.")]
+#[command(
+    after_help = "Example:\n  cellnav demo --out /tmp/demo\n\nWrites DIR/demo.sigmf-data, DIR/demo.sigmf-meta, DIR/demo.truth.json and prints the capture's info JSON."
+)]
 pub struct Args {
     /// Output directory (created if missing).
     #[arg(long, default_value = "out/demo")]

@@ -7,3 +7,4 @@ pub mod info;
 pub mod navigate;
 pub mod plan;
 pub mod synth;
+pub mod track;

@@ -74,6 +74,7 @@ pub struct Args {
 enum AlgArg {
     Dijkstra,
     Astar,
+    AstarGrid,
 }
 
 fn floats<const N: usize>(s: &str, flag: &str) -> anyhow::Result<[f64; N]> {
@@ -162,6 +163,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         algorithm: match a.algorithm {
             AlgArg::Dijkstra => Algorithm::Dijkstra,
             AlgArg::Astar => Algorithm::Astar,
+            AlgArg::AstarGrid => Algorithm::AstarGrid,
         },
         smooth: a.smooth,
     };
@@ -200,7 +202,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         "grid_points": t.free_points(),
         "feasible_points": t.feasible_points(),
         "shortest_length_m": plan.shortest_length_m,
-        "algorithm": format!("{:?}", cfg.algorithm).to_lowercase(),
+        "algorithm": serde_json::to_value(cfg.algorithm)?,
         "settled_nodes": plan.settled,
         "timings_s": timings,
         "config": cfg,

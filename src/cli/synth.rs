@@ -16,7 +16,9 @@ const DEFAULT_DURATION_MS: f64 = 20.0;
 
 /// Arguments of `cellnav synth`.
 #[derive(clap::Args, Debug)]
-#[command(after_help = "Example:\n  cellnav synth --out /tmp/two \\\n    --cell pci=17,n_rb=25,ports=2,cfo=1500 \\\n    --cell pci=250,n_rb=25,power_db=-3,delay=555.25,sfn=100 \\\n    --tap cell=17,delay_ns=300,gain_db=-6,phase_deg=90 --snr-db 10 --duration-ms 40 --seed 1\n\nWrites /tmp/two.sigmf-data, /tmp/two.sigmf-meta and /tmp/two.truth.json.\nSNR is per resource element of the strongest cell (see ../shared/vectors/README.md).")]
+#[command(
+    after_help = "Example:\n  cellnav synth --out /tmp/two \\\n    --cell pci=17,n_rb=25,ports=2,cfo=1500 \\\n    --cell pci=250,n_rb=25,power_db=-3,delay=555.25,sfn=100 \\\n    --tap cell=17,delay_ns=300,gain_db=-6,phase_deg=90 --snr-db 10 --duration-ms 40 --seed 1\n\nWrites /tmp/two.sigmf-data, /tmp/two.sigmf-meta and /tmp/two.truth.json.\nSNR is per resource element of the strongest cell (see ../shared/vectors/README.md)."
+)]
 pub struct Args {
     /// Output name: writes NAME.sigmf-data, NAME.sigmf-meta and NAME.truth.json.
     #[arg(long, value_name = "NAME")]
@@ -63,7 +65,8 @@ pub struct Args {
 pub fn effective_config(args: &Args) -> anyhow::Result<SynthConfig> {
     let mut cfg = match &args.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("--config {}", p.display()))?;
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("--config {}", p.display()))?;
             serde_json::from_str::<SynthConfig>(&text)
                 .with_context(|| format!("--config {}: not a valid synth config", p.display()))?
         }
@@ -146,7 +149,9 @@ pub struct Written {
 /// Generates the capture `out` (NAME) for a validated config.
 pub fn synthesize(cfg: &SynthConfig, out: &Path) -> anyhow::Result<Written> {
     if out.as_os_str() == "-" {
-        anyhow::bail!("--out -: synth writes a SigMF pair and a truth file, give a NAME, not stdout");
+        anyhow::bail!(
+            "--out -: synth writes a SigMF pair and a truth file, give a NAME, not stdout"
+        );
     }
     let name = out
         .file_name()
@@ -186,7 +191,10 @@ pub fn synthesize(cfg: &SynthConfig, out: &Path) -> anyhow::Result<Written> {
         writer.write(&block)?;
         done += block.len() as u64;
         if done >= next_report && t0.elapsed().as_secs_f64() > 2.0 {
-            tracing::info!("synth: {:.0}% ({done} of {total} samples)", 100.0 * done as f64 / total as f64);
+            tracing::info!(
+                "synth: {:.0}% ({done} of {total} samples)",
+                100.0 * done as f64 / total as f64
+            );
             next_report += total / 10;
         }
     }

@@ -40,6 +40,13 @@ pub const CFO_COMMON_TOL_HZ: f64 = 2_000.0;
 /// frame wrong.
 pub const FRAME_START_TOLERANCE: f64 = 0.5;
 
+/// The (root, offset, lag) cells of the PSS search are not independent (neighbouring offsets and lags
+/// overlap): the noise-only maxima behave like those of about a fifth as many independent cells.
+/// Measured over 150 noise-only captures each of 40 ms (K = 7 half-frames: median 3.66, 99th
+/// percentile 4.26) and 20 ms (K = 3: 5.48, 6.74); with this fraction the threshold at a 1% false-alarm
+/// rate is 4.47 (K = 7) and 8.3 (K = 3), both above the measured 99th percentiles.
+pub const EFFECTIVE_CELL_FRACTION: f64 = 0.2;
+
 /// Settings of the acquisition.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -62,7 +69,8 @@ impl Default for AcquireConfig {
         AcquireConfig {
             cfo_max_hz: pss.cfo_max_hz,
             cfo_step_hz: pss.cfo_step_hz,
-            false_alarm: 1e-3,
+            // The target: <= 1% false alarms on noise-only captures.
+            false_alarm: 1e-2,
             max_cells: 8,
             max_window_ms: 200.0,
         }
@@ -138,7 +146,7 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
         cfo_step_hz: cfg.cfo_step_hz,
     })?;
     let surface = searcher.search(&y);
-    let cells_searched = (3 * surface.cfos.len() * HALF_FRAME) as f64;
+    let cells_searched = (3 * surface.cfos.len() * HALF_FRAME) as f64 * EFFECTIVE_CELL_FRACTION;
     let theta =
         threshold::normalised_threshold(surface.half_frames, cfg.false_alarm / cells_searched);
     tracing::debug!(

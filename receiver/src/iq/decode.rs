@@ -16,75 +16,53 @@ const CI8_FULL_SCALE: f32 = 128.0;
 /// Mid-point of an unsigned 8-bit code (RTL-SDR): codes 0..=255 centre on 127.5.
 const CU8_OFFSET: f32 = 127.5;
 
-/// Decodes `bytes` (exactly `out.len()` samples of `dt`) into `out` and returns how many samples were
-/// non-finite (they are written as 0).
-pub(crate) fn decode_into(dt: Datatype, bytes: &[u8], out: &mut [Complex32]) -> u64 {
-    debug_assert_eq!(bytes.len(), out.len() * dt.bytes_per_sample());
+/// Decodes `bytes` (normally exactly `out.len()` samples of `dt`) into `out` and returns how many samples
+/// were non-finite (they are written as 0). With mismatched lengths, only the whole samples both hold are
+/// decoded; the rest of `out` is left as it was. Also what stream sources use on socket bytes.
+pub fn decode_into(dt: Datatype, bytes: &[u8], out: &mut [Complex32]) -> u64 {
+    // Every sample is two f32 (`Complex32` is repr(C) and Pod): convert the components as one flat run,
+    // the shape LLVM vectorises best.
+    let flat: &mut [f32] = bytemuck::cast_slice_mut(out);
     match dt {
-        Datatype::Ci16Le => ci16(bytes, out, i16::from_le_bytes),
-        Datatype::Ci16Be => ci16(bytes, out, i16::from_be_bytes),
+        Datatype::Ci16Le => components::<2, _>(bytes, flat, |b| {
+            f32::from(i16::from_le_bytes(b)) / CI16_FULL_SCALE
+        }),
+        Datatype::Ci16Be => components::<2, _>(bytes, flat, |b| {
+            f32::from(i16::from_be_bytes(b)) / CI16_FULL_SCALE
+        }),
         Datatype::Ci8 => {
-            let s = 1.0 / CI8_FULL_SCALE;
-            for (o, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
-                *o = Complex32::new(f32::from(b[0] as i8) * s, f32::from(b[1] as i8) * s);
-            }
+            components::<1, _>(bytes, flat, |b| f32::from(b[0] as i8) / CI8_FULL_SCALE)
         }
-        Datatype::Cu8 => {
-            let s = 1.0 / CI8_FULL_SCALE;
-            for (o, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
-                *o = Complex32::new(
-                    (f32::from(b[0]) - CU8_OFFSET) * s,
-                    (f32::from(b[1]) - CU8_OFFSET) * s,
-                );
-            }
-        }
-        Datatype::Cf32Le => cf32(bytes, out, f32::from_le_bytes),
-        Datatype::Cf32Be => cf32(bytes, out, f32::from_be_bytes),
-        Datatype::Cf64Le => cf64(bytes, out, f64::from_le_bytes),
-        Datatype::Cf64Be => cf64(bytes, out, f64::from_be_bytes),
+        Datatype::Cu8 => components::<1, _>(bytes, flat, |b| {
+            (f32::from(b[0]) - CU8_OFFSET) / CI8_FULL_SCALE
+        }),
+        Datatype::Cf32Le => components::<4, _>(bytes, flat, f32::from_le_bytes),
+        Datatype::Cf32Be => components::<4, _>(bytes, flat, f32::from_be_bytes),
+        Datatype::Cf64Le => components::<8, _>(bytes, flat, |b| f64::from_le_bytes(b) as f32),
+        Datatype::Cf64Be => components::<8, _>(bytes, flat, |b| f64::from_be_bytes(b) as f32),
     }
     if dt.is_float() {
-        sanitize(out)
+        let n = out.len().min(bytes.len() / dt.bytes_per_sample());
+        sanitize(&mut out[..n])
     } else {
         0
     }
 }
 
+/// Converts each `N`-byte component of `bytes` with `conv` into `flat`. Dividing by a power-of-two full
+/// scale is exact, so it equals multiplying by its inverse.
 #[inline(always)]
-fn ci16(bytes: &[u8], out: &mut [Complex32], conv: fn([u8; 2]) -> i16) {
-    let s = 1.0 / CI16_FULL_SCALE;
-    for (o, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
-        *o = Complex32::new(
-            f32::from(conv([b[0], b[1]])) * s,
-            f32::from(conv([b[2], b[3]])) * s,
-        );
-    }
-}
-
-#[inline(always)]
-fn cf32(bytes: &[u8], out: &mut [Complex32], conv: fn([u8; 4]) -> f32) {
-    for (o, b) in out.iter_mut().zip(bytes.chunks_exact(8)) {
-        *o = Complex32::new(
-            conv([b[0], b[1], b[2], b[3]]),
-            conv([b[4], b[5], b[6], b[7]]),
-        );
-    }
-}
-
-#[inline(always)]
-fn cf64(bytes: &[u8], out: &mut [Complex32], conv: fn([u8; 8]) -> f64) {
-    for (o, b) in out.iter_mut().zip(bytes.chunks_exact(16)) {
-        let mut re = [0u8; 8];
-        let mut im = [0u8; 8];
-        re.copy_from_slice(&b[..8]);
-        im.copy_from_slice(&b[8..]);
-        *o = Complex32::new(conv(re) as f32, conv(im) as f32);
+fn components<const N: usize, F: Fn([u8; N]) -> f32>(bytes: &[u8], flat: &mut [f32], conv: F) {
+    for (o, b) in flat.iter_mut().zip(bytes.chunks_exact(N)) {
+        let mut a = [0u8; N];
+        a.copy_from_slice(b);
+        *o = conv(a);
     }
 }
 
 /// Replaces non-finite samples by 0 and returns their count. The count pass is branch-free and runs
 /// first; the zeroing pass only runs when there is something to zero, which real captures almost never have.
-pub(crate) fn sanitize(out: &mut [Complex32]) -> u64 {
+pub fn sanitize(out: &mut [Complex32]) -> u64 {
     let bad = out
         .iter()
         .map(|c| u64::from(!(c.re.is_finite() & c.im.is_finite())))

@@ -20,7 +20,7 @@ mod wav;
 pub use capture_info::{CaptureFormat, CaptureInfo, Segment};
 pub use chunk::{Gap, SampleChunk};
 pub use datatype::{Datatype, ALL_DATATYPES};
-pub use decode::encode;
+pub use decode::{decode_into, encode};
 pub use raw::RawOptions;
 pub use reader::{open, read_capture, CaptureReader};
 pub use sigmf_writer::{SigmfWriter, SigmfWriterOptions, WriteStats};

@@ -23,6 +23,9 @@ use std::path::Path;
 
 /// Samples per internal read when a whole capture or a scan is read (4 Mi samples: 16-64 MB buffers).
 const BULK_CHUNK: usize = 1 << 22;
+/// Samples per read+convert step: 16 Ki samples (32-256 KB of raw bytes) stay in the L2 cache between
+/// the read and the conversion; measured by bench/iq_read.rs (large single reads were ~2x slower).
+const DECODE_BLOCK: usize = 1 << 14;
 
 /// Where the samples come from.
 #[derive(Debug)]
@@ -95,7 +98,7 @@ pub fn open(path: &Path, raw: Option<&RawOptions>) -> Result<CaptureReader> {
             path,
             std::io::Error::new(
                 std::io::ErrorKind::NotFound,
-                "no such file, and no NAME.sigmf-meta",
+                "no such file (nor a NAME.sigmf-meta beside it)",
             ),
         ));
     } else {
@@ -197,7 +200,7 @@ impl CaptureReader {
         chunk.first_sample = self.pos;
         chunk.time = self.sample_time(self.pos);
         chunk.gap_before = None;
-        chunk.samples.clear();
+        // No clear(): `fill` overwrites every sample, so a reused buffer of the same size is not re-zeroed.
         chunk.samples.resize(n, Complex32::new(0.0, 0.0));
         chunk.non_finite = self.fill(&mut chunk.samples)?;
         Ok(true)
@@ -294,14 +297,24 @@ impl CaptureReader {
                     }
                 };
                 let bad = if dt == Datatype::Cf32Le && cfg!(target_endian = "little") {
-                    // Same byte layout as Complex32 (two f32, repr(C)) on this host: read in place.
-                    file.read_exact(bytemuck::cast_slice_mut(out))
-                        .map_err(short)?;
-                    decode::sanitize(out)
+                    // Same byte layout as Complex32 (two f32, repr(C)) on this host: read in place,
+                    // block by block so that the non-finite check finds the block still in cache.
+                    let mut bad = 0;
+                    for block in out.chunks_mut(DECODE_BLOCK) {
+                        file.read_exact(bytemuck::cast_slice_mut(block))
+                            .map_err(short)?;
+                        bad += decode::sanitize(block);
+                    }
+                    bad
                 } else {
-                    scratch.resize(out.len() * bps as usize, 0);
-                    file.read_exact(scratch).map_err(short)?;
-                    decode::decode_into(dt, scratch, out)
+                    // Small blocks keep the raw bytes in cache between the read and the conversion.
+                    let mut bad = 0;
+                    for block in out.chunks_mut(DECODE_BLOCK) {
+                        scratch.resize(block.len() * bps as usize, 0);
+                        file.read_exact(scratch).map_err(short)?;
+                        bad += decode::decode_into(dt, scratch, block);
+                    }
+                    bad
                 };
                 *file_pos += out.len() as u64 * bps;
                 bad

@@ -36,18 +36,13 @@ pub fn encode(c: &[u8]) -> [Vec<u8>; 3] {
     d
 }
 
-/// Maximum-likelihood decoding of a tail-biting code word from soft values: `llr[j][i]` is the
-/// log-likelihood ratio of d^(j)_i, positive for bit 0. Runs one Viterbi pass per start state and
-/// keeps the best path that ends where it started (exact for tail-biting; 64 x K x 64 steps, cheap at
-/// the BCH's K = 40). Returns the bits and the path metric (the correlation of the chosen code word
-/// with the soft input; larger is better).
-pub fn decode_tail_biting(llr: &[Vec<f32>; 3]) -> (Vec<u8>, f32) {
-    let k = llr[0].len();
-    if k == 0 {
-        return (Vec::new(), 0.0);
-    }
-    // Branch metric per step and register value (input bit + 6 state bits): sum of +-llr.
-    let mut bm = vec![[0f32; 2 * STATES]; k];
+/// Extension on each side of the circularly extended block: eight constraint lengths. The textbook five
+/// lost 4 of 300 words that ML decodes at a 14% word error rate (test below); eight lose 1.
+pub const WRAP_DEPTH: usize = 8 * (MEMORY + 1);
+
+/// Branch metrics per step and register value (input bit in bit 6 + 6 state bits): sum of +-llr.
+fn branch_metrics(llr: &[Vec<f32>; 3]) -> Vec<[f32; 2 * STATES]> {
+    let mut bm = vec![[0f32; 2 * STATES]; llr[0].len()];
     for (i, row) in bm.iter_mut().enumerate() {
         for (reg, m) in row.iter_mut().enumerate() {
             let o = outputs(reg as u8);
@@ -56,6 +51,89 @@ pub fn decode_tail_biting(llr: &[Vec<f32>; 3]) -> (Vec<u8>, f32) {
                 .sum();
         }
     }
+    bm
+}
+
+/// Fast tail-biting decoding (wrap-around Viterbi by circular extension): one trellis over the block
+/// extended by WRAP_DEPTH steps on each side, all start states equally likely, traceback from the best
+/// end state; the middle K decisions are kept. About 1/17 of the work of [`decode_tail_biting_ml`] at
+/// K = 40 with near-ML performance (the CRC catches the rare difference). `llr[j][i]` is the LLR of
+/// d^(j)_i, positive for bit 0. Returns the bits and the final path metric.
+pub fn decode_tail_biting(llr: &[Vec<f32>; 3]) -> (Vec<u8>, f32) {
+    let k = llr[0].len();
+    if k == 0 {
+        return (Vec::new(), 0.0);
+    }
+    let bm = branch_metrics(llr);
+    let d = WRAP_DEPTH;
+    let total = k + 2 * d;
+    let step = |t: usize| (t + k * (d / k + 1) - d) % k;
+    let mut surv = vec![[0u8; STATES]; total];
+    let mut metric = [0f32; STATES];
+    let mut next = [0f32; STATES];
+    for (t, sv) in surv.iter_mut().enumerate() {
+        let row = &bm[step(t)];
+        for (ns, (nm, s_out)) in next.iter_mut().zip(sv.iter_mut()).enumerate() {
+            // The two predecessors of ns differ in the bit that left the register.
+            let p0 = (ns << 1) & (STATES - 1);
+            let p1 = p0 | 1;
+            let input = (ns >> (MEMORY - 1)) << MEMORY;
+            let m0 = metric[p0] + row[input | p0];
+            let m1 = metric[p1] + row[input | p1];
+            if m1 > m0 {
+                *nm = m1;
+                *s_out = 1;
+            } else {
+                *nm = m0;
+                *s_out = 0;
+            }
+        }
+        // Renormalise: metrics only matter relative to each other.
+        let top = next.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        for (m, n) in metric.iter_mut().zip(&next) {
+            *m = n - top;
+        }
+    }
+    let (mut s, _) = metric
+        .iter()
+        .enumerate()
+        .fold((0usize, f32::NEG_INFINITY), |b, (i, &m)| {
+            if m > b.1 {
+                (i, m)
+            } else {
+                b
+            }
+        });
+    let mut bits = vec![0u8; k];
+    for t in (0..total).rev() {
+        if t >= d && t < d + k {
+            bits[step(t)] = ((s >> (MEMORY - 1)) & 1) as u8;
+        }
+        s = ((s << 1) & (STATES - 1)) | usize::from(surv[t][s]);
+    }
+    let c = encode(&bits);
+    let score: f32 = (0..3)
+        .map(|j| {
+            c[j].iter()
+                .zip(&llr[j])
+                .map(|(&b, &l)| if b == 0 { l } else { -l })
+                .sum::<f32>()
+        })
+        .sum();
+    (bits, score)
+}
+
+/// Maximum-likelihood decoding of a tail-biting code word from soft values: `llr[j][i]` is the
+/// log-likelihood ratio of d^(j)_i, positive for bit 0. Runs one Viterbi pass per start state and
+/// keeps the best path that ends where it started (exact; 64 x K x 64 steps). The reference for
+/// [`decode_tail_biting`]. Returns the bits and the path metric (the correlation of the chosen code word
+/// with the soft input; larger is better).
+pub fn decode_tail_biting_ml(llr: &[Vec<f32>; 3]) -> (Vec<u8>, f32) {
+    let k = llr[0].len();
+    if k == 0 {
+        return (Vec::new(), 0.0);
+    }
+    let bm = branch_metrics(llr);
     let mut best = (f32::NEG_INFINITY, 0usize);
     let mut surv = vec![[0u8; STATES]; k];
     let mut metric = [f32::NEG_INFINITY; STATES];
@@ -147,8 +225,40 @@ mod tests {
             llr[1][17] = -llr[1][17];
             llr[2][29] = -llr[2][29];
             llr[0][38] = -llr[0][38];
-            let (bits, _) = decode_tail_biting(&llr);
-            assert_eq!(bits, c);
+            assert_eq!(decode_tail_biting(&llr).0, c);
+            assert_eq!(decode_tail_biting_ml(&llr).0, c);
         }
+    }
+
+    #[test]
+    fn fast_decoder_agrees_with_ml_on_noisy_words() {
+        use rand::{Rng, SeedableRng};
+        use rand_distr::StandardNormal;
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
+        let (mut lost, mut ml_right, mut fast_right) = (0, 0, 0);
+        let n = 300;
+        for _ in 0..n {
+            let c: Vec<u8> = (0..40).map(|_| rng.gen_range(0..2)).collect();
+            let d = encode(&c);
+            // Rate 1/3 at Es/N0 = -1 dB per code bit: word errors happen, so disagreements would show.
+            let sd = 1.12f32;
+            let llr: [Vec<f32>; 3] = std::array::from_fn(|j| {
+                d[j].iter()
+                    .map(|&b| 1.0 - 2.0 * f32::from(b) + sd * rng.sample::<f32, _>(StandardNormal))
+                    .collect()
+            });
+            let f = decode_tail_biting(&llr).0;
+            let m = decode_tail_biting_ml(&llr).0;
+            // Words the ML decoder gets right and the fast one does not: the price of the shortcut.
+            lost += usize::from(m == c && f != c);
+            ml_right += usize::from(m == c);
+            fast_right += usize::from(f == c);
+        }
+        println!("fast {fast_right}, ml {ml_right} of {n} right; lost {lost}");
+        assert!(ml_right < n, "noise too weak to test anything");
+        assert!(
+            lost * 100 <= n,
+            "fast decoder lost {lost} of {n} words ML decodes"
+        );
     }
 }

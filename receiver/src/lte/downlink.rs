@@ -281,6 +281,7 @@ impl DownlinkGenerator {
             2 => std::f32::consts::FRAC_1_SQRT_2,
             _ => 0.5,
         } * std::f32::consts::FRAC_1_SQRT_2;
+        let amp_bits = amp.to_bits();
         // Load threshold on a 32-bit uniform draw.
         let thr = (f64::from(load) * f64::from(u32::MAX)) as u64;
         let n_sc = self.num.n_sc();
@@ -295,9 +296,10 @@ impl DownlinkGenerator {
                     continue;
                 }
                 for (p, g) in grids.iter_mut().enumerate() {
-                    let b = (r >> (32 + 2 * p)) & 3;
-                    let re = if b & 1 == 0 { amp } else { -amp };
-                    let im = if b & 2 == 0 { amp } else { -amp };
+                    // Random signs straight into the float sign bits: no data-dependent branches.
+                    let b = (r >> (32 + 2 * p)) as u32;
+                    let re = f32::from_bits(amp_bits | ((b & 1) << 31));
+                    let im = f32::from_bits(amp_bits | ((b & 2) << 30));
                     g.set(k, l, Complex32::new(re, im));
                 }
             }
@@ -398,6 +400,11 @@ mod tests {
                 .count()
         };
         assert_eq!(nz(&a[0]), 180 * 14);
+        // Unit-power QPSK with balanced random signs.
+        let all: Vec<Complex32> = (0..14).flat_map(|l| a[0].symbol(l).to_vec()).collect();
+        assert!(all.iter().all(|v| (v.norm() - 1.0).abs() < 1e-6));
+        let mean: Complex32 = all.iter().sum::<Complex32>() / all.len() as f32;
+        assert!(mean.norm() < 0.05, "filler mean {mean}");
         // Empty: CRS only, 4 symbols x 2 per RB x 15 RB.
         assert_eq!(nz(&b[0]), 4 * 30);
         // Subframe 0 with full load: all but the PSS/SSS guards (2 x 10) and the PBCH REs reserved for

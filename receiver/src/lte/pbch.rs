@@ -269,15 +269,17 @@ impl PbchDecoder {
                     .collect();
                 let mut soft = BchSoft::new(e);
                 soft.add(&d, seg * q);
-                if let Some(b) = soft.decode() {
-                    if b.ports == ports {
-                        let mib = Mib::from_bits(&b.payload, seg as u8)?;
-                        return Some(PbchDecoded {
-                            mib,
-                            ports,
-                            segment: seg as u8,
-                        });
-                    }
+                // A CRC pass with another port count's mask, or with a reserved bandwidth, is a false
+                // alarm of this hypothesis: keep searching.
+                let Some(b) = soft.decode().filter(|b| b.ports == ports) else {
+                    continue;
+                };
+                if let Some(mib) = Mib::from_bits(&b.payload, seg as u8) {
+                    return Some(PbchDecoded {
+                        mib,
+                        ports,
+                        segment: seg as u8,
+                    });
                 }
             }
         }
@@ -365,8 +367,14 @@ mod tests {
     }
 
     #[test]
-    fn encode_map_extract_decode_for_all_ports() {
-        let num = Numerology::new(25, CyclicPrefix::Normal).expect("standard");
+    fn encode_map_extract_decode_for_all_ports_and_both_cps() {
+        for cp in [CyclicPrefix::Normal, CyclicPrefix::Extended] {
+            encode_map_extract_decode(&Numerology::new(25, cp).expect("standard"));
+        }
+    }
+
+    fn encode_map_extract_decode(num: &Numerology) {
+        let num = num.clone();
         for ports in [1u8, 2, 4] {
             for sfn in [0u16, 5, 514, 1023] {
                 let mib = Mib {

@@ -1,12 +1,14 @@
 //! From a validated [`SynthConfig`] to a running [`Synthesizer`] and its [`Truth`]: per-cell channels,
 //! powers, the noise level that the per-RE SNR definition asks for, and the truth of every cell.
 
-use super::channel::{Channel, Path, StaticChannel, SPEED_OF_LIGHT_M_S};
+use super::channel::{Channel, Path, StaticChannel};
 use super::config::{CellSpec, SynthConfig};
 use super::engine::{SynthCell, Synthesizer};
 use super::noise::Awgn;
 use super::source::GridSource;
-use super::truth::{first_frame_start, Truth, TruthCell, TruthTap, FRAME_START_NOTE, SNR_DEFINITION};
+use super::truth::{
+    first_frame_start, Truth, TruthCell, TruthTap, FRAME_START_NOTE, SNR_DEFINITION,
+};
 use crate::lte::{Numerology, ResourceGrid};
 use crate::{Complex32, Result};
 use num_complex::Complex64;
@@ -40,13 +42,17 @@ pub fn noise_seed(seed: u64) -> u64 {
 }
 
 /// The channel of a cell spec at capture rate `fs`.
-pub fn cell_channel(c: &CellSpec, fs: f64, center_frequency: Option<f64>, carrier_phase: bool) -> StaticChannel {
+pub fn cell_channel(
+    c: &CellSpec,
+    fs: f64,
+    center_frequency: Option<f64>,
+    carrier_phase: bool,
+) -> StaticChannel {
     let delay_rate = match center_frequency {
-        // A Doppler f_D comes from a radial speed v = -f_D c / f_c... the delay changes at -v/c = -f_D/f_c.
+        // A Doppler f_D comes from a closing speed v = f_D c / f_c; the delay changes at -v/c = -f_D/f_c.
         Some(fc) => -c.doppler / fc,
         None => 0.0,
     };
-    debug_assert!(SPEED_OF_LIGHT_M_S > 0.0);
     StaticChannel {
         delay0_s: c.delay / fs,
         delay_rate,
@@ -60,7 +66,11 @@ pub fn cell_channel(c: &CellSpec, fs: f64, center_frequency: Option<f64>, carrie
                 )
             })
             .collect(),
-        carrier_hz: if carrier_phase { center_frequency } else { None },
+        carrier_hz: if carrier_phase {
+            center_frequency
+        } else {
+            None
+        },
     }
 }
 
@@ -83,10 +93,14 @@ pub fn re_power(
     fs: f64,
 ) -> f64 {
     let num: Numerology = source.numerology().clone();
-    let mut grids: Vec<ResourceGrid> = (0..source.ports()).map(|_| ResourceGrid::new(&num)).collect();
+    let mut grids: Vec<ResourceGrid> = (0..source.ports())
+        .map(|_| ResourceGrid::new(&num))
+        .collect();
     let mut paths: Vec<Path> = Vec::new();
     channel.paths_at(0.0, &mut paths);
-    let fi: Vec<i64> = (0..num.n_sc()).map(|k| num.subcarrier_freq_index(k)).collect();
+    let fi: Vec<i64> = (0..num.n_sc())
+        .map(|k| num.subcarrier_freq_index(k))
+        .collect();
     let mut h = vec![Complex32::default(); num.n_sc()];
     // The delay's whole-sample part does not change |H|; the residual is what shapes it.
     let terms: Vec<(f64, Complex64)> = paths.iter().map(|p| (p.delay_s * fs, p.gain)).collect();
@@ -115,7 +129,11 @@ pub fn re_power(
 }
 
 /// Builds the synthesiser and the truth of a capture named `name`.
-pub fn build(cfg: &SynthConfig, name: &str, make_source: &mut SourceFactory<'_>) -> Result<BuiltSynth> {
+pub fn build(
+    cfg: &SynthConfig,
+    name: &str,
+    make_source: &mut SourceFactory<'_>,
+) -> Result<BuiltSynth> {
     let geo = cfg.validate()?;
     let fs = geo.sample_rate;
     let mut cells = Vec::with_capacity(cfg.cells.len());
@@ -128,7 +146,14 @@ pub fn build(cfg: &SynthConfig, name: &str, make_source: &mut SourceFactory<'_>)
         let weights = port_weights(c);
         let mut pre_source = make_source(c, seed)?;
         let mut pre_channel = cell_channel(c, fs, cfg.center_frequency, cfg.carrier_phase);
-        let p_re = re_power(pre_source.as_mut(), &mut pre_channel, amplitude, &weights, c.sfn, fs);
+        let p_re = re_power(
+            pre_source.as_mut(),
+            &mut pre_channel,
+            amplitude,
+            &weights,
+            c.sfn,
+            fs,
+        );
         re_powers.push(p_re);
         let n_sc = pre_source.numerology().n_sc() as f64;
         mean_power += p_re * n_sc / geo.fft_size as f64;
@@ -136,16 +161,11 @@ pub fn build(cfg: &SynthConfig, name: &str, make_source: &mut SourceFactory<'_>)
         let mut ch_for_truth = channel.clone();
         let mut scratch = Vec::new();
         let frame_len = (geo.fft_size * 150) as f64;
-        let (frame_start, sfn_at) = first_frame_start(
-            frame_len,
-            cfg.start_offset as f64,
-            c.sfn,
-            fs,
-            &mut |t| {
+        let (frame_start, sfn_at) =
+            first_frame_start(frame_len, cfg.start_offset as f64, c.sfn, fs, &mut |t| {
                 ch_for_truth.paths_at(t, &mut scratch);
                 scratch.first().map_or(0.0, |p| p.delay_s * fs)
-            },
-        );
+            });
         truth_cells.push(TruthCell {
             pci: c.pci,
             n_id_1: c.pci / 3,
@@ -178,14 +198,24 @@ pub fn build(cfg: &SynthConfig, name: &str, make_source: &mut SourceFactory<'_>)
         });
     }
     // The strongest cell by per-RE power sets the noise level and the headline CFO.
-    let strongest = re_powers
-        .iter()
-        .enumerate()
-        .fold(0usize, |best, (i, &p)| if p > re_powers[best] { i } else { best });
-    let noise_variance = cfg.snr_db.map(|snr| re_powers[strongest] / 10f64.powf(snr / 10.0));
+    let strongest =
+        re_powers.iter().enumerate().fold(
+            0usize,
+            |best, (i, &p)| if p > re_powers[best] { i } else { best },
+        );
+    let noise_variance = cfg
+        .snr_db
+        .map(|snr| re_powers[strongest] / 10f64.powf(snr / 10.0));
     let noise = noise_variance.map(|v| Awgn::new(v, noise_seed(cfg.seed)));
     mean_power += noise_variance.unwrap_or(0.0);
-    let synth = Synthesizer::new(fs, geo.fft_size, cfg.start_offset, geo.samples, cells, noise)?;
+    let synth = Synthesizer::new(
+        fs,
+        geo.fft_size,
+        cfg.start_offset,
+        geo.samples,
+        cells,
+        noise,
+    )?;
     let truth = Truth {
         name: name.to_string(),
         sample_rate: fs,

@@ -124,7 +124,9 @@ mod tests {
     #[test]
     fn stepped_response_matches_direct_evaluation() {
         let num = Numerology::new(25, CyclicPrefix::Normal).expect("standard");
-        let fi: Vec<i64> = (0..num.n_sc()).map(|k| num.subcarrier_freq_index(k)).collect();
+        let fi: Vec<i64> = (0..num.n_sc())
+            .map(|k| num.subcarrier_freq_index(k))
+            .collect();
         let terms = [
             (0.25, Complex64::new(1.0, 0.0)),
             (9.7, Complex64::from_polar(0.5, 1.0)),

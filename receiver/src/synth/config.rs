@@ -1,7 +1,7 @@
 //! What the user asks `cellnav synth` for (a JSON config file or CLI flags), and its validation: every
 //! impossible value is rejected once, here, with a message naming the field.
 
-use crate::lte::numerology::{CyclicPrefix, SUBCARRIER_SPACING_HZ, STANDARD_N_RB};
+use crate::lte::numerology::{CyclicPrefix, STANDARD_N_RB, SUBCARRIER_SPACING_HZ};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 
@@ -153,7 +153,11 @@ pub fn capture_fft_size(sample_rate: f64) -> Result<usize> {
     finite("sample rate", sample_rate)?;
     let n = sample_rate / SUBCARRIER_SPACING_HZ;
     let ni = n.round();
-    if sample_rate <= 0.0 || (n - ni).abs() > 1e-9 || ni as usize % FFT_SIZE_QUANTUM != 0 || ni as usize > MAX_FFT_SIZE {
+    if sample_rate <= 0.0
+        || (n - ni).abs() > 1e-9
+        || !(ni as usize).is_multiple_of(FFT_SIZE_QUANTUM)
+        || ni as usize > MAX_FFT_SIZE
+    {
         return Err(Error::invalid(
             "sample rate",
             format!(
@@ -183,13 +187,19 @@ impl SynthConfig {
             if !(SNR_RANGE_DB.0..=SNR_RANGE_DB.1).contains(&s) {
                 return Err(Error::invalid(
                     "snr",
-                    format!("{s} dB is outside [{}, {}] dB", SNR_RANGE_DB.0, SNR_RANGE_DB.1),
+                    format!(
+                        "{s} dB is outside [{}, {}] dB",
+                        SNR_RANGE_DB.0, SNR_RANGE_DB.1
+                    ),
                 ));
             }
         }
         if let Some(f) = self.center_frequency {
             if !f.is_finite() || f <= 0.0 {
-                return Err(Error::invalid("frequency", format!("{f} Hz must be positive")));
+                return Err(Error::invalid(
+                    "frequency",
+                    format!("{f} Hz must be positive"),
+                ));
             }
         }
         if let Some(d) = &self.datetime {
@@ -210,16 +220,14 @@ impl SynthConfig {
         for c in &self.cells {
             c.validate(self.center_frequency)?;
             if seen.contains(&c.pci) {
-                return Err(Error::invalid("cell", format!("PCI {} is given twice", c.pci)));
+                return Err(Error::invalid(
+                    "cell",
+                    format!("PCI {} is given twice", c.pci),
+                ));
             }
             seen.push(c.pci);
         }
-        let widest = self
-            .cells
-            .iter()
-            .map(|c| c.n_rb)
-            .max()
-            .unwrap_or(6);
+        let widest = self.cells.iter().map(|c| c.n_rb).max().unwrap_or(6);
         let sample_rate = match self.sample_rate {
             Some(r) => r,
             // Numerology::new accepts every n_rb validated above.
@@ -242,13 +250,19 @@ impl SynthConfig {
             if c.cfo.abs() >= sample_rate / 2.0 {
                 return Err(Error::invalid(
                     "cfo",
-                    format!("cell {}: {} Hz is beyond the Nyquist limit of {sample_rate} Hz", c.pci, c.cfo),
+                    format!(
+                        "cell {}: {} Hz is beyond the Nyquist limit of {sample_rate} Hz",
+                        c.pci, c.cfo
+                    ),
                 ));
             }
         }
         let samples = (dur * 1e-3 * sample_rate).round() as u64;
         if samples == 0 {
-            return Err(Error::invalid("duration", format!("{dur} ms is less than one sample")));
+            return Err(Error::invalid(
+                "duration",
+                format!("{dur} ms is less than one sample"),
+            ));
         }
         Ok(Geometry {
             sample_rate,
@@ -279,7 +293,10 @@ impl CellSpec {
     fn validate(&self, center_frequency: Option<f64>) -> Result<()> {
         let who = |f: &str| format!("cell {} {f}", self.pci);
         if self.pci > MAX_PCI {
-            return Err(Error::invalid("cell pci", format!("{} is above {MAX_PCI}", self.pci)));
+            return Err(Error::invalid(
+                "cell pci",
+                format!("{} is above {MAX_PCI}", self.pci),
+            ));
         }
         if !STANDARD_N_RB.contains(&self.n_rb) {
             return Err(Error::invalid(
@@ -288,23 +305,38 @@ impl CellSpec {
             ));
         }
         if ![1, 2, 4].contains(&self.ports) {
-            return Err(Error::invalid(who("ports"), format!("{} is not 1, 2 or 4", self.ports)));
+            return Err(Error::invalid(
+                who("ports"),
+                format!("{} is not 1, 2 or 4", self.ports),
+            ));
         }
         let p = finite(&who("power_db"), self.power_db)?;
         if p.abs() > MAX_ABS_POWER_DB {
-            return Err(Error::invalid(who("power_db"), format!("{p} dB is beyond +-{MAX_ABS_POWER_DB} dB")));
+            return Err(Error::invalid(
+                who("power_db"),
+                format!("{p} dB is beyond +-{MAX_ABS_POWER_DB} dB"),
+            ));
         }
         let d = finite(&who("delay"), self.delay)?;
         if d < 0.0 {
-            return Err(Error::invalid(who("delay"), format!("{d} samples is negative")));
+            return Err(Error::invalid(
+                who("delay"),
+                format!("{d} samples is negative"),
+            ));
         }
         finite(&who("cfo"), self.cfo)?;
         if self.sfn > 1023 {
-            return Err(Error::invalid(who("sfn"), format!("{} is above 1023", self.sfn)));
+            return Err(Error::invalid(
+                who("sfn"),
+                format!("{} is above 1023", self.sfn),
+            ));
         }
         let dop = finite(&who("doppler"), self.doppler)?;
         if dop.abs() > MAX_DOPPLER_HZ {
-            return Err(Error::invalid(who("doppler"), format!("{dop} Hz is beyond +-{MAX_DOPPLER_HZ} Hz")));
+            return Err(Error::invalid(
+                who("doppler"),
+                format!("{dop} Hz is beyond +-{MAX_DOPPLER_HZ} Hz"),
+            ));
         }
         if dop != 0.0 && center_frequency.is_none() {
             return Err(Error::invalid(
@@ -333,7 +365,10 @@ impl CellSpec {
             }
             let g = finite(&who("tap gain_db"), t.gain_db)?;
             if g.abs() > MAX_ABS_POWER_DB {
-                return Err(Error::invalid(who("tap gain_db"), format!("{g} dB is beyond +-{MAX_ABS_POWER_DB} dB")));
+                return Err(Error::invalid(
+                    who("tap gain_db"),
+                    format!("{g} dB is beyond +-{MAX_ABS_POWER_DB} dB"),
+                ));
             }
             finite(&who("tap phase_deg"), t.phase_deg)?;
         }
@@ -430,11 +465,14 @@ mod tests {
 
     #[test]
     fn parses_cell_and_tap_flags() {
-        let c = CellSpec::parse_kv("pci=17,n_rb=25,ports=2,power_db=-3,delay=0.25,cfo=1500,sfn=7,doppler=0")
-            .expect("parses");
+        let c = CellSpec::parse_kv(
+            "pci=17,n_rb=25,ports=2,power_db=-3,delay=0.25,cfo=1500,sfn=7,doppler=0",
+        )
+        .expect("parses");
         assert_eq!((c.pci, c.n_rb, c.ports, c.sfn), (17, 25, 2, 7));
         assert_eq!((c.power_db, c.delay, c.cfo), (-3.0, 0.25, 1500.0));
-        let (pci, t) = parse_tap_kv("cell=17,delay_ns=300,gain_db=-6,phase_deg=90").expect("parses");
+        let (pci, t) =
+            parse_tap_kv("cell=17,delay_ns=300,gain_db=-6,phase_deg=90").expect("parses");
         assert_eq!(pci, 17);
         assert_eq!((t.delay_ns, t.gain_db, t.phase_deg), (300.0, -6.0, 90.0));
     }

@@ -126,8 +126,8 @@ impl Synthesizer {
         cells: Vec<SynthCell>,
         noise: Option<Awgn>,
     ) -> Result<Self> {
-        let start_offset = i64::try_from(start_offset)
-            .map_err(|_| Error::invalid("start offset", "too large"))?;
+        let start_offset =
+            i64::try_from(start_offset).map_err(|_| Error::invalid("start offset", "too large"))?;
         let mut states = Vec::with_capacity(cells.len());
         for mut cell in cells {
             let num = cell.source.numerology().clone();
@@ -149,11 +149,14 @@ impl Synthesizer {
                 ));
             }
             let num_cap = capture_numerology(&num, fft_cap);
-            let freq_index = (0..num.n_sc()).map(|k| num.subcarrier_freq_index(k)).collect();
+            let freq_index = (0..num.n_sc())
+                .map(|k| num.subcarrier_freq_index(k))
+                .collect();
             let s = num_cap.samples_per_subframe() as i64;
             // Start with the subframe that begins at or before capture index 0 for the longest path.
             let mut paths = Vec::new();
-            cell.channel.paths_at(-(start_offset as f64) / sample_rate, &mut paths);
+            cell.channel
+                .paths_at(-(start_offset as f64) / sample_rate, &mut paths);
             let dmax = paths
                 .iter()
                 .map(|p| p.delay_s * sample_rate)
@@ -162,7 +165,7 @@ impl Synthesizer {
             let max_sym = num_cap.cp_len(0) + fft_cap;
             states.push(CellState {
                 modulator: OfdmModulator::new(&num_cap),
-                rotator: Rotator::new(cell.rotation_hz, sample_rate),
+                rotator: Rotator::new(cell.rotation_hz, sample_rate, max_sym),
                 grids: (0..ports).map(|_| ResourceGrid::new(&num)).collect(),
                 combined: vec![Complex32::default(); num.n_sc()],
                 freq: vec![Complex32::default(); num.n_sc()],
@@ -216,7 +219,13 @@ impl Synthesizer {
             self.acc.resize(len, Complex32::default());
         }
         for c in &mut self.cells {
-            c.fill_until(end, self.start_offset, self.fs, &mut self.acc, self.acc_base);
+            c.fill_until(
+                end,
+                self.start_offset,
+                self.fs,
+                &mut self.acc,
+                self.acc_base,
+            );
         }
         out.extend_from_slice(&self.acc[..len]);
         if let Some(n) = &mut self.noise {
@@ -321,7 +330,8 @@ impl CellState {
             }
             self.cached_groups.clone_from(&self.groups);
         }
-        let len = self.num_cap.cp_len(l % self.num_cap.cp.symbols_per_slot()) + self.num_cap.fft_size;
+        let len =
+            self.num_cap.cp_len(l % self.num_cap.cp.symbols_per_slot()) + self.num_cap.fft_size;
         for (g, h) in self.cached_groups.iter().zip(&self.cached_h) {
             for ((f, &c), &hk) in self.freq.iter_mut().zip(&self.combined).zip(h) {
                 *f = c * hk;

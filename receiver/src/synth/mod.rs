@@ -24,3 +24,15 @@ pub use noise::Awgn;
 pub use rotator::Rotator;
 pub use source::{lte_source, GridSource, RandomQpskSource};
 pub use truth::{Truth, TruthCell, TruthTap};
+
+/// Synthesises a whole capture in memory (for tests and benchmarks of short captures): the samples
+/// and the truth, from the same engine that `cellnav synth` streams to disk.
+pub fn generate(cfg: &SynthConfig, name: &str) -> crate::Result<(Vec<crate::Complex32>, Truth)> {
+    let mut built = build(cfg, name, &mut |spec, seed| lte_source(spec, seed))?;
+    let mut out = Vec::with_capacity(usize::try_from(built.synth.total_samples()).unwrap_or(0));
+    let mut block = Vec::new();
+    while built.synth.next_block(&mut block)? {
+        out.extend_from_slice(&block);
+    }
+    Ok((out, built.truth))
+}

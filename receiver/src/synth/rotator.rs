@@ -4,26 +4,30 @@
 use crate::Complex32;
 use num_complex::Complex64;
 
-/// Samples between renormalisations of the phasor recurrence: f64 rounding grows ~1e-16 per step, so
-/// 4096 steps keep |phasor| within 1e-12 of 1 (far below f32 sample precision).
-const RENORM_INTERVAL: usize = 4096;
-
-/// exp(j 2 pi f n / fs) for capture sample index n, by a phasor recurrence started exactly at each call.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// exp(j 2 pi f n / fs) for capture sample index n: the phasor at a block's first sample is computed
+/// exactly in f64, the rest of the block from a table of exp(j 2 pi f i / fs) (one f32 rounding per
+/// sample, no error growth along the block, and a loop the compiler vectorises).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Rotator {
     freq_hz: f64,
     sample_rate: f64,
-    step: Complex64,
+    table: Vec<Complex32>,
 }
 
 impl Rotator {
-    /// A rotator at `freq_hz` for a capture sampled at `sample_rate`.
-    pub fn new(freq_hz: f64, sample_rate: f64) -> Self {
-        let step = Complex64::from_polar(1.0, std::f64::consts::TAU * freq_hz / sample_rate);
+    /// A rotator at `freq_hz` for a capture sampled at `sample_rate`, for blocks of up to `max_len`
+    /// samples (longer blocks are processed in pieces).
+    pub fn new(freq_hz: f64, sample_rate: f64, max_len: usize) -> Self {
+        let table = (0..max_len.max(1))
+            .map(|i| {
+                let ph = std::f64::consts::TAU * (freq_hz * i as f64 / sample_rate).rem_euclid(1.0);
+                Complex32::new(ph.cos() as f32, ph.sin() as f32)
+            })
+            .collect();
         Rotator {
             freq_hz,
             sample_rate,
-            step,
+            table,
         }
     }
 
@@ -51,14 +55,13 @@ impl Rotator {
             }
             return;
         }
-        let mut ph = self.phasor_at(n0);
-        for (i, (d, s)) in dst.iter_mut().zip(src).enumerate() {
-            if i % RENORM_INTERVAL == RENORM_INTERVAL - 1 {
-                ph /= ph.norm();
+        let step = self.table.len();
+        for (piece, (dchunk, schunk)) in dst.chunks_mut(step).zip(src.chunks(step)).enumerate() {
+            let p0 = self.phasor_at(n0 + (piece * step) as i64);
+            let p0 = Complex32::new(p0.re as f32, p0.im as f32);
+            for ((d, s), t) in dchunk.iter_mut().zip(schunk).zip(&self.table) {
+                *d += *s * (p0 * *t);
             }
-            let p = Complex32::new(ph.re as f32, ph.im as f32);
-            *d += *s * p;
-            ph *= self.step;
         }
     }
 }
@@ -69,7 +72,7 @@ mod tests {
 
     #[test]
     fn phase_is_continuous_across_calls() {
-        let r = Rotator::new(1234.5, 1.92e6);
+        let r = Rotator::new(1234.5, 1.92e6, 300);
         let src = vec![Complex32::new(1.0, 0.0); 1000];
         let mut a = vec![Complex32::default(); 1000];
         r.rotate_add(500, &src, &mut a);
@@ -81,7 +84,7 @@ mod tests {
     #[test]
     fn phasor_exact_after_an_hour() {
         let fs = 30.72e6;
-        let r = Rotator::new(1500.0, fs);
+        let r = Rotator::new(1500.0, fs, 16);
         // 1500 Hz * 3600 s is an integer number of cycles: the phase must be back at 0.
         let n = (3600.0 * fs) as i64;
         let p = r.phasor_at(n);

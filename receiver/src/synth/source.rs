@@ -47,7 +47,9 @@ impl GridSource for RandomQpskSource {
         for (p, g) in grids.iter_mut().enumerate() {
             // One stream per (sfn, subframe, port) so that any subframe can be regenerated on its own.
             let key = (u64::from(sfn) << 16) | (u64::from(subframe) << 8) | p as u64;
-            let mut rng = Xoshiro256PlusPlus::seed_from_u64(self.seed ^ key.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(
+                self.seed ^ key.wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            );
             for l in 0..g.n_sym() {
                 for x in g.symbol_mut(l) {
                     let bits: u8 = rng.gen();

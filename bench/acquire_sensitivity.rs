@@ -1,0 +1,191 @@
+//! Acquisition sensitivity (issue 3): probability of the right PCI and frame timing (+-1 sample), and
+//! of a decoded MIB, against per-RE SNR for 40 ms captures at 25 PRB with a random carrier offset in
+//! +-20 kHz, a random PCI and a random start; and the false-alarm rate on noise-only captures.
+//! Run: `cargo bench --bench acquire_sensitivity` (CELLNAV_TRIALS=200 by default; prints a table and
+//! writes target/acquire_sensitivity.svg).
+
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+use receiver::acquire::{acquire, AcquireConfig};
+use receiver::synth::{generate, CellSpec, SynthConfig};
+use receiver::Complex32;
+use std::fmt::Write as _;
+
+const FS: f64 = 7.68e6;
+const DURATION_MS: f64 = 40.0;
+
+#[derive(Default, Clone, Copy)]
+struct Tally {
+    trials: u32,
+    found: u32,
+    mib: u32,
+    false_cells: u32,
+}
+
+fn trial(snr_db: Option<f64>, seed: u64) -> Tally {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let cfg_acq = AcquireConfig::default();
+    let mut t = Tally {
+        trials: 1,
+        ..Tally::default()
+    };
+    let Some(snr) = snr_db else {
+        let n = (FS * DURATION_MS * 1e-3) as usize;
+        let x: Vec<Complex32> = (0..n)
+            .map(|_| {
+                Complex32::new(
+                    rng.sample::<f32, _>(StandardNormal),
+                    rng.sample::<f32, _>(StandardNormal),
+                )
+            })
+            .collect();
+        let cells = acquire(&x, FS, &cfg_acq).unwrap_or_default();
+        t.false_cells = u32::from(!cells.is_empty());
+        return t;
+    };
+    let pci = rng.gen_range(0..504u16);
+    let mut cell = CellSpec::new(pci, 25);
+    cell.cfo = rng.gen_range(-20e3..20e3);
+    cell.sfn = rng.gen_range(0..1024u16);
+    let cfg = SynthConfig {
+        sample_rate: Some(FS),
+        duration_ms: DURATION_MS,
+        snr_db: Some(snr),
+        seed,
+        center_frequency: Some(1.955e9),
+        datetime: None,
+        start_offset: rng.gen_range(0..76_800u64),
+        datatype: Default::default(),
+        carrier_phase: false,
+        cells: vec![cell],
+    };
+    let Ok((x, truth)) = generate(&cfg, "trial") else {
+        return t;
+    };
+    let Ok(cells) = acquire(&x, FS, &cfg_acq) else {
+        return t;
+    };
+    let tc = &truth.cells[0];
+    let frame = FS * 0.01;
+    for c in &cells {
+        let d = (c.frame_start_sample - tc.frame_start_sample).rem_euclid(frame);
+        let ok = c.pci == tc.pci && d.min(frame - d) <= 1.0;
+        if ok {
+            t.found = 1;
+            if c.mib.as_ref().is_some_and(|m| m.n_rb == 25 && m.ports == 1) {
+                t.mib = 1;
+            }
+        } else {
+            t.false_cells += 1;
+        }
+    }
+    t
+}
+
+fn run_point(snr: Option<f64>, trials: u32, base_seed: u64) -> Tally {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .max(1) as u32;
+    let sums: Vec<Tally> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..threads)
+            .map(|k| {
+                s.spawn(move || {
+                    let mut acc = Tally::default();
+                    let mut i = k;
+                    while i < trials {
+                        let r = trial(snr, base_seed + u64::from(i));
+                        acc.trials += r.trials;
+                        acc.found += r.found;
+                        acc.mib += r.mib;
+                        acc.false_cells += r.false_cells;
+                        i += threads;
+                    }
+                    acc
+                })
+            })
+            .collect();
+        hs.into_iter()
+            .map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    sums.iter().fold(Tally::default(), |a, b| Tally {
+        trials: a.trials + b.trials,
+        found: a.found + b.found,
+        mib: a.mib + b.mib,
+        false_cells: a.false_cells + b.false_cells,
+    })
+}
+
+fn main() {
+    let trials: u32 = std::env::var("CELLNAV_TRIALS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(200);
+    let snrs: Vec<f64> = (0..=8).map(|i| -16.0 + 2.0 * f64::from(i)).collect();
+    println!(
+        "acquisition sensitivity: 25 PRB, 40 ms, CFO uniform +-20 kHz, {trials} trials per point"
+    );
+    println!(
+        "{:>8} {:>12} {:>10} {:>14}",
+        "SNR_dB", "P(PCI+time)", "P(MIB)", "wrong cells"
+    );
+    let mut rows = Vec::new();
+    let t0 = std::time::Instant::now();
+    for (i, &snr) in snrs.iter().enumerate() {
+        let r = run_point(Some(snr), trials, 1_000_000 * (i as u64 + 1));
+        let pf = f64::from(r.found) / f64::from(r.trials.max(1));
+        let pm = f64::from(r.mib) / f64::from(r.trials.max(1));
+        println!("{snr:8.1} {pf:12.3} {pm:10.3} {:14}", r.false_cells);
+        rows.push((snr, pf, pm));
+    }
+    let fa = run_point(None, trials, 99_000_000);
+    println!(
+        "noise only: {} of {} captures gave a cell (false-alarm rate {:.3})",
+        fa.false_cells,
+        fa.trials,
+        f64::from(fa.false_cells) / f64::from(fa.trials.max(1))
+    );
+    println!("elapsed {:.1} s", t0.elapsed().as_secs_f64());
+    let mut svg = String::new();
+    let (px, py, pw, ph) = (60.0, 30.0, 560.0, 300.0);
+    let _ = write!(svg, "<svg xmlns='http://www.w3.org/2000/svg' width='660' height='400' font-family='sans-serif' font-size='12'>");
+    let _ = write!(svg, "<text x='{px}' y='20'>Acquisition, 25 PRB, 40 ms: P(PCI and timing) solid, P(MIB) dashed vs per-RE SNR (dB)</text>");
+    let _ = write!(
+        svg,
+        "<rect x='{px}' y='{py}' width='{pw}' height='{ph}' fill='none' stroke='black'/>"
+    );
+    for (k, s) in snrs.iter().enumerate().step_by(2) {
+        let x = px + k as f64 / (snrs.len() - 1) as f64 * pw;
+        let _ = write!(svg, "<text x='{x}' y='{}'>{s}</text>", py + ph + 15.0);
+    }
+    for (idx, dash) in [(1usize, ""), (2usize, " stroke-dasharray='6,4'")] {
+        let pts: Vec<String> = rows
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                let v = if idx == 1 { r.1 } else { r.2 };
+                format!(
+                    "{:.1},{:.1}",
+                    px + k as f64 / (rows.len() - 1) as f64 * pw,
+                    py + ph - v * ph
+                )
+            })
+            .collect();
+        let _ = write!(
+            svg,
+            "<polyline fill='none' stroke='#1f77b4' stroke-width='2'{dash} points='{}'/>",
+            pts.join(" ")
+        );
+    }
+    let _ = write!(
+        svg,
+        "<text x='10' y='{}'>1.0</text><text x='10' y='{}'>0.0</text></svg>",
+        py + 10.0,
+        py + ph
+    );
+    let out =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/acquire_sensitivity.svg");
+    if std::fs::write(&out, svg).is_ok() {
+        println!("wrote {}", out.display());
+    }
+}
