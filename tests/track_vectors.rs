@@ -56,6 +56,7 @@ fn twocell_pseudorange_difference_within_a_metre() {
             errs.push(b.pseudorange_m - a.pseudorange_m - truth);
         }
     }
+    println!("rho(250) - rho(17) - truth per frame, m: {errs:?}");
     assert!(errs.len() >= 3, "pairs: {errs:?}");
     let mean = errs.iter().sum::<f64>() / errs.len() as f64;
     let std = (errs.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / errs.len() as f64).sqrt();
