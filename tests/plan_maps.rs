@@ -30,6 +30,13 @@ fn delft_cityjson_loads_all_160_buildings_in_its_projected_frame() {
         .iter()
         .all(|b| b.footprint.outer_area().abs() > 0.5 && b.z_max - b.z_min > 0.5));
     assert!(m.skipped.not_building > 300);
+    // GIS outputs go to lon/lat: the centre of the map lies in Delft (about 52.00 N, 4.37 E).
+    let w = m.frame.to_world([0.0, 0.0, 0.0]);
+    assert!(
+        (4.33..4.40).contains(&w[0]) && (51.98..52.03).contains(&w[1]),
+        "{w:?}"
+    );
+    assert_eq!(m.frame.world_crs(), planner::map::LON_LAT_CRS);
 }
 
 #[test]

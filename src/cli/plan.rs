@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 /// Arguments of `cellnav plan`.
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Example:\n  cellnav plan --map delft.city.json --towers towers.csv --start -200,-100,20 \\\n    --target 200,100,30 --resolution 2 --out plan/"
+    after_help = "Example:\n  cellnav plan --map delft.city.json --towers towers.csv --start -100,-70,20 \\\n    --target 100,70,30 --resolution 2 --out plan/"
 )]
 pub struct Args {
     /// Building map: GeoJSON, CityJSON 1.1/2.0, or a box list ({"boxes": [...]}).
@@ -21,19 +21,19 @@ pub struct Args {
     #[arg(long)]
     towers: PathBuf,
     /// Start x,y,z in the local frame, metres.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     start: String,
     /// Target x,y,z in the local frame, metres.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     target: String,
     /// Grid resolution, metres.
     #[arg(long, default_value_t = 2.0)]
     resolution: f64,
     /// ENU origin lat,lon,alt for WGS-84 maps (default: the map's centroid at height 0).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     origin: Option<String>,
     /// Bounds x0,y0,z0,x1,y1,z1 (default: the map's extent and 0..60 m).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     bounds: Option<String>,
     /// tau_max, metres (paper Table I: 25).
     #[arg(long, default_value_t = planner::config::TAU_MAX_M)]
@@ -225,8 +225,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         );
     }
     let mut gj = serde_json::json!({"type": "FeatureCollection", "features": feats});
-    if !matches!(map.frame, planner::map::Frame::Enu(_)) {
-        // Projected maps keep their CRS (GeoJSON 2008 "crs" member): converting RD New to WGS-84 is not built.
+    if map.frame.world_crs() != planner::map::LON_LAT_CRS {
+        // Maps in a projected CRS other than RD New keep it (GeoJSON 2008 "crs" member): no conversion.
         gj["crs"] =
             serde_json::json!({"type": "name", "properties": {"name": map.frame.world_crs()}});
     }
