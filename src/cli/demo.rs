@@ -1,5 +1,6 @@
-//! `cellnav demo`: until the scenario replay exists, synthesises a built-in two-cell example and
-//! describes it as `info` does, saying plainly that the replay is not built yet.
+//! `cellnav demo`: until the scenario replay exists, synthesises a built-in two-cell example, runs the
+//! receiver on it (acquire -> track) and compares with the truth, saying plainly that the replay is not
+//! built yet.
 
 use receiver::iq;
 use receiver::synth::config::OutputDatatype;
@@ -46,7 +47,7 @@ pub fn example_config() -> SynthConfig {
                 power_db: -3.0,
                 delay: 555.25,
                 cfo: 1500.0,
-                sfn: 512,
+                sfn: 100,
                 ..CellSpec::new(250, 25)
             },
         ],
@@ -61,17 +62,82 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("--out {}: {e}", args.out.display()))?;
     eprintln!(
         "demo: the scenario replay is not built yet; this demo synthesises a built-in two-cell LTE \
-         capture and describes it (synth -> info)."
+         capture and runs the receiver on it (synth -> info -> acquire -> track, against the truth)."
     );
     let cfg = example_config();
     let base = args.out.join("demo");
     let w = super::synth::synthesize(&cfg, &base)?;
     let reader = iq::open(&w.meta, None)?;
+    let receiver_report = run_receiver(&w.meta, &cfg)?;
     let out = serde_json::json!({
-        "note": "replay not built yet: synth -> info on the built-in example",
+        "note": "replay not built yet: synth -> info -> acquire -> track on the built-in example",
         "capture": reader.info().to_json(),
         "truth": w.truth_value,
+        "receiver": receiver_report,
     });
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())
+}
+
+/// Acquires and tracks the demo capture and compares with what the generator put in it: every cell's
+/// PCI, timing and carrier offset, and the pseudorange difference of the two cells per frame.
+fn run_receiver(meta: &std::path::Path, cfg: &SynthConfig) -> anyhow::Result<serde_json::Value> {
+    use receiver::acquire::{acquire, AcquireConfig};
+    use receiver::track::{CellTracker, TrackCell, TrackConfig};
+    let (info, x) = iq::read_capture(meta)?;
+    let cells = acquire(&x, info.sample_rate, &AcquireConfig::default())?;
+    let t0 = info.datetime.unwrap_or_default();
+    let mut epochs = Vec::new();
+    for c in &cells {
+        let Some(m) = &c.mib else { continue };
+        let tc = TrackCell {
+            pci: c.pci,
+            n_rb: m.n_rb,
+            ports: m.ports,
+            cp: c.cp,
+            frame_start_sample: c.frame_start_sample,
+            sfn: m.sfn,
+            cfo_hz: c.cfo_hz,
+        };
+        let mut t = CellTracker::new(
+            &TrackConfig::default(),
+            &tc,
+            info.sample_rate,
+            info.center_frequency,
+            t0,
+        )?;
+        while usize::try_from(t.needs().1).unwrap_or(usize::MAX) <= x.len() {
+            if let (Some(e), _) = t.process_frame(&x, 0) {
+                epochs.push(e);
+            }
+        }
+    }
+    // The truth of the pseudorange difference: the second cell's extra delay, in metres.
+    let fs = info.sample_rate;
+    let extra = cfg.cells[1].delay - cfg.cells[0].delay;
+    let truth_m = extra * receiver::track::pseudorange::SPEED_OF_LIGHT / fs;
+    let (a, b) = (cfg.cells[0].pci, cfg.cells[1].pci);
+    let diffs: Vec<f64> = epochs
+        .iter()
+        .filter(|e| e.pci == a)
+        .filter_map(|ea| {
+            epochs
+                .iter()
+                .find(|eb| eb.pci == b && eb.sfn == ea.sfn)
+                .map(|eb| eb.pseudorange_m - ea.pseudorange_m)
+        })
+        .collect();
+    eprintln!(
+        "demo: found {} cell(s); rho({b}) - rho({a}) per frame minus truth ({truth_m:.2} m): {}",
+        cells.len(),
+        diffs
+            .iter()
+            .map(|d| format!("{:+.2} m", d - truth_m))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(serde_json::json!({
+        "cells": cells,
+        "pseudorange_difference_m": {"pcis": [b, a], "truth": truth_m, "measured": diffs},
+    }))
 }
