@@ -15,16 +15,16 @@ const SUMMARY_MAX_REJECTIONS: usize = 10_000;
 /// Arguments of `cellnav navigate`.
 #[derive(clap::Args, Debug)]
 #[command(
-    after_help = "Example:\n  cellnav navigate --gnss gnss.csv --uav uav_pr.csv --base base_pr.csv \\\n    --base-position 12.5,-40,8 --towers towers.csv --table plan/table.csv --out nav.csv \\\n    --truth truth.csv --origin 33.9737,-117.3281,300 --track nav.geojson --nmea nav.nmea\n\nUAV or base captures (instead of pseudorange CSVs) are not supported yet: the receiver's tracking\ndoes not exist; run `cellnav track` once it does."
+    after_help = "Example:\n  cellnav navigate --gnss gnss.csv --uav uav_pr.csv --base base_pr.csv \\\n    --base-position 12.5,-40,8 --towers towers.csv --table plan/table.csv --out nav.csv \\\n    --truth truth.csv --origin 33.9737,-117.3281,300 --track nav.geojson --nmea nav.nmea\n\n--uav and --base each take a pseudorange CSV (from `cellnav track`) or a capture (SigMF or WAV),\nwhich is then run through the receiver (acquire -> track) first."
 )]
 pub struct Args {
     /// GNSS fixes: CSV t_s,x_m,y_m,z_m,sigma_h_m,sigma_v_m (or lat_deg,lon_deg,alt_m), or NMEA GGA.
     #[arg(long)]
     gnss: PathBuf,
-    /// UAV pseudoranges, `track` CSV.
+    /// UAV pseudoranges: a `track` CSV, or a capture (SigMF/WAV) run through the receiver.
     #[arg(long)]
     uav: PathBuf,
-    /// Base pseudoranges, `track` CSV.
+    /// Base pseudoranges: a `track` CSV, or a capture (SigMF/WAV) run through the receiver.
     #[arg(long)]
     base: PathBuf,
     /// Surveyed base position x,y,z in the local ENU frame, metres.
@@ -177,8 +177,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let day = a.nmea_date.as_deref().map(day_from_date).transpose()?;
 
     let gnss = io::read_gnss(&a.gnss, frame.as_ref(), day)?;
-    let uav = io::read_track(&a.uav)?;
-    let base = io::read_track(&a.base)?;
+    let uav = read_pseudoranges(&a.uav)?;
+    let base = read_pseudoranges(&a.base)?;
     let towers = io::read_towers(&a.towers, frame.as_ref())?;
     let table = a.table.as_deref().map(io::read_table).transpose()?;
     let truth = a
@@ -302,4 +302,30 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         )?;
     }
     Ok(())
+}
+
+/// Pseudoranges from a `track` CSV, or from a capture run through the receiver.
+fn read_pseudoranges(path: &std::path::Path) -> anyhow::Result<Vec<navigator::track::TrackRow>> {
+    if !super::track::is_capture(path) {
+        return Ok(io::read_track(path)?);
+    }
+    tracing::info!(
+        "{}: a capture: running the receiver (acquire -> track)",
+        path.display()
+    );
+    let epochs = super::track::track_capture(path)?;
+    Ok(epochs
+        .iter()
+        .map(|e| navigator::track::TrackRow {
+            t_s: e.t.as_f64(),
+            pci: e.pci,
+            sfn: e.sfn,
+            frame_start_sample: e.frame_start_sample,
+            pseudorange_m: e.pseudorange_m,
+            doppler_hz: e.doppler_hz,
+            cn0_dbhz: e.cn0_dbhz,
+            locked: e.locked,
+            sigma_m: e.sigma_m,
+        })
+        .collect())
 }

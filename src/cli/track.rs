@@ -4,10 +4,11 @@
 use super::capture::CaptureArgs;
 use anyhow::Context;
 use receiver::acquire::{acquire, AcquireConfig, CellReport};
+use receiver::iq::CaptureReader;
 use receiver::track::buffer::SampleWindow;
-use receiver::track::{CellTracker, LockEvent, TrackCell, TrackConfig};
+use receiver::track::{CellTracker, Epoch, LockEvent, TrackCell, TrackConfig};
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Samples read per chunk from the capture.
 const CHUNK_SAMPLES: usize = 1 << 16;
@@ -49,17 +50,82 @@ fn to_track_cell(c: &CellReport) -> Option<TrackCell> {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let name = args.capture.capture.display().to_string();
-    let cfg = TrackConfig::default();
-    tracing::info!(?cfg, "track: effective configuration");
     let mut reader = args.capture.open()?;
-    let info = reader.info().clone();
-    let reports: Vec<CellReport> = match &args.cells {
+    let reports: Option<Vec<CellReport>> = match &args.cells {
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
             let f: AcquireFile = serde_json::from_str(&text)
                 .with_context(|| format!("{}: not the JSON of `acquire --json`", p.display()))?;
-            f.cells
+            Some(f.cells)
         }
+        None => None,
+    };
+    let mut out: Box<dyn Write> = if args.out.as_os_str() == "-" {
+        Box::new(std::io::stdout().lock())
+    } else {
+        let f =
+            std::fs::File::create(&args.out).with_context(|| format!("{}", args.out.display()))?;
+        Box::new(std::io::BufWriter::new(f))
+    };
+    writeln!(
+        out,
+        "t_s,pci,sfn,frame_start_sample,pseudorange_m,doppler_hz,cn0_dbhz,locked,sigma_m"
+    )?;
+    let rows = track_reader(&name, &mut reader, reports, &mut |e| {
+        writeln!(
+            out,
+            "{:.9},{},{},{:.4},{:.4},{:.3},{:.2},{},{:.4}",
+            e.t.as_f64(),
+            e.pci,
+            e.sfn,
+            e.frame_start_sample,
+            e.pseudorange_m,
+            e.doppler_hz,
+            e.cn0_dbhz,
+            u8::from(e.locked),
+            e.sigma_m
+        )?;
+        Ok(())
+    })?;
+    out.flush()?;
+    tracing::info!("{name}: {rows} pseudorange rows");
+    Ok(())
+}
+
+/// Whether `path` names a capture the receiver reads (SigMF or WAV) rather than a pseudorange CSV.
+pub fn is_capture(path: &Path) -> bool {
+    let s = path.to_string_lossy();
+    s.ends_with(".sigmf-meta")
+        || s.ends_with(".sigmf-data")
+        || s.ends_with(".wav")
+        || PathBuf::from(format!("{s}.sigmf-meta")).is_file()
+}
+
+/// Acquires (first 200 ms) and tracks every cell of the capture at `path`: its epochs in time order.
+pub fn track_capture(path: &Path) -> anyhow::Result<Vec<Epoch>> {
+    let name = path.display().to_string();
+    let mut reader = receiver::iq::open(path, None)?;
+    let mut epochs = Vec::new();
+    track_reader(&name, &mut reader, None, &mut |e| {
+        epochs.push(e.clone());
+        Ok(())
+    })?;
+    Ok(epochs)
+}
+
+/// Tracks the cells `reports` (or, if None, those a search of the first 200 ms finds) through the
+/// whole capture, handing each epoch to `sink` in time order. Returns the number of epochs.
+fn track_reader(
+    name: &str,
+    reader: &mut CaptureReader,
+    reports: Option<Vec<CellReport>>,
+    sink: &mut dyn FnMut(&Epoch) -> anyhow::Result<()>,
+) -> anyhow::Result<usize> {
+    let cfg = TrackConfig::default();
+    tracing::info!(?cfg, "track: effective configuration");
+    let info = reader.info().clone();
+    let reports = match reports {
+        Some(r) => r,
         None => {
             let acfg = AcquireConfig::default();
             let want = ((acfg.max_window_ms * 1e-3 * info.sample_rate) as u64).min(info.samples);
@@ -71,7 +137,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 x.extend_from_slice(&ch.samples);
             }
             reader.seek(0)?;
-            acquire(&x, info.sample_rate, &acfg).with_context(|| name.clone())?
+            acquire(&x, info.sample_rate, &acfg).with_context(|| name.to_string())?
         }
     };
     let t0 = info.datetime.unwrap_or_default();
@@ -92,24 +158,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     if trackers.is_empty() {
-        tracing::warn!("{name}: no cell to track; writing only the header");
+        tracing::warn!("{name}: no cell to track");
     }
-    let mut out: Box<dyn Write> = if args.out.as_os_str() == "-" {
-        Box::new(std::io::stdout().lock())
-    } else {
-        let f =
-            std::fs::File::create(&args.out).with_context(|| format!("{}", args.out.display()))?;
-        Box::new(std::io::BufWriter::new(f))
-    };
-    writeln!(
-        out,
-        "t_s,pci,sfn,frame_start_sample,pseudorange_m,doppler_hz,cn0_dbhz,locked,sigma_m"
-    )?;
     let mut win = SampleWindow::new();
     let mut rows = 0usize;
     let mut eof = false;
     loop {
-        // Serve the tracker whose next frame starts earliest, so rows come out in time order.
+        // Serve the tracker whose next frame starts earliest, so epochs come out in time order.
         let ready = trackers
             .iter()
             .enumerate()
@@ -138,19 +193,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 None => {}
             }
             if let Some(e) = epoch {
-                writeln!(
-                    out,
-                    "{:.9},{},{},{:.4},{:.4},{:.3},{:.2},{},{:.4}",
-                    e.t.as_f64(),
-                    e.pci,
-                    e.sfn,
-                    e.frame_start_sample,
-                    e.pseudorange_m,
-                    e.doppler_hz,
-                    e.cn0_dbhz,
-                    u8::from(e.locked),
-                    e.sigma_m
-                )?;
+                sink(&e)?;
                 rows += 1;
             }
             if let Some(lo) = trackers.iter().map(|t| t.needs().0).min() {
@@ -175,12 +218,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             None => eof = true,
         }
     }
-    out.flush()?;
     for t in &trackers {
         if !t.ever_locked() {
             tracing::warn!("{name}: PCI {} not found: never locked", t.pci());
         }
     }
-    tracing::info!("{name}: {rows} pseudorange rows");
-    Ok(())
+    Ok(rows)
 }
