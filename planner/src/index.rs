@@ -196,6 +196,10 @@ impl BuildingIndex {
                 }
                 stamp[bi] = gen;
                 let bl = &buildings[bi];
+                // A segment wholly above the roof or below the base cannot enter the prism.
+                if a[2].min(b[2]) >= bl.z_max || a[2].max(b[2]) <= bl.z_min {
+                    continue;
+                }
                 bl.footprint
                     .segment_inside([a[0], a[1]], [b[0], b[1]], intervals, crossings);
                 for iv in intervals.iter() {

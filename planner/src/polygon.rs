@@ -176,6 +176,14 @@ impl Footprint {
             let n = r.len();
             for i in 0..n {
                 let (c, e) = (r[i], r[(i + 1) % n]);
+                // Edges whose box misses the segment's box cannot cross it (cheap for short steps).
+                if c[0].max(e[0]) < bx0
+                    || c[0].min(e[0]) > bx1
+                    || c[1].max(e[1]) < by0
+                    || c[1].min(e[1]) > by1
+                {
+                    continue;
+                }
                 let f = [e[0] - c[0], e[1] - c[1]];
                 let den = d[0] * f[1] - d[1] * f[0];
                 if den == 0.0 {
