@@ -5,40 +5,23 @@ mod common;
 
 use receiver::acquire::{acquire, AcquireConfig};
 use receiver::iq::read_capture;
-use receiver::track::{CellTracker, Epoch, TrackCell, TrackConfig};
+use receiver::track::{track_in_memory, Epoch, TrackConfig};
 use std::path::Path;
 
 fn track_all(path: &Path) -> (f64, Option<f64>, Vec<Epoch>) {
     let (info, x) = read_capture(path).expect("capture reads");
     let cells = acquire(&x, info.sample_rate, &AcquireConfig::default()).expect("acquires");
     let t0 = info.datetime.unwrap_or_default();
-    let mut out = Vec::new();
-    for c in &cells {
-        let Some(m) = &c.mib else { continue };
-        let tc = TrackCell {
-            pci: c.pci,
-            n_rb: m.n_rb,
-            ports: m.ports,
-            cp: c.cp,
-            frame_start_sample: c.frame_start_sample,
-            sfn: m.sfn,
-            cfo_hz: c.cfo_hz,
-        };
-        let mut t = CellTracker::new(
-            &TrackConfig::default(),
-            &tc,
-            info.sample_rate,
-            info.center_frequency,
-            t0,
-        )
-        .expect("tracker");
-        while (t.needs().1 as usize) <= x.len() {
-            if let (Some(e), _) = t.process_frame(&x, 0) {
-                out.push(e);
-            }
-        }
-    }
-    (info.sample_rate, info.center_frequency, out)
+    let epochs = track_in_memory(
+        &x,
+        info.sample_rate,
+        info.center_frequency,
+        t0,
+        &cells,
+        &TrackConfig::default(),
+    )
+    .expect("tracks");
+    (info.sample_rate, info.center_frequency, epochs)
 }
 
 /// srsran_twocell_n25: PCI 250 is 555.25 samples (7.68 Msps) later than PCI 17, so

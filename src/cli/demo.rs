@@ -83,35 +83,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// PCI, timing and carrier offset, and the pseudorange difference of the two cells per frame.
 fn run_receiver(meta: &std::path::Path, cfg: &SynthConfig) -> anyhow::Result<serde_json::Value> {
     use receiver::acquire::{acquire, AcquireConfig};
-    use receiver::track::{CellTracker, TrackCell, TrackConfig};
+    use receiver::track::{track_in_memory, TrackConfig};
     let (info, x) = iq::read_capture(meta)?;
     let cells = acquire(&x, info.sample_rate, &AcquireConfig::default())?;
     let t0 = info.datetime.unwrap_or_default();
-    let mut epochs = Vec::new();
-    for c in &cells {
-        let Some(m) = &c.mib else { continue };
-        let tc = TrackCell {
-            pci: c.pci,
-            n_rb: m.n_rb,
-            ports: m.ports,
-            cp: c.cp,
-            frame_start_sample: c.frame_start_sample,
-            sfn: m.sfn,
-            cfo_hz: c.cfo_hz,
-        };
-        let mut t = CellTracker::new(
-            &TrackConfig::default(),
-            &tc,
-            info.sample_rate,
-            info.center_frequency,
-            t0,
-        )?;
-        while usize::try_from(t.needs().1).unwrap_or(usize::MAX) <= x.len() {
-            if let (Some(e), _) = t.process_frame(&x, 0) {
-                epochs.push(e);
-            }
-        }
-    }
+    let epochs = track_in_memory(
+        &x,
+        info.sample_rate,
+        info.center_frequency,
+        t0,
+        &cells,
+        &TrackConfig::default(),
+    )?;
     // The truth of the pseudorange difference: the second cell's extra delay, in metres.
     let fs = info.sample_rate;
     let extra = cfg.cells[1].delay - cfg.cells[0].delay;

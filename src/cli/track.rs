@@ -35,19 +35,6 @@ struct AcquireFile {
     cells: Vec<CellReport>,
 }
 
-fn to_track_cell(c: &CellReport) -> Option<TrackCell> {
-    let mib = c.mib.as_ref()?;
-    Some(TrackCell {
-        pci: c.pci,
-        n_rb: mib.n_rb,
-        ports: mib.ports,
-        cp: c.cp,
-        frame_start_sample: c.frame_start_sample,
-        sfn: mib.sfn,
-        cfo_hz: c.cfo_hz,
-    })
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
     let name = args.capture.capture.display().to_string();
     let mut reader = args.capture.open()?;
@@ -146,7 +133,7 @@ fn track_reader(
     }
     let mut trackers = Vec::new();
     for c in &reports {
-        match to_track_cell(c) {
+        match TrackCell::from_acquired(c) {
             Some(tc) => trackers.push(
                 CellTracker::new(&cfg, &tc, info.sample_rate, info.center_frequency, t0)
                     .with_context(|| format!("{name}: PCI {}", c.pci))?,

@@ -72,6 +72,45 @@ pub struct TrackCell {
     pub cfo_hz: f64,
 }
 
+impl TrackCell {
+    /// The tracker's start from what acquisition found; None without a MIB (N_RB and SFN unknown).
+    pub fn from_acquired(c: &crate::acquire::CellReport) -> Option<Self> {
+        let mib = c.mib.as_ref()?;
+        Some(TrackCell {
+            pci: c.pci,
+            n_rb: mib.n_rb,
+            ports: mib.ports,
+            cp: c.cp,
+            frame_start_sample: c.frame_start_sample,
+            sfn: mib.sfn,
+            cfo_hz: c.cfo_hz,
+        })
+    }
+}
+
+/// Tracks every acquired cell with a MIB through the whole in-memory capture `x` (sampled at `fs`,
+/// centre `fc`, starting at `t0`): the epochs, cell after cell. For short captures (tests, the demo);
+/// `cellnav track` streams instead.
+pub fn track_in_memory(
+    x: &[Complex32],
+    fs: f64,
+    fc: Option<f64>,
+    t0: Timestamp,
+    cells: &[crate::acquire::CellReport],
+    cfg: &TrackConfig,
+) -> Result<Vec<Epoch>> {
+    let mut out = Vec::new();
+    for tc in cells.iter().filter_map(TrackCell::from_acquired) {
+        let mut t = CellTracker::new(cfg, &tc, fs, fc, t0)?;
+        while usize::try_from(t.needs().1).unwrap_or(usize::MAX) <= x.len() {
+            if let (Some(e), _) = t.process_frame(x, 0) {
+                out.push(e);
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// One tracked frame of one cell: a row of the `track` CSV.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Epoch {
