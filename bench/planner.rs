@@ -1,6 +1,9 @@
 //! Planner benchmark on Delft: 6 towers, 2 m grid over a 40 m altitude band. Prints table population in
 //! (point, tower) labels per second, A* time, and the speedup over a brute-force per-point image labeller.
 
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use planner::config::PlannerConfig;
 use planner::grid::Grid;
@@ -18,21 +21,7 @@ fn setup() -> Option<(Map, Vec<Tower>, Grid)> {
         return None;
     }
     let m = Map::load(&s, None).ok()?;
-    let towers: Vec<Tower> = [
-        [-150.0, -110.0, 30.0],
-        [150.0, -110.0, 28.0],
-        [150.0, 110.0, 32.0],
-        [-150.0, 110.0, 26.0],
-        [0.0, -130.0, 35.0],
-        [0.0, 130.0, 30.0],
-    ]
-    .iter()
-    .enumerate()
-    .map(|(i, p)| Tower {
-        pci: 10 + i as u16,
-        pos: *p,
-    })
-    .collect();
+    let towers = common::delft_towers();
     // The whole file's extent (~524 x 328 m) at 2 m over 0..40 m: ~0.9 M points.
     let grid = Grid::new([-262.0, -164.0, 0.0, 262.0, 164.0, 40.0], 2.0).ok()?;
     Some((m, towers, grid))

@@ -187,32 +187,13 @@ fn tower_inside_building_is_refused_by_name() {
     assert!(e.contains("MiB"), "{e}");
 }
 
-/// Six towers around the Delft buildings (local frame), used by the Delft tests and the benchmark.
-pub fn delft_towers() -> Vec<Tower> {
-    [
-        [-150.0, -110.0, 30.0],
-        [150.0, -110.0, 28.0],
-        [150.0, 110.0, 32.0],
-        [-150.0, 110.0, 26.0],
-        [0.0, -130.0, 35.0],
-        [0.0, 130.0, 30.0],
-    ]
-    .iter()
-    .enumerate()
-    .map(|(i, p)| Tower {
-        pci: 10 + i as u16,
-        pos: *p,
-    })
-    .collect()
-}
-
 #[test]
 fn delft_hull_labels_against_exact_first_order_labels() {
     let Some(s) = common::shared() else { return };
     let m = Map::load(&s.join("maps/delft.city.json"), None).unwrap();
     let idx = BuildingIndex::new(&m.buildings);
     let grid = Grid::new([-130.0, -100.0, 0.0, 130.0, 100.0, 40.0], 2.0).unwrap();
-    let towers = delft_towers();
+    let towers = common::delft_towers();
     let faces = table::faces(&m.buildings);
     let mut report = String::new();
     for (mode, blocked_reflections) in [

@@ -33,6 +33,32 @@ fn available_mib() -> u64 {
         .unwrap_or(FALLBACK_LIMIT_MIB)
 }
 
+/// The 26 grid steps (di, dj, dk) and their length in grid units (1, sqrt 2 or sqrt 3).
+const NEIGHBOUR_STEPS: [(isize, isize, isize, f64); 26] = {
+    let mut out = [(0, 0, 0, 0.0); 26];
+    let mut n = 0;
+    let mut d = 0;
+    while d < 27 {
+        if d != 13 {
+            let (di, dj, dk) = (
+                (d / 9) as isize - 1,
+                ((d / 3) % 3) as isize - 1,
+                (d % 3) as isize - 1,
+            );
+            let taxi = (di != 0) as usize + (dj != 0) as usize + (dk != 0) as usize;
+            let len = match taxi {
+                1 => 1.0,
+                2 => std::f64::consts::SQRT_2,
+                _ => 1.732_050_807_568_877_2,
+            };
+            out[n] = (di, dj, dk, len);
+            n += 1;
+        }
+        d += 1;
+    }
+    out
+};
+
 impl Grid {
     /// A grid over `bounds = [x0, y0, z0, x1, y1, z1]`; fails if the bounds are empty or non-finite, the
     /// resolution is not positive, or the grid would not fit in memory.
@@ -86,6 +112,34 @@ impl Grid {
         let c = idx / self.n[2];
         [c / self.n[1], c % self.n[1], k]
     }
+    /// The 26-neighbours of node `idx` inside the grid, with the length of the step to each, metres.
+    /// Neighbours are implicit: no edge list is ever stored. Hot path of the searches: interior nodes
+    /// (the vast majority) skip the bounds tests.
+    pub fn neighbours(&self, idx: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let [i, j, k] = self.ijk(idx);
+        let interior = (1..self.n[0].saturating_sub(1)).contains(&i)
+            && (1..self.n[1].saturating_sub(1)).contains(&j)
+            && (1..self.n[2].saturating_sub(1)).contains(&k);
+        let (s1, s0) = (self.n[2] as isize, (self.n[1] * self.n[2]) as isize);
+        NEIGHBOUR_STEPS
+            .iter()
+            .filter_map(move |&(di, dj, dk, len)| {
+                if !interior {
+                    let inside = |c: usize, d: isize, n: usize| {
+                        c.checked_add_signed(d).is_some_and(|x| x < n)
+                    };
+                    if !(inside(i, di, self.n[0])
+                        && inside(j, dj, self.n[1])
+                        && inside(k, dk, self.n[2]))
+                    {
+                        return None;
+                    }
+                }
+                let off = di * s0 + dj * s1 + dk;
+                Some((idx.checked_add_signed(off)?, self.res * len))
+            })
+    }
+
     pub fn point(&self, idx: usize) -> V3 {
         let [i, j, k] = self.ijk(idx);
         self.point_ijk(i, j, k)

@@ -132,17 +132,6 @@ pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: Heuristic) 
             (d[0] * 3f64.sqrt() + (d[1] - d[0]) * 2f64.sqrt() + (d[2] - d[1])) * (1.0 - 1e-12)
         }
     };
-    let mut offsets = Vec::with_capacity(26);
-    for di in -1i64..=1 {
-        for dj in -1i64..=1 {
-            for dk in -1i64..=1 {
-                if (di, dj, dk) != (0, 0, 0) {
-                    let len = g.res * ((di * di + dj * dj + dk * dk) as f64).sqrt();
-                    offsets.push((di, dj, dk, len));
-                }
-            }
-        }
-    }
     let mut s = Scratch::default();
     dist[start] = 0.0;
     heap.push(Entry {
@@ -161,19 +150,7 @@ pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: Heuristic) 
         if u == goal {
             break;
         }
-        let [i, j, k] = g.ijk(u);
-        for &(di, dj, dk, len) in &offsets {
-            let (ni, nj, nk) = (i as i64 + di, j as i64 + dj, k as i64 + dk);
-            if ni < 0
-                || nj < 0
-                || nk < 0
-                || ni >= g.n[0] as i64
-                || nj >= g.n[1] as i64
-                || nk >= g.n[2] as i64
-            {
-                continue;
-            }
-            let v = g.index(ni as usize, nj as usize, nk as usize);
+        for (v, len) in g.neighbours(u) {
             if !space.usable[v] || done[v] {
                 continue;
             }
@@ -216,26 +193,10 @@ pub fn reachable_count(space: &Space, start: usize) -> usize {
     let mut count = 0;
     while let Some(u) = stack.pop() {
         count += 1;
-        let [i, j, k] = g.ijk(u);
-        for di in -1i64..=1 {
-            for dj in -1i64..=1 {
-                for dk in -1i64..=1 {
-                    let (ni, nj, nk) = (i as i64 + di, j as i64 + dj, k as i64 + dk);
-                    if ni < 0
-                        || nj < 0
-                        || nk < 0
-                        || ni >= g.n[0] as i64
-                        || nj >= g.n[1] as i64
-                        || nk >= g.n[2] as i64
-                    {
-                        continue;
-                    }
-                    let v = g.index(ni as usize, nj as usize, nk as usize);
-                    if !seen[v] && space.usable[v] && space.step_clear(u, v, &mut s) {
-                        seen[v] = true;
-                        stack.push(v);
-                    }
-                }
+        for (v, _) in g.neighbours(u) {
+            if !seen[v] && space.usable[v] && space.step_clear(u, v, &mut s) {
+                seen[v] = true;
+                stack.push(v);
             }
         }
     }

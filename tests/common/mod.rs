@@ -1,4 +1,5 @@
-//! Helpers shared by the integration tests: where the external test data lives.
+//! Helpers shared by the integration tests and benchmarks: where the external test data lives, and
+//! fixtures several of them use.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
@@ -27,4 +28,23 @@ pub fn shared() -> Option<PathBuf> {
     );
     println!("skipped: ../shared not found");
     None
+}
+
+/// Six towers around the Delft buildings (local frame), used by the Delft tests and the benchmark.
+pub fn delft_towers() -> Vec<planner::table::Tower> {
+    [
+        [-150.0, -110.0, 30.0],
+        [150.0, -110.0, 28.0],
+        [150.0, 110.0, 32.0],
+        [-150.0, 110.0, 26.0],
+        [0.0, -130.0, 35.0],
+        [0.0, 130.0, 30.0],
+    ]
+    .iter()
+    .enumerate()
+    .map(|(i, p)| planner::table::Tower {
+        pci: 10 + i as u16,
+        pos: *p,
+    })
+    .collect()
 }
