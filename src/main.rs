@@ -34,8 +34,18 @@ enum Command {
     Navigate(cli::navigate::Args),
     /// Plan a route that keeps the towers it uses in line of sight and clear of strong multipath.
     Plan(cli::plan::Args),
-    /// Run the main job on the built-in default example.
+    /// Calibrate tau_min/tau_max from the receiver's own multipath bias (paper Section III.B).
+    Calibrate(cli::calibrate::Args),
+    /// Plan, fly the shortest and the planned route at signal level, and compare their errors.
+    Replay(cli::replay::Args),
+    /// Run the main job (the replay) on the built-in default scenario.
     Demo(cli::demo::Args),
+    /// The live pipeline on threads: source -> acquisition -> tracking -> differencing -> EKF -> sinks.
+    Stream(cli::stream::Args),
+    /// Play a capture as a raw sample stream over TCP (the test double for a radio).
+    Serve(cli::serve::Args),
+    /// The base station: run the receiver and publish pseudoranges as JSON lines over TCP.
+    Base(cli::base::Args),
 }
 
 /// The error and its causes on one line, each cause once (a cause already quoted by its parent's
@@ -95,7 +105,12 @@ fn main() -> ExitCode {
         Command::Track(a) => cli::track::run(a),
         Command::Navigate(a) => cli::navigate::run(a),
         Command::Plan(a) => cli::plan::run(a),
+        Command::Calibrate(a) => cli::calibrate::run(a),
+        Command::Replay(a) => cli::replay::run(a),
         Command::Demo(a) => cli::demo::run(a),
+        Command::Stream(a) => cli::stream::run(a),
+        Command::Serve(a) => cli::serve::run(a),
+        Command::Base(a) => cli::base::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,10 +1,15 @@
 //! The subcommands of `cellnav`, one module each.
 
 pub mod acquire;
+pub mod base;
+pub mod calibrate;
 pub mod capture;
 pub mod demo;
 pub mod info;
 pub mod navigate;
 pub mod plan;
+pub mod replay;
+pub mod serve;
+pub mod stream;
 pub mod synth;
 pub mod track;

@@ -1,0 +1,8 @@
+//! The `cellnav` package's library half: the staged-thread pipeline and the scenario replay, which the
+//! binary's commands and the workspace tests call. Signal math stays in the member crates.
+
+pub mod error;
+pub mod pipeline;
+pub mod replay;
+
+pub use error::{Error, Result};
