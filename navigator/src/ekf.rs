@@ -95,6 +95,27 @@ pub struct Ekf {
     x_pred: State,
     p_pred: Cov,
     f_last: SMatrix<f64, N, N>,
+    /// Per-epoch work arrays, kept between epochs: zero-filling them each epoch was a fifth of the
+    /// filter's instructions (callgrind). Taken out of `self` during `update` (None only then).
+    scratch: Option<Box<Scratch>>,
+}
+
+/// Work arrays of one `update`: measurement rows, `P h` per row, and the innovation covariance.
+#[derive(Debug, Clone)]
+struct Scratch {
+    h: [SVector<f64, N>; MAX_MEAS],
+    ph: [SVector<f64, N>; MAX_MEAS],
+    sm: Sq,
+}
+
+impl Default for Scratch {
+    fn default() -> Self {
+        Scratch {
+            h: [SVector::zeros(); MAX_MEAS],
+            ph: [SVector::zeros(); MAX_MEAS],
+            sm: [[0.0; MAX_MEAS]; MAX_MEAS],
+        }
+    }
 }
 
 impl Ekf {
@@ -109,6 +130,7 @@ impl Ekf {
             x_pred: State::zeros(),
             p_pred: Cov::identity(),
             f_last: SMatrix::identity(),
+            scratch: Some(Box::default()),
         }
     }
 
@@ -258,8 +280,9 @@ impl Ekf {
         }
 
         // Innovations, rows and variances about the prediction.
+        let mut sc = self.scratch.take().unwrap_or_default();
+        let Scratch { h, ph, sm } = &mut *sc;
         let mut rows = [Row::Gnss(0); MAX_MEAS];
-        let mut h = [SVector::<f64, N>::zeros(); MAX_MEAS];
         let mut y = [0.0f64; MAX_MEAS];
         let mut r = [0.0f64; MAX_MEAS];
         let mut n = 0usize;
@@ -267,6 +290,7 @@ impl Ekf {
             let sig = [fix.sigma_h_m, fix.sigma_h_m, fix.sigma_v_m];
             for axis in 0..3 {
                 rows[n] = Row::Gnss(axis);
+                h[n] = SVector::zeros();
                 h[n][axis] = 1.0;
                 y[n] = fix.pos_m[axis] - self.x[axis];
                 r[n] = sig[axis] * sig[axis];
@@ -281,7 +305,6 @@ impl Ekf {
             r[n] = self.model.r_diff_m2;
             n += 1;
         }
-        let mut ph = [SVector::<f64, N>::zeros(); MAX_MEAS];
         for k in 0..n {
             ph[k] = p_times_h(&self.p, &h[k]);
         }
@@ -323,7 +346,6 @@ impl Ekf {
             if m == 0 {
                 break;
             }
-            let mut sm = [[0.0f64; MAX_MEAS]; MAX_MEAS];
             for (row, &ia) in sm.iter_mut().zip(&idx.i[..m]) {
                 for (v, &ib) in row.iter_mut().zip(&idx.i[..m]) {
                     *v = s(ia, ib);
@@ -333,12 +355,12 @@ impl Ekf {
             for a in 0..m {
                 ym[a] = y[idx.i[a]];
             }
-            if !cholesky_in_place(&mut sm, m) {
+            if !cholesky_in_place(sm, m) {
                 // S not positive definite: numerically lost; apply nothing this epoch.
                 keep.fill(false);
                 break;
             }
-            let chol = &sm;
+            let chol = &*sm;
             let alpha = chol_solve(chol, m, &ym);
             let nis: f64 = (0..m).map(|a| ym[a] * alpha[a]).sum();
             if nis <= self.model.epoch_gate[m] {
@@ -390,6 +412,7 @@ impl Ekf {
             };
             self.scalar_update(&hk, yk, r[k]);
         }
+        self.scratch = Some(sc);
         for (k, row) in rows.iter().enumerate().take(n) {
             match *row {
                 Row::Gnss(_) => {
@@ -419,19 +442,37 @@ impl Ekf {
         if !(s.is_finite() && s > 0.0) {
             return;
         }
-        let k = u / s;
-        let mut p_new = self.p;
+        // One division, not eight (the divider's latency showed in the profile).
+        let k = u * (1.0 / s);
+        // p_ij - k_i u_j - u_i k_j + s k_i k_j, regrouped per column j as p_ij + k_i a_j - u_i k_j with
+        // a_j = s k_j - u_j: the same Joseph terms at a third less arithmetic. The new diagonal is
+        // checked first so the update can be done in place (each entry depends only on itself).
+        let a = k * s - u;
+        let (ks, us) = (k.as_slice(), u.as_slice());
+        // Branch-free: every entry is looked at anyway.
+        let diag_ok = (0..N).fold(true, |ok, i| {
+            let d = self.p[(i, i)] + k[i] * a[i] - u[i] * k[i];
+            ok & (d > 0.0) & d.is_finite()
+        });
+        if !diag_ok {
+            return;
+        }
+        // Column-major storage: entry (i, j) at j * N + i. The upper triangle column by column over
+        // contiguous slices (vectorisable), then mirrored, so P stays exactly symmetric.
+        let pm = self.p.as_mut_slice();
         for j in 0..N {
-            for i in 0..=j {
-                let v = self.p[(i, j)] - k[i] * u[j] - u[i] * k[j] + s * k[i] * k[j];
-                p_new[(i, j)] = v;
-                p_new[(j, i)] = v;
+            let (aj, kj) = (a[j], k[j]);
+            let col = &mut pm[j * N..j * N + j + 1];
+            for ((v, &ki), &ui) in col.iter_mut().zip(ks).zip(us) {
+                *v += ki * aj - ui * kj;
             }
         }
-        if (0..N).all(|i| p_new[(i, i)] > 0.0 && p_new[(i, i)].is_finite()) {
-            self.p = p_new;
-            self.x += k * y;
+        for j in 0..N {
+            for i in 0..j {
+                pm[i * N + j] = pm[j * N + i];
+            }
         }
+        self.x += k * y;
     }
 }
 
