@@ -34,7 +34,7 @@ fn available_mib() -> u64 {
 }
 
 /// The 26 grid steps (di, dj, dk) and their length in grid units (1, sqrt 2 or sqrt 3).
-const NEIGHBOUR_STEPS: [(isize, isize, isize, f64); 26] = {
+pub const NEIGHBOUR_STEPS: [(isize, isize, isize, f64); 26] = {
     let mut out = [(0, 0, 0, 0.0); 26];
     let mut n = 0;
     let mut d = 0;
@@ -116,6 +116,15 @@ impl Grid {
     /// Neighbours are implicit: no edge list is ever stored. Hot path of the searches: interior nodes
     /// (the vast majority) skip the bounds tests.
     pub fn neighbours(&self, idx: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
+        self.neighbour_steps(idx).map(|(v, len, _)| (v, len))
+    }
+
+    /// As `neighbours`, with each step's (di, dj, dk), so a search can move a point by a step instead
+    /// of recomputing it from the index (two integer divisions per neighbour).
+    pub fn neighbour_steps(
+        &self,
+        idx: usize,
+    ) -> impl Iterator<Item = (usize, f64, [isize; 3])> + '_ {
         let [i, j, k] = self.ijk(idx);
         let interior = (1..self.n[0].saturating_sub(1)).contains(&i)
             && (1..self.n[1].saturating_sub(1)).contains(&j)
@@ -136,7 +145,7 @@ impl Grid {
                     }
                 }
                 let off = di * s0 + dj * s1 + dk;
-                Some((idx.checked_add_signed(off)?, self.res * len))
+                Some((idx.checked_add_signed(off)?, self.res * len, [di, dj, dk]))
             })
     }
 

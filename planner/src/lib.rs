@@ -15,6 +15,7 @@ pub mod config;
 pub mod exact;
 pub mod feasibility;
 pub mod grid;
+pub mod heap;
 pub mod hull;
 pub mod index;
 pub mod multipath;

@@ -1,11 +1,10 @@
 //! Shortest paths over the grid's feasible points with implicit 26-neighbours (no edge list): Dijkstra as in
 //! the paper and A* with the straight-line heuristic (consistent, so it returns the same cost).
 
-use crate::building::{norm, sub, Building};
+use crate::building::{norm, sub, Building, V3};
 use crate::grid::Grid;
+use crate::heap::IndexedHeap;
 use crate::index::{BuildingIndex, Scratch};
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
 
 /// The result of a search.
 #[derive(Debug, Clone, PartialEq)]
@@ -14,25 +13,6 @@ pub struct Path {
     pub length_m: f64,
     /// Nodes settled (popped for the first time).
     pub settled: usize,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Entry {
-    f: f64,
-    g: f64,
-    node: u32,
-}
-impl Eq for Entry {}
-impl Ord for Entry {
-    fn cmp(&self, o: &Self) -> Ordering {
-        // Min-heap on f; ties to the larger g (deeper) first, which settles fewer nodes in A*.
-        o.f.total_cmp(&self.f).then(self.g.total_cmp(&o.g))
-    }
-}
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
 }
 
 /// The search space: which nodes may be used, and the building test for steps.
@@ -85,7 +65,11 @@ impl<'a> Space<'a> {
     /// True if the straight step a -> b stays outside every building (diagonals must not clip corners).
     pub fn step_clear(&self, a: usize, b: usize, s: &mut Scratch) -> bool {
         let (pa, pb) = (self.grid.point(a), self.grid.point(b));
-        let ca = a / self.grid.n[2];
+        self.step_clear_at(a / self.grid.n[2], pa, pb, s)
+    }
+
+    /// `step_clear` with the step's end points and the column `ca` of its start already known.
+    fn step_clear_at(&self, ca: usize, pa: V3, pb: V3, s: &mut Scratch) -> bool {
         if pa[2].min(pb[2]) > self.near_top[ca] {
             return true;
         }
@@ -114,14 +98,14 @@ pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: Heuristic) 
     }
     let mut dist = vec![f64::INFINITY; n];
     let mut parent = vec![u32::MAX; n];
-    let mut done = vec![false; n];
-    let mut heap = BinaryHeap::new();
+    // Usable and not yet settled: one load per neighbour instead of two.
+    let mut open: Vec<bool> = space.usable.to_vec();
+    let mut heap = IndexedHeap::new(n);
     let goal_p = g.point(goal);
-    let h = |i: usize| match heuristic {
+    let h = |p: V3| match heuristic {
         Heuristic::Zero => 0.0,
-        Heuristic::StraightLine => norm(sub(g.point(i), goal_p)),
+        Heuristic::StraightLine => norm(sub(p, goal_p)),
         Heuristic::Grid26 => {
-            let p = g.point(i);
             let mut d = [
                 (p[0] - goal_p[0]).abs(),
                 (p[1] - goal_p[1]).abs(),
@@ -134,39 +118,53 @@ pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: Heuristic) 
     };
     let mut s = Scratch::default();
     dist[start] = 0.0;
-    heap.push(Entry {
-        f: h(start),
-        g: 0.0,
-        node: start as u32,
-    });
+    heap.push_or_decrease(start, h(g.point(start)), 0.0);
     let mut settled = 0;
-    while let Some(Entry { g: gu, node, .. }) = heap.pop() {
-        let u = node as usize;
-        if done[u] || gu > dist[u] {
-            continue;
-        }
-        done[u] = true;
+    // The 26 steps as index offsets, lengths and displacements in metres, computed once.
+    let (s1, s0) = (g.n[2] as isize, (g.n[1] * g.n[2]) as isize);
+    let steps: Vec<(isize, f64, V3, [isize; 3])> = crate::grid::NEIGHBOUR_STEPS
+        .iter()
+        .map(|&(di, dj, dk, len)| {
+            let d = [di as f64 * g.res, dj as f64 * g.res, dk as f64 * g.res];
+            (di * s0 + dj * s1 + dk, len * g.res, d, [di, dj, dk])
+        })
+        .collect();
+    let mut settled_goal = false;
+    while let Some((u, _, gu)) = heap.pop() {
+        open[u] = false;
         settled += 1;
         if u == goal {
+            settled_goal = true;
             break;
         }
-        for (v, len) in g.neighbours(u) {
-            if !space.usable[v] || done[v] {
+        let ijk = g.ijk(u);
+        let pu = g.point_ijk(ijk[0], ijk[1], ijk[2]);
+        let cu = u / g.n[2];
+        let interior = (0..3).all(|a| ijk[a] >= 1 && ijk[a] + 1 < g.n[a]);
+        for &(off, len, d, di) in &steps {
+            if !interior
+                && !(0..3).all(|a| ijk[a].checked_add_signed(di[a]).is_some_and(|c| c < g.n[a]))
+            {
+                continue;
+            }
+            // In range: interior, or checked just above.
+            let v = u.wrapping_add_signed(off);
+            if !open[v] {
                 continue;
             }
             let nd = gu + len;
-            if nd < dist[v] && space.step_clear(u, v, &mut s) {
+            if nd >= dist[v] {
+                continue;
+            }
+            let pv = [pu[0] + d[0], pu[1] + d[1], pu[2] + d[2]];
+            if space.step_clear_at(cu, pu, pv, &mut s) {
                 dist[v] = nd;
                 parent[v] = u as u32;
-                heap.push(Entry {
-                    f: nd + h(v),
-                    g: nd,
-                    node: v as u32,
-                });
+                heap.push_or_decrease(v, nd + h(pv), nd);
             }
         }
     }
-    if !done[goal] {
+    if !settled_goal {
         return None;
     }
     let mut nodes = vec![goal];
