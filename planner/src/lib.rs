@@ -14,6 +14,7 @@ pub use error::{Error, Result};
 pub mod config;
 pub mod exact;
 pub mod feasibility;
+pub mod font;
 pub mod grid;
 pub mod heap;
 pub mod hull;

@@ -3,16 +3,35 @@
 //!
 //! Colours: white free and clean; salmon NLOS for some tower; yellow in a multipath volume; orange both;
 //! dark grey buildings reaching the slice, light grey lower buildings; blue squares towers; black the
-//! shortest path; green the planned path; magenta start, cyan target.
+//! shortest path; green the planned path; magenta start, cyan target. A legend strip under the map
+//! names them, with the slice's altitude and a scale bar; each tower is labelled with its PCI.
 
 use crate::building::V3;
 use crate::error::{Error, Result};
+use crate::font;
 use crate::map::Map;
 use crate::table::Table;
 use std::path::Path;
 
 /// Pixels per metre are chosen so the image is about this wide.
 const TARGET_WIDTH_PX: f64 = 1000.0;
+/// Image pixels per font pixel of the labels.
+const TEXT_SCALE: i64 = 2;
+/// Height of one legend row, pixels.
+const LEGEND_ROW_PX: usize = 24;
+
+const BUILDING_AT: [u8; 3] = [90, 90, 90];
+const BUILDING_LOWER: [u8; 3] = [190, 190, 190];
+const NLOS_AND_MP: [u8; 3] = [245, 150, 60];
+const NLOS: [u8; 3] = [250, 170, 150];
+const MULTIPATH: [u8; 3] = [250, 230, 110];
+const CLEAN: [u8; 3] = [255, 255, 255];
+const SHORTEST: [u8; 3] = [0, 0, 0];
+const PLANNED: [u8; 3] = [0, 160, 0];
+const TOWER: [u8; 3] = [30, 60, 220];
+const START: [u8; 3] = [220, 0, 220];
+const TARGET: [u8; 3] = [0, 200, 220];
+const INK: [u8; 3] = [0, 0, 0];
 
 struct Canvas {
     w: usize,
@@ -32,6 +51,9 @@ impl Canvas {
                 self.set(x + dx, y + dy, c);
             }
         }
+    }
+    fn text(&mut self, t: &str, x: i64, y: i64, c: [u8; 3]) {
+        font::draw_text(t, x, y, TEXT_SCALE, |px, py| self.set(px, py, c));
     }
     fn line(&mut self, a: (f64, f64), b: (f64, f64), r: i64, c: [u8; 3]) {
         let n = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as usize).max(1);
@@ -61,10 +83,19 @@ pub fn write_png(
     let (wm, hm) = (g.res * (g.n[0] as f64), g.res * (g.n[1] as f64));
     let ppm = (TARGET_WIDTH_PX / wm).clamp(0.5, 20.0);
     let (w, h) = ((wm * ppm).ceil() as usize, (hm * ppm).ceil() as usize);
+    let legend = legend_items();
+    let item_w = legend
+        .iter()
+        .map(|(t, _)| font::text_width(t) * TEXT_SCALE as usize + 40)
+        .max()
+        .unwrap_or(0);
+    let per_row = (w / item_w.max(1)).max(1);
+    let legend_rows = legend.len().div_ceil(per_row) + 1;
+    let total_h = h + legend_rows * LEGEND_ROW_PX + 8;
     let mut cv = Canvas {
         w,
-        h,
-        px: vec![[255, 255, 255]; w * h],
+        h: total_h,
+        px: vec![[255, 255, 255]; w * total_h],
     };
     let k = (((altitude - g.min[2]) / g.res).round().max(0.0) as usize).min(g.n[2] - 1);
     let to_px = |p: V3| {
@@ -83,34 +114,72 @@ pub fn write_png(
             let z = g.min[2] + g.res * k as f64;
             let bld = map.buildings.iter().find(|b| b.footprint.contains([x, y]));
             let c = match bld {
-                Some(b) if b.z_max >= z && b.z_min <= z => [90, 90, 90],
-                Some(_) => [190, 190, 190],
+                Some(b) if b.z_max >= z && b.z_min <= z => BUILDING_AT,
+                Some(_) => BUILDING_LOWER,
                 None => match (table.nlos(idx) != 0, table.multipath(idx) != 0) {
-                    (true, true) => [245, 150, 60],
-                    (true, false) => [250, 170, 150],
-                    (false, true) => [250, 230, 110],
-                    (false, false) => [255, 255, 255],
+                    (true, true) => NLOS_AND_MP,
+                    (true, false) => NLOS,
+                    (false, true) => MULTIPATH,
+                    (false, false) => CLEAN,
                 },
             };
             cv.px[py * w + px] = c;
         }
     }
     for pair in shortest.windows(2) {
-        cv.line(to_px(pair[0]), to_px(pair[1]), 1, [0, 0, 0]);
+        cv.line(to_px(pair[0]), to_px(pair[1]), 1, SHORTEST);
     }
     for pair in planned.windows(2) {
-        cv.line(to_px(pair[0]), to_px(pair[1]), 2, [0, 160, 0]);
+        cv.line(to_px(pair[0]), to_px(pair[1]), 2, PLANNED);
     }
     for t in &table.towers {
         let (x, y) = to_px(t.pos);
-        cv.dot(x as i64, y as i64, 6, [30, 60, 220]);
+        cv.dot(x as i64, y as i64, 6, TOWER);
+        cv.text(&format!("PCI {}", t.pci), x as i64 + 9, y as i64 - 7, TOWER);
     }
     if let (Some(s), Some(e)) = (planned.first(), planned.last()) {
         let (sx, sy) = to_px(*s);
         let (ex, ey) = to_px(*e);
-        cv.dot(sx as i64, sy as i64, 5, [220, 0, 220]);
-        cv.dot(ex as i64, ey as i64, 5, [0, 200, 220]);
+        cv.dot(sx as i64, sy as i64, 5, START);
+        cv.dot(ex as i64, ey as i64, 5, TARGET);
     }
+    // Legend: a separator, the items, then the altitude and a scale bar.
+    for x in 0..w {
+        cv.set(x as i64, h as i64, INK);
+    }
+    for (n, (label, colour)) in legend.iter().enumerate() {
+        let x = ((n % per_row) * item_w) as i64 + 6;
+        let y = (h + 8 + (n / per_row) * LEGEND_ROW_PX) as i64;
+        for dy in 0..14 {
+            for dx in 0..24 {
+                cv.set(x + dx, y + dy, *colour);
+            }
+        }
+        // A frame, so white ("clean") shows as a swatch.
+        for d in 0..24 {
+            cv.set(x + d, y, INK);
+            cv.set(x + d, y + 13, INK);
+        }
+        for d in 0..14 {
+            cv.set(x, y + d, INK);
+            cv.set(x + 23, y + d, INK);
+        }
+        cv.text(label, x + 30, y, INK);
+    }
+    let y = (h + 8 + (legend_rows - 1) * LEGEND_ROW_PX) as i64;
+    let z = g.min[2] + g.res * k as f64;
+    let bar_m = scale_bar_m(wm);
+    let bar_px = (bar_m * ppm) as i64;
+    cv.text(&format!("SLICE AT {z:.0} M"), 6, y, INK);
+    let bx = (font::text_width("SLICE AT 0000 M") as i64) * TEXT_SCALE + 30;
+    cv.line(
+        (bx as f64, (y + 7) as f64),
+        ((bx + bar_px) as f64, (y + 7) as f64),
+        1,
+        INK,
+    );
+    cv.text(&format!("{bar_m:.0} M"), bx + bar_px + 8, y, INK);
+    let h = total_h;
     let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
     enc.set_color(png::ColorType::Rgb);
@@ -122,4 +191,45 @@ pub fn write_png(
     wr.write_image_data(&data)
         .map_err(|e| Error::format(path, e.to_string()))?;
     Ok(())
+}
+
+/// The legend's items: label and colour.
+fn legend_items() -> Vec<(&'static str, [u8; 3])> {
+    vec![
+        ("CLEAN", CLEAN),
+        ("NLOS", NLOS),
+        ("MULTIPATH", MULTIPATH),
+        ("NLOS + MULTIPATH", NLOS_AND_MP),
+        ("BUILDING AT SLICE", BUILDING_AT),
+        ("LOWER BUILDING", BUILDING_LOWER),
+        ("SHORTEST PATH", SHORTEST),
+        ("PLANNED PATH", PLANNED),
+        ("TOWER", TOWER),
+        ("START", START),
+        ("TARGET", TARGET),
+    ]
+}
+
+/// A round scale-bar length, about a fifth of the map's width `wm` metres.
+fn scale_bar_m(wm: f64) -> f64 {
+    let target = (wm / 5.0).max(1.0);
+    let p = 10f64.powf(target.log10().floor());
+    [5.0, 2.0, 1.0]
+        .iter()
+        .map(|m| m * p)
+        .find(|&v| v <= target)
+        .unwrap_or(p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scale_bar_is_round_and_near_a_fifth() {
+        assert_eq!(scale_bar_m(524.0), 100.0);
+        assert_eq!(scale_bar_m(300.0), 50.0);
+        assert_eq!(scale_bar_m(60.0), 10.0);
+        assert_eq!(scale_bar_m(1.0), 1.0);
+    }
 }
