@@ -98,7 +98,13 @@ impl Map {
     /// of GeoJSON maps (default: the centroid of the footprints' vertices at height 0).
     pub fn load(path: &Path, origin: Option<Geodetic>) -> Result<Map> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let v: serde_json::Value = serde_json::from_str(&text)
+        Map::parse(path, &text, origin)
+    }
+
+    /// `load` on text already in memory; `path` only names the input in messages (the fuzz targets
+    /// and the replay's inline maps use it).
+    pub fn parse(path: &Path, text: &str, origin: Option<Geodetic>) -> Result<Map> {
+        let v: serde_json::Value = serde_json::from_str(text)
             .map_err(|e| Error::format(path, format!("not valid JSON: {e}")))?;
         let ty = v.get("type").and_then(|t| t.as_str()).unwrap_or("");
         let map = match ty {
