@@ -23,6 +23,10 @@ const CLOCK_INIT_INFLATION: f64 = 100.0;
 /// Smallest range to a tower the model linearises about, m: closer than this the line-of-sight unit vector
 /// is meaningless (the UAV cannot be inside the antenna).
 const MIN_TOWER_RANGE_M: f64 = 1.0;
+/// Fewest towers in an epoch for a common clock step to be told from a position error or a single
+/// faulty tower: with one tower a step and a bias look the same; with two, agreement of both is the
+/// evidence (a position error moves them differently unless the geometry is degenerate).
+const MIN_TOWERS_FOR_CLOCK_STEP: usize = 2;
 
 /// A GNSS position fix in the local ENU frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,6 +77,9 @@ pub struct EpochReport {
     pub epoch_check_failed: bool,
     /// The filter was initialised (position from the GNSS fix, or clock from the towers) this epoch.
     pub initialised_position: bool,
+    /// A clock step common to every tower was seen this epoch (its size, m, from the towers' median
+    /// innovation); the clock was re-initialised and the epoch processed again.
+    pub clock_step_m: Option<f64>,
     pub initialised_clock: bool,
 }
 
@@ -261,6 +268,17 @@ impl Ekf {
     /// Applies one epoch of measurements (after `predict_to` the epoch's time). `towers` beyond MAX_TOWERS
     /// are ignored and counted. Before the first GNSS fix only a fix does anything (it initialises).
     pub fn update(&mut self, gnss: Option<&GnssFix>, towers: &[TowerMeas]) -> EpochReport {
+        self.update_inner(gnss, towers, true)
+    }
+
+    /// `update`; `allow_clock_step`: whether this call may re-initialise the clock on a common step
+    /// (the re-run after a step may not, so one epoch is processed at most twice).
+    fn update_inner(
+        &mut self,
+        gnss: Option<&GnssFix>,
+        towers: &[TowerMeas],
+        allow_clock_step: bool,
+    ) -> EpochReport {
         let mut rep = EpochReport {
             overflow: towers.len().saturating_sub(MAX_TOWERS) as u32,
             ..EpochReport::default()
@@ -334,6 +352,34 @@ impl Ekf {
                     let nis = y[k] * y[k] / s(k, k);
                     keep[k] = nis.is_finite() && nis <= self.model.gate_1dof;
                     k += 1;
+                }
+            }
+        }
+
+        // 1b. A clock step common to every tower (an untagged sample slip of the UAV receiver, a base
+        // clock jump): every tower fails its gate by the same amount. Seen as such within the epoch, the
+        // clock is re-initialised from the towers and the epoch processed again, so no tower is
+        // excluded for what is a receiver fault.
+        if allow_clock_step && self.clock_ready {
+            let tower_idx = || (0..n).filter(|&k| matches!(rows[k], Row::Tower(_)));
+            let count = tower_idx().count();
+            if count >= MIN_TOWERS_FOR_CLOCK_STEP && tower_idx().all(|k| !keep[k]) {
+                let mut ys: Vec<f64> = tower_idx().map(|k| y[k]).collect();
+                ys.sort_unstable_by(f64::total_cmp);
+                let m = ys[count / 2];
+                let common = m.is_finite()
+                    && tower_idx().all(|k| {
+                        let d = y[k] - m;
+                        d * d / s(k, k) <= self.model.gate_1dof
+                    })
+                    && m * m / self.p[(CLK, CLK)] > self.model.gate_1dof;
+                if common {
+                    self.scratch = Some(sc);
+                    self.init_clock(towers);
+                    let mut again = self.update_inner(gnss, towers, false);
+                    again.overflow = rep.overflow;
+                    again.clock_step_m = Some(m);
+                    return again;
                 }
             }
         }

@@ -86,6 +86,8 @@ pub struct Counters {
     pub gnss_used: usize,
     pub gnss_rejected: usize,
     pub epoch_check_failures: usize,
+    /// Epochs where a clock step common to every tower was seen and the clock re-initialised.
+    pub clock_steps: usize,
     pub off_table_epochs: usize,
     /// Epochs with towers applied and no GNSS fix (coasting through an outage on cellular alone).
     pub cellular_only_epochs: usize,
@@ -226,6 +228,7 @@ pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> R
         c.gnss_used += usize::from(rep.gnss_used);
         c.gnss_rejected += usize::from(rep.gnss_rejected);
         c.epoch_check_failures += usize::from(rep.epoch_check_failed);
+        c.clock_steps += usize::from(rep.clock_step_m.is_some());
         if fix.is_none() && rep.used > 0 {
             c.cellular_only_epochs += 1;
         }
@@ -258,7 +261,7 @@ pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> R
             gnss_used: rep.gnss_used,
             gnss_rejected: rep.gnss_rejected,
             off_table,
-            reset: rep.initialised_position || rep.initialised_clock,
+            reset: rep.initialised_position || rep.initialised_clock || rep.clock_step_m.is_some(),
         });
     }
     Ok(run)
