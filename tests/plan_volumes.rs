@@ -109,8 +109,15 @@ fn boundary_corners_sit_on_tau_max_and_clipped_rays_reach_the_bounds() {
     assert_eq!(v.clipped, 0);
     // The hull contains a point just in front of the face centre, whose tau = 2 * 1 m = 2 < 25 ...
     assert!(v.hull.contains([-1.0, 0.0, 10.0], 1e-9));
-    // ... and not the point on the normal where tau = 2 * 13 m = 26 > 25 (the boundary is at 12.5 m).
-    assert!(!v.hull.contains([-13.0, 0.0, 10.0], 1e-9));
+    // The boundary corners lie on the hyperboloid tau = tau_max (for this face at x = -13.33 m, d =
+    // 65.81 m along each corner ray); the hull's outer face is the flat plane through them, so it takes in
+    // the point on the normal at 13 m (tau = 26 > 25: the hull's over-approximation, which the exact
+    // per-point test removes) but not one at 13.5 m.
+    assert!(v.hull.contains([-13.0, 0.0, 10.0], 1e-9));
+    assert!(!v.hull.contains([-13.5, 0.0, 10.0], 1e-9));
+    // Regression (corners on the grid's boundary collapsed): the wall's foot is at z = 0, the bottom of
+    // the bounds; a point 1 m up and 10 m out (tau = 19.7 m, reflected at z = 2.5 m on the wall) is in.
+    assert!(v.hull.contains([-10.0, 0.0, 1.0], 1e-9));
     // The boundary corner on the normal (cos(phi) = 1: d = a + tau_max / 2) has tau = tau_max exactly.
     let p = [-12.5, 0.0, 10.0];
     assert!((norm(sub(v.image, p)) - norm(sub(t, p)) - tau).abs() < 1e-9);

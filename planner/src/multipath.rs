@@ -42,26 +42,6 @@ pub fn image(face: &Face, t: V3) -> (V3, f64) {
     (sub(t, scale(face.normal, 2.0 * a)), a)
 }
 
-/// Distance along unit `u` from `o` to where the ray leaves the box (the ray may start outside it).
-fn ray_box_far(o: V3, u: V3, lo: V3, hi: V3) -> Option<f64> {
-    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-    for k in 0..3 {
-        if u[k] == 0.0 {
-            if o[k] < lo[k] || o[k] > hi[k] {
-                return None;
-            }
-        } else {
-            let (mut a, mut b) = ((lo[k] - o[k]) / u[k], (hi[k] - o[k]) / u[k]);
-            if a > b {
-                std::mem::swap(&mut a, &mut b);
-            }
-            t0 = t0.max(a);
-            t1 = t1.min(b);
-        }
-    }
-    (t0 <= t1).then_some(t1)
-}
-
 /// The paper's multipath volume of `face` for tower `t`; `bounds` = grid box used for clipping.
 #[allow(clippy::too_many_arguments)]
 pub fn volume(
@@ -90,6 +70,12 @@ pub fn volume(
     }
     let mut pts = face.corners.clone();
     let mut clipped = 0;
+    // A distance along any ray from the image beyond every grid point. Rays are cut there, not where
+    // they leave the grid box: a ray through a corner on the box's boundary (a wall's foot at z = 0, a
+    // face reaching above the altitude band) leaves it at once, and cutting it at the exit point
+    // collapsed that boundary corner onto the face, shrinking the volume to a wedge or a flat hull.
+    let mid = scale(add(bounds.0, bounds.1), 0.5);
+    let reach = norm(sub(bounds.1, bounds.0)) + norm(sub(img, mid));
     for rb in &face.corners {
         let w = sub(*rb, img);
         let l = norm(w);
@@ -99,13 +85,13 @@ pub fn volume(
         let u = scale(w, 1.0 / l);
         let cos_phi = dot(u, sub(t, img)) / (2.0 * a);
         let den = 4.0 * a * cos_phi - 2.0 * tau_max;
-        let far = ray_box_far(img, u, bounds.0, bounds.1).unwrap_or(l);
         let d = if den <= 0.0 {
             clipped += 1;
-            far.max(l)
+            reach.max(l)
         } else {
-            // Also clip a finite boundary corner that lies beyond the bounds: the grid ends there.
-            ((4.0 * a * a - tau_max * tau_max) / den).min(far.max(l))
+            // A finite corner beyond every grid point changes no label: cut it there too, which keeps
+            // nearly parallel rays (den -> 0+) from making huge, ill-conditioned hulls.
+            ((4.0 * a * a - tau_max * tau_max) / den).min(reach.max(l))
         };
         pts.push(add(img, scale(u, d)));
     }
