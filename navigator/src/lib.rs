@@ -10,6 +10,7 @@ pub mod geodesy;
 pub mod io;
 pub mod model;
 pub mod navigate;
+pub mod online;
 pub mod pairing;
 pub mod plot;
 pub mod sim;

@@ -21,6 +21,7 @@ pub mod hull;
 pub mod index;
 pub mod multipath;
 pub mod planner;
+pub mod raytrace;
 pub mod render;
 pub mod search;
 pub mod table;

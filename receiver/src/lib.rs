@@ -9,6 +9,7 @@ pub mod dsp;
 pub mod error;
 pub mod iq;
 pub mod lte;
+pub mod source;
 pub mod synth;
 pub mod time;
 pub mod track;

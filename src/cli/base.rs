@@ -1,10 +1,208 @@
-//! `cellnav base`: The base station: its pseudoranges as JSON lines over TCP.
-//! (Being built.)
+//! `cellnav base`: the base station. Runs the receiver (the pipeline without the EKF) on its capture or
+//! stream and publishes its pseudoranges, surveyed position and clock over TCP as JSON lines
+//! (cellnav::pipeline::base_link) to every subscriber.
+//!
+//! It prints `listening on ADDR` on stdout. A late subscriber gets the hello and the last 10.24 s of
+//! rows first. After the source ends the base keeps serving (new subscribers get the backlog and the
+//! end line) for `--linger` seconds, then exits 0; Ctrl-C ends it at once, outputs flushed.
+
+use super::stream::{config, ctrl_c_flag, open_source, SourceArgs};
+use anyhow::Context;
+use cellnav::pipeline::base_link::{BaseLine, BACKLOG_S, VERSION};
+use cellnav::pipeline::sink::Sink;
+use cellnav::pipeline::{self, navigation::track_row};
+use crossbeam_channel::{bounded, Receiver, Sender};
+use navigator::navigate::NavEpoch;
+use receiver::track::Epoch;
+use std::collections::VecDeque;
+use std::io::Write;
+use std::net::{TcpListener, TcpStream};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// A subscriber that cannot take a line within this long is dropped (it would hold every other
+/// subscriber back): 2 s is 200 frames of rows.
+const WRITE_TIMEOUT: Duration = Duration::from_secs(2);
+/// A line at least this often, so that subscribers can tell a busy base from a dead link.
+const ALIVE_EVERY: Duration = Duration::from_secs(1);
+/// Lines queued from the pipeline to the publisher (about 10 s of 4 cells at 100 Hz).
+const QUEUE_LINES: usize = 4096;
 
 /// Arguments of `cellnav base`.
 #[derive(clap::Args, Debug)]
-pub struct Args {}
+#[command(
+    after_help = "Example:\n  cellnav base base.sigmf-meta --position 0,0,10 --listen 127.0.0.1:6000 --linger 30\n  \
+    cellnav stream --source tcp://127.0.0.1:5555 ... --base tcp://127.0.0.1:6000 --out nav.csv"
+)]
+pub struct Args {
+    /// The base's capture (or give --source for a stream).
+    pub capture: Option<String>,
+    /// The base's live source instead of a capture (as `stream --source`).
+    #[arg(long)]
+    pub source: Option<String>,
+    #[command(flatten)]
+    pub src: SourceArgs,
+    /// Surveyed base position x,y,z, ENU m.
+    #[arg(long, allow_hyphen_values = true)]
+    pub position: String,
+    /// The base's clock offset c*dt_base, m (0: GPS-disciplined).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub clock_m: f64,
+    /// Address to listen on (127.0.0.1 unless told otherwise; port 0: any free port).
+    #[arg(long)]
+    pub listen: String,
+    /// Seconds to keep serving after the source ended.
+    #[arg(long, default_value_t = 10.0)]
+    pub linger: f64,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("base: not built yet")
+struct LinkSink {
+    tx: Sender<String>,
+}
+
+impl Sink for LinkSink {
+    fn pseudorange(&mut self, e: &Epoch) -> cellnav::Result<()> {
+        let _ = self.tx.send(BaseLine::from_row(&track_row(e)).to_line());
+        Ok(())
+    }
+    fn nav(&mut self, _e: &NavEpoch) -> cellnav::Result<()> {
+        Ok(())
+    }
+    fn progress(&mut self, t_s: f64) -> cellnav::Result<()> {
+        let _ = self.tx.send(BaseLine::Progress { t_s }.to_line());
+        Ok(())
+    }
+    fn finish(&mut self) -> cellnav::Result<()> {
+        let _ = self.tx.send(BaseLine::End.to_line());
+        Ok(())
+    }
+}
+
+/// Sends lines to every subscriber, keeps the backlog, accepts newcomers; ends `linger` after End.
+fn publisher(
+    listener: TcpListener,
+    hello: String,
+    rx: Receiver<String>,
+    linger: Duration,
+    stop: &AtomicBool,
+) {
+    let mut clients: Vec<(TcpStream, String)> = Vec::new();
+    let mut backlog: VecDeque<(f64, String)> = VecDeque::new();
+    let mut ended_at: Option<Instant> = None;
+    let mut last_sent = Instant::now();
+    let _ = listener.set_nonblocking(true);
+    let send = |c: &mut TcpStream, l: &str| -> bool {
+        c.write_all(l.as_bytes()).is_ok() && c.write_all(b"\n").is_ok()
+    };
+    loop {
+        while let Ok((mut c, peer)) = listener.accept() {
+            let _ = c.set_nonblocking(false);
+            let _ = c.set_write_timeout(Some(WRITE_TIMEOUT));
+            let _ = c.set_nodelay(true);
+            let mut ok = send(&mut c, &hello);
+            for (_, l) in &backlog {
+                ok = ok && send(&mut c, l);
+            }
+            if ok {
+                tracing::info!("base: subscriber {peer}");
+                clients.push((c, peer.to_string()));
+            }
+        }
+        if ended_at.is_some_and(|t| t.elapsed() >= linger) || stop.load(Ordering::Relaxed) {
+            break;
+        }
+        match rx.recv_timeout(Duration::from_millis(50)) {
+            Ok(line) => {
+                let t = serde_json::from_str::<serde_json::Value>(&line)
+                    .ok()
+                    .and_then(|v| v.get("t_s").and_then(|t| t.as_f64()));
+                if line.contains("\"end\"") {
+                    ended_at = Some(Instant::now());
+                }
+                last_sent = Instant::now();
+                clients.retain_mut(|(c, peer)| {
+                    let ok = send(c, &line);
+                    if !ok {
+                        tracing::warn!("base: subscriber {peer} dropped (gone, or too slow)");
+                    }
+                    ok
+                });
+                let t = t.unwrap_or(f64::NEG_INFINITY);
+                backlog.push_back((t, line));
+                let newest = backlog
+                    .iter()
+                    .map(|b| b.0)
+                    .fold(f64::NEG_INFINITY, f64::max);
+                while backlog.front().is_some_and(|b| b.0 < newest - BACKLOG_S) {
+                    backlog.pop_front();
+                }
+            }
+            Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
+                if last_sent.elapsed() >= ALIVE_EVERY {
+                    let alive = BaseLine::Alive.to_line();
+                    clients.retain_mut(|(c, _)| send(c, &alive));
+                    last_sent = Instant::now();
+                }
+            }
+            Err(crossbeam_channel::RecvTimeoutError::Disconnected) => {
+                ended_at.get_or_insert_with(Instant::now);
+            }
+        }
+    }
+    for (c, _) in &mut clients {
+        let _ = c.flush();
+    }
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let spec = match (&a.capture, &a.source) {
+        (Some(c), None) => c.clone(),
+        (None, Some(s)) => s.clone(),
+        _ => anyhow::bail!("base: give either CAPTURE or --source URL"),
+    };
+    let pos: Vec<f64> = a
+        .position
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| anyhow::anyhow!("--position {:?}: expected x,y,z", a.position))?;
+    let [x, y, z] = pos[..] else {
+        anyhow::bail!("--position {:?}: expected x,y,z", a.position);
+    };
+    if !(pos.iter().all(|v| v.is_finite()) && a.clock_m.is_finite()) {
+        anyhow::bail!("--position/--clock-m: must be finite");
+    }
+    if !(a.linger.is_finite() && a.linger >= 0.0) {
+        anyhow::bail!("--linger {}: must be >= 0", a.linger);
+    }
+    let (src, start) = open_source(&spec, &a.src, None, None)?;
+    let live = src.info().live;
+    let cfg = config(&a.src, live, start);
+    let addr: std::net::SocketAddr = a
+        .listen
+        .parse()
+        .with_context(|| format!("--listen {:?}: expected HOST:PORT", a.listen))?;
+    let listener = TcpListener::bind(addr).with_context(|| format!("--listen {addr}"))?;
+    println!("listening on {}", listener.local_addr()?);
+    std::io::stdout().flush()?;
+    let hello = BaseLine::Hello {
+        version: VERSION,
+        position: [x, y, z],
+        clock_m: a.clock_m,
+    }
+    .to_line();
+    let (tx, rx) = bounded::<String>(QUEUE_LINES);
+    let linger = Duration::from_secs_f64(a.linger);
+    let stop = ctrl_c_flag();
+    let pub_stop = stop.clone();
+    let publisher = std::thread::spawn(move || {
+        publisher(listener, hello, rx, linger, &pub_stop);
+    });
+    let rep = pipeline::run(src, &cfg, None, Box::new(LinkSink { tx }), stop);
+    if publisher.join().is_err() {
+        anyhow::bail!("base: the publisher thread panicked");
+    }
+    let rep = rep?;
+    eprintln!("{}", rep.stats.line(&Default::default(), rep.wall_s));
+    Ok(())
 }

@@ -169,7 +169,19 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     cfg.validate()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let plan = planner::planner::plan(&map, &towers, start, target, bounds, a.resolution, &cfg)?;
+    // A spinner on stderr while the table and the search run (seconds on city maps at fine grids);
+    // indicatif hides it when stderr is not a terminal.
+    let spinner = indicatif::ProgressBar::new_spinner();
+    spinner.set_message(format!(
+        "planning: table of {} buildings x {} towers at {} m, then the search",
+        map.buildings.len(),
+        towers.len(),
+        a.resolution
+    ));
+    spinner.enable_steady_tick(std::time::Duration::from_millis(120));
+    let plan = planner::planner::plan(&map, &towers, start, target, bounds, a.resolution, &cfg);
+    spinner.finish_and_clear();
+    let plan = plan?;
     let t = &plan.table;
     let mut wp = "i,x_m,y_m,z_m\n".to_string();
     let mut tb = header(t);

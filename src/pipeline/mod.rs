@@ -1,2 +1,797 @@
-//! The staged-thread pipeline: source -> acquisition -> tracking -> differencing -> EKF -> sinks, each
-//! stage on its own thread joined by bounded channels. (Being built: issue 7.)
+//! The staged-thread pipeline: source -> acquisition -> tracking (one thread per cell) -> differencing
+//! and EKF -> sinks, each stage on its own thread, joined by bounded crossbeam channels.
+//!
+//! The stages themselves are plain structs in the sibling modules (no threads there); this module only
+//! wires them. Flow control: a file source blocks when the first queue is full (backpressure); a live
+//! source never blocks: it drops the whole chunk, counts it, and the next chunk it sends carries the
+//! gap (`gap_before`), which tracking zero-fills or skips. Every queue holds at most `buffer_s` of
+//! samples, so memory is bounded. The end of the source (or Ctrl-C via `stop`, or a stage that failed
+//! or panicked) closes the channels in order, and every stage flushes what it holds downstream before
+//! it exits. See docs/pipeline.md.
+
+pub mod acquisition;
+pub mod base_link;
+pub mod navigation;
+pub mod sink;
+pub mod stats;
+pub mod tracking;
+
+use crate::{Error, Result};
+use acquisition::{AcqOutput, AcquisitionStage};
+use base_link::BaseLine;
+use crossbeam_channel::{bounded, Receiver, RecvTimeoutError, Sender, TrySendError};
+use navigation::NavStage;
+use navigator::ekf::GnssFix;
+use navigator::navigate::{Counters, NavEpoch, Rejection};
+use navigator::online::OnlineNavigator;
+use navigator::track::TrackRow;
+use receiver::acquire::{AcquireConfig, CellReport};
+use receiver::iq::{Gap, SampleChunk};
+use receiver::source::{Next, SampleSource, StreamEnd, TcpPolicy};
+use receiver::time::Timestamp;
+use receiver::track::{Epoch, LockEvent, TrackConfig};
+use sink::Sink;
+use stats::{Stats, StatsSnapshot};
+use std::io::BufRead;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread;
+use std::time::{Duration, Instant};
+use tracking::TrackingStage;
+
+/// Default chunk length, s of samples: 4 ms keeps the chunking's share of the latency small (target
+/// p99 <= 50 ms, issue 7) at a few hundred channel messages per second.
+pub const CHUNK_S: f64 = 0.004;
+/// Smallest chunk, samples (per-message overhead at low rates).
+pub const MIN_CHUNK_SAMPLES: usize = 4096;
+/// Default queue length between stages, s of samples: long enough to hold the samples that arrive
+/// while a 200 ms window is searched (acquisition takes ~0.3-1 s on this 2-core machine).
+pub const BUFFER_S: f64 = 2.0;
+/// Wall-clock time the navigation stage waits, after the UAV stream ended, for a base link to catch
+/// up with the last UAV rows, s.
+pub const BASE_CATCH_UP_S: f64 = 5.0;
+/// Default sink queue, messages: about a second of rows and epochs of 4 cells at 100 Hz.
+pub const SINK_QUEUE: usize = 1024;
+/// Poll period of threads that must notice a stop while waiting, ms.
+const POLL_MS: u64 = 200;
+
+/// A chunk and when it arrived from the source (for the latency figures).
+#[derive(Debug)]
+pub struct Arrived {
+    pub chunk: SampleChunk,
+    pub at: Instant,
+}
+
+/// Pipeline settings.
+#[derive(Debug, Clone)]
+pub struct Config {
+    pub acquire: AcquireConfig,
+    pub track: TrackConfig,
+    /// Samples per chunk (0: CHUNK_S of samples, at least MIN_CHUNK_SAMPLES).
+    pub chunk_samples: usize,
+    /// Queue length between stages, s of samples.
+    pub buffer_s: f64,
+    /// Drop whole chunks when behind (live sources) instead of holding the source back.
+    pub drop_when_behind: bool,
+    /// Time of sample 0; None: from the source (the capture's datetime, or the first chunk's time).
+    pub start_time: Option<Timestamp>,
+    /// Period of the live statistics line on stderr (None: no line).
+    pub stats_every: Option<Duration>,
+    /// Results queued for the sink, messages (rows, epochs): a sink stalled longer than this holds
+    /// the stages back, and then a live source drops.
+    pub sink_queue: usize,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            acquire: AcquireConfig::default(),
+            track: TrackConfig::default(),
+            chunk_samples: 0,
+            buffer_s: BUFFER_S,
+            drop_when_behind: false,
+            start_time: None,
+            stats_every: Some(Duration::from_secs(1)),
+            sink_queue: SINK_QUEUE,
+        }
+    }
+}
+
+/// Where the base's pseudoranges come from.
+#[derive(Debug, Clone)]
+pub enum BaseInput {
+    /// Rows known up front (a base pseudorange file, or a base capture tracked first).
+    Rows(Vec<TrackRow>),
+    /// A `cellnav base` link: `host:port`. Its hello sets the base position and clock.
+    Tcp { hostport: String, policy: TcpPolicy },
+}
+
+/// The navigation part of a run.
+#[derive(Debug)]
+pub struct NavSetup {
+    pub navigator: OnlineNavigator,
+    pub gnss: Vec<GnssFix>,
+    pub base: BaseInput,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, Default)]
+pub struct RunReport {
+    pub stats: StatsSnapshot,
+    /// How the source ended (None: stopped, or failed).
+    pub end: Option<StreamEnd>,
+    /// Stopped by `stop` (Ctrl-C).
+    pub interrupted: bool,
+    pub cells: Vec<CellReport>,
+    pub counters: Option<Counters>,
+    pub rejections: Vec<Rejection>,
+    pub wall_s: f64,
+}
+
+enum NavMsg {
+    Cells(usize),
+    Epochs {
+        cell: usize,
+        epochs: Vec<Epoch>,
+        at: Instant,
+        watermark_s: f64,
+    },
+    CellDone(usize),
+    /// The acquisition thread and every tracker have ended (sent on every exit path).
+    UavEnd,
+    Base(BaseLine),
+    BaseGone,
+}
+
+enum SinkMsg {
+    Pr(Epoch),
+    Nav(Box<NavEpoch>),
+    Progress(f64),
+}
+
+fn panicked(stage: &str) -> Error {
+    Error::Invalid(format!("pipeline: the {stage} stage panicked"))
+}
+
+/// Runs the pipeline from `source` to `sink` until the source ends or `stop` is set. Outputs are
+/// flushed in every case; the error of the first failed stage is returned after all have stopped.
+pub fn run(
+    source: Box<dyn SampleSource>,
+    cfg: &Config,
+    nav: Option<NavSetup>,
+    sink: Box<dyn Sink>,
+    stop: Arc<AtomicBool>,
+) -> Result<RunReport> {
+    let info = source.info().clone();
+    let fs = info.sample_rate;
+    if !(fs.is_finite() && fs > 0.0) {
+        return Err(Error::Invalid(format!("{}: sample rate {fs}", info.name)));
+    }
+    let chunk = if cfg.chunk_samples > 0 {
+        cfg.chunk_samples
+    } else {
+        ((CHUNK_S * fs) as usize).max(MIN_CHUNK_SAMPLES)
+    };
+    let cap = ((cfg.buffer_s * fs / chunk as f64).ceil() as usize).max(2);
+    let stats = Arc::new(Stats::default());
+    let done = Arc::new(AtomicBool::new(false));
+    let t_start = Instant::now();
+    let (src_tx, src_rx) = bounded::<Arc<Arrived>>(cap);
+    let (nav_tx, nav_rx) = bounded::<NavMsg>(cap.max(64));
+    let (sink_tx, sink_rx) = bounded::<SinkMsg>(cfg.sink_queue.max(1));
+    let mut report = RunReport::default();
+    let (gnss, base_input, navigator) = match nav {
+        Some(n) => (n.gnss, Some(n.base), Some(n.navigator)),
+        None => (Vec::new(), None, None),
+    };
+    let cells_found: Mutex<Vec<CellReport>> = Mutex::new(Vec::new());
+    let stats_ref: &Stats = &stats;
+
+    let results = thread::scope(|s| {
+        // Source.
+        let src_stats = stats.clone();
+        let src_stop = stop.clone();
+        let drop_when_behind = cfg.drop_when_behind;
+        let h_src = s.spawn(move || {
+            source_thread(
+                source,
+                chunk,
+                src_tx,
+                drop_when_behind,
+                &src_stats,
+                &src_stop,
+            )
+        });
+        // Acquisition and the per-cell trackers.
+        let acq_nav_tx = nav_tx.clone();
+        let acq_stats: &Stats = stats_ref;
+        let cells_ref = &cells_found;
+        let h_acq = s.spawn(move || {
+            let end_tx = acq_nav_tx.clone();
+            let r =
+                acquisition_thread(s, cfg, &info, src_rx, acq_nav_tx, cap, acq_stats, cells_ref);
+            let _ = end_tx.send(NavMsg::UavEnd);
+            r
+        });
+        // Base link.
+        let mut base_rows: Vec<TrackRow> = Vec::new();
+        let mut h_base = None;
+        match base_input {
+            Some(BaseInput::Rows(r)) => base_rows = r,
+            Some(BaseInput::Tcp { hostport, policy }) => {
+                let tx = nav_tx.clone();
+                let d = done.clone();
+                h_base = Some(s.spawn(move || base_thread(&hostport, &policy, tx, &d)));
+            }
+            None => {}
+        }
+        let base_is_link = h_base.is_some();
+        drop(nav_tx);
+        // Navigation.
+        let nav_stats = stats.clone();
+        let h_nav = s.spawn(move || {
+            let mut stage = NavStage::new(navigator, &gnss);
+            let file_base = !base_is_link;
+            for r in base_rows {
+                stage.base(r);
+            }
+            if file_base {
+                stage.advance_base(f64::INFINITY);
+            }
+            let r = nav_thread(&mut stage, nav_rx, &sink_tx, file_base, &nav_stats);
+            let counters = stage
+                .navigator_mut()
+                .map(|n| (n.counters().clone(), n.rejections().to_vec()));
+            r.map(|()| counters)
+        });
+        // Sink.
+        let sink_stats = stats.clone();
+        let h_sink = s.spawn(move || sink_thread(sink, sink_rx, &sink_stats));
+        // Statistics.
+        if let Some(every) = cfg.stats_every {
+            let st = stats.clone();
+            let d = done.clone();
+            s.spawn(move || {
+                let mut prev = st.snapshot();
+                let mut last = Instant::now();
+                while !d.load(Ordering::Relaxed) {
+                    thread::sleep(Duration::from_millis(50));
+                    if last.elapsed() >= every {
+                        let now = st.snapshot();
+                        eprintln!("{}", now.line(&prev, last.elapsed().as_secs_f64()));
+                        prev = now;
+                        last = Instant::now();
+                    }
+                }
+            });
+        }
+        let r_src = h_src.join().map_err(|_| panicked("source"));
+        let r_acq = h_acq.join().map_err(|_| panicked("acquisition"));
+        let r_nav = h_nav.join().map_err(|_| panicked("navigation"));
+        done.store(true, Ordering::Relaxed);
+        let r_base = h_base.map(|h| h.join().map_err(|_| panicked("base link")));
+        let r_sink = h_sink.join().map_err(|_| panicked("sink"));
+        (r_src, r_acq, r_nav, r_base, r_sink)
+    });
+    let (r_src, r_acq, r_nav, r_base, r_sink) = results;
+    let mut first_err: Option<Error> = None;
+    let mut keep = |e: Error| {
+        if first_err.is_none() {
+            first_err = Some(e);
+        } else {
+            tracing::error!("{e}");
+        }
+    };
+    match r_src {
+        Ok(Ok((end, interrupted))) => {
+            report.end = end;
+            report.interrupted = interrupted;
+        }
+        Ok(Err(e)) | Err(e) => keep(e),
+    }
+    if let Err(e) = r_acq.and_then(|r| r) {
+        keep(e);
+    }
+    match r_nav.and_then(|r| r) {
+        Ok(Some((c, rej))) => {
+            report.counters = Some(c);
+            report.rejections = rej;
+        }
+        Ok(None) => {}
+        Err(e) => keep(e),
+    }
+    if let Some(Err(e)) = r_base.map(|r| r.and_then(|r| r)) {
+        keep(e);
+    }
+    if let Err(e) = r_sink.and_then(|r| r) {
+        keep(e);
+    }
+    report.stats = stats.snapshot();
+    report.cells = cells_found.into_inner().unwrap_or_default();
+    report.wall_s = t_start.elapsed().as_secs_f64();
+    match first_err {
+        Some(e) => Err(e),
+        None => Ok(report),
+    }
+}
+
+type SourceResult = Result<(Option<StreamEnd>, bool)>;
+
+fn source_thread(
+    mut source: Box<dyn SampleSource>,
+    chunk: usize,
+    tx: Sender<Arc<Arrived>>,
+    drop_when_behind: bool,
+    stats: &Stats,
+    stop: &AtomicBool,
+) -> SourceResult {
+    let name = source.info().name.clone();
+    let mut pending_gap = 0u64;
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            tracing::info!("{name}: stopped: flushing");
+            return Ok((None, true));
+        }
+        let mut c = match source.next(chunk)? {
+            Next::Chunk(c) => c,
+            Next::End(e) => {
+                match e {
+                    StreamEnd::Eof => tracing::info!("{name}: end of stream"),
+                    other => tracing::warn!("{name}: {other}"),
+                }
+                return Ok((Some(e), false));
+            }
+        };
+        let n = c.samples.len() as u64;
+        Stats::add(&stats.samples_in, n);
+        Stats::add(&stats.chunks_in, 1);
+        Stats::add(&stats.non_finite, c.non_finite);
+        if let Some(g) = c.gap_before {
+            Stats::add(&stats.source_gap_samples, g.samples);
+        }
+        if pending_gap > 0 {
+            let before = c.gap_before.map_or(0, |g| g.samples);
+            c.gap_before = Some(Gap {
+                samples: before + pending_gap,
+            });
+        }
+        let msg = Arc::new(Arrived {
+            chunk: c,
+            at: Instant::now(),
+        });
+        if drop_when_behind {
+            match tx.try_send(msg) {
+                Ok(()) => pending_gap = 0,
+                Err(TrySendError::Full(_)) => {
+                    pending_gap += n;
+                    Stats::add(&stats.dropped_chunks, 1);
+                    Stats::add(&stats.dropped_samples, n);
+                }
+                Err(TrySendError::Disconnected(_)) => return Ok((None, false)),
+            }
+        } else if tx.send(msg).is_err() {
+            return Ok((None, false));
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)] // The thread's whole context; a struct would only rename it.
+fn acquisition_thread<'scope, 'env>(
+    s: &'scope thread::Scope<'scope, 'env>,
+    cfg: &'env Config,
+    info: &receiver::source::StreamInfo,
+    rx: Receiver<Arc<Arrived>>,
+    nav_tx: Sender<NavMsg>,
+    cap: usize,
+    stats: &'env Stats,
+    cells_found: &Mutex<Vec<CellReport>>,
+) -> Result<()> {
+    let fs = info.sample_rate;
+    let mut stage = AcquisitionStage::new(&cfg.acquire, fs, &info.name)?;
+    let mut t0: Option<Timestamp> = cfg.start_time;
+    let mut out: Option<AcqOutput> = None;
+    for a in rx.iter() {
+        if t0.is_none() {
+            t0 = Some(
+                a.chunk
+                    .time
+                    .add_seconds(-(a.chunk.first_sample as f64) / fs),
+            );
+        }
+        match stage.process(a)? {
+            AcqOutput::Collecting => {}
+            AcqOutput::NoCell { window_start } => tracing::warn!(
+                "{}: no trackable cell in the window from sample {window_start}: searching again",
+                info.name
+            ),
+            found @ AcqOutput::Cells { .. } => {
+                out = Some(found);
+                break;
+            }
+        }
+    }
+    if out.is_none() {
+        // The stream ended while collecting: search what there is.
+        match stage.finish()? {
+            found @ AcqOutput::Cells { .. } => out = Some(found),
+            _ => {
+                tracing::warn!("{}: no cell to track", info.name);
+                let _ = nav_tx.send(NavMsg::Cells(0));
+                return Ok(());
+            }
+        }
+    }
+    let Some(AcqOutput::Cells {
+        cells,
+        reports,
+        collected,
+    }) = out
+    else {
+        return Ok(());
+    };
+    let t0 = t0.unwrap_or_default();
+    if let Ok(mut c) = cells_found.lock() {
+        *c = reports;
+    }
+    Stats::add(&stats.cells, cells.len() as u64);
+    let _ = nav_tx.send(NavMsg::Cells(cells.len()));
+    let mut txs = Vec::new();
+    let mut handles = Vec::new();
+    for (i, cell) in cells.iter().enumerate() {
+        let stage = TrackingStage::new(&cfg.track, cell, fs, info.center_frequency, t0)
+            .map_err(|e| Error::Invalid(format!("{}: PCI {}: {e}", info.name, cell.pci)))?;
+        let (tx, crx) = bounded::<Arc<Arrived>>(cap);
+        txs.push(tx);
+        let ntx = nav_tx.clone();
+        let name = info.name.clone();
+        handles.push((
+            cell.pci,
+            s.spawn(move || cell_thread(i, stage, crx, ntx, stats, &name)),
+        ));
+    }
+    drop(nav_tx);
+    let fan_out = |a: Arc<Arrived>| -> bool {
+        // Blocking: inside the pipeline, a slow tracker holds the fan-out back; only the source drops.
+        let mut any = false;
+        for tx in &txs {
+            any |= tx.send(a.clone()).is_ok();
+        }
+        any
+    };
+    let mut alive = true;
+    for a in collected {
+        alive &= fan_out(a);
+    }
+    if alive {
+        for a in rx.iter() {
+            if !fan_out(a) {
+                break;
+            }
+        }
+    }
+    drop(txs);
+    let mut err = None;
+    for (pci, h) in handles {
+        if h.join().is_err() && err.is_none() {
+            err = Some(panicked(&format!("tracking (PCI {pci})")));
+        }
+    }
+    err.map_or(Ok(()), Err)
+}
+
+fn cell_thread(
+    i: usize,
+    mut stage: TrackingStage,
+    rx: Receiver<Arc<Arrived>>,
+    tx: Sender<NavMsg>,
+    stats: &Stats,
+    name: &str,
+) {
+    for a in rx.iter() {
+        if let Some(g) = a.chunk.gap_before {
+            tracing::warn!(
+                "{name}: PCI {}: {} samples missing before sample {}",
+                stage.pci(),
+                g.samples,
+                a.chunk.first_sample
+            );
+        }
+        let out = stage.process(&a.chunk);
+        for ev in &out.events {
+            match *ev {
+                LockEvent::Locked {
+                    pci,
+                    frame_start_sample,
+                } => {
+                    Stats::add(&stats.cells_locked, 1);
+                    tracing::info!(pci, frame_start_sample, "locked");
+                }
+                LockEvent::Lost {
+                    pci,
+                    frame_start_sample,
+                } => {
+                    stats.cells_locked.fetch_sub(1, Ordering::Relaxed);
+                    tracing::warn!(pci, frame_start_sample, "loss of lock");
+                }
+            }
+        }
+        Stats::add(&stats.pseudoranges, out.epochs.len() as u64);
+        let msg = NavMsg::Epochs {
+            cell: i,
+            epochs: out.epochs,
+            at: a.at,
+            watermark_s: stage.watermark_s(),
+        };
+        if tx.send(msg).is_err() {
+            return;
+        }
+    }
+    if !stage.ever_locked() {
+        tracing::warn!("{name}: PCI {} not found: never locked", stage.pci());
+    }
+    if stage.locked() {
+        stats.cells_locked.fetch_sub(1, Ordering::Relaxed);
+    }
+    let _ = tx.send(NavMsg::CellDone(i));
+}
+
+fn base_thread(
+    hostport: &str,
+    policy: &TcpPolicy,
+    tx: Sender<NavMsg>,
+    done: &AtomicBool,
+) -> Result<()> {
+    let name = format!("tcp://{hostport}");
+    let stream = match connect_base(hostport, policy) {
+        Ok(s) => s,
+        Err(e) => {
+            tracing::error!("base link {name}: {e}");
+            let _ = tx.send(NavMsg::BaseGone);
+            return Err(e);
+        }
+    };
+    let _ = stream.set_read_timeout(Some(Duration::from_millis(POLL_MS)));
+    let mut r = std::io::BufReader::new(stream);
+    let mut line = Vec::new();
+    let mut idle_since = Instant::now();
+    let mut bad = 0usize;
+    loop {
+        if done.load(Ordering::Relaxed) {
+            return Ok(());
+        }
+        match r.read_until(b'\n', &mut line) {
+            Ok(0) => {
+                tracing::warn!("base link {name}: closed by the base");
+                let _ = tx.send(NavMsg::BaseGone);
+                return Ok(());
+            }
+            Ok(_) if line.last() != Some(&b'\n') => continue,
+            Ok(_) => {
+                idle_since = Instant::now();
+                let text = String::from_utf8_lossy(&line).to_string();
+                line.clear();
+                match BaseLine::parse(&text) {
+                    Ok(b) => {
+                        let end = b == BaseLine::End;
+                        if tx.send(NavMsg::Base(b)).is_err() || end {
+                            return Ok(());
+                        }
+                    }
+                    Err(e) => {
+                        bad += 1;
+                        if bad <= 3 {
+                            tracing::warn!("base link {name}: skipped a bad line ({e})");
+                        }
+                    }
+                }
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                if idle_since.elapsed() >= policy.idle {
+                    tracing::warn!(
+                        "base link {name}: no data for {:.1} s: taken as gone",
+                        policy.idle.as_secs_f64()
+                    );
+                    let _ = tx.send(NavMsg::BaseGone);
+                    return Ok(());
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => {
+                tracing::warn!("base link {name}: {e}");
+                let _ = tx.send(NavMsg::BaseGone);
+                return Ok(());
+            }
+        }
+    }
+}
+
+/// Connects to a base under the TCP policy (retries until `connect_within`).
+fn connect_base(hostport: &str, policy: &TcpPolicy) -> Result<std::net::TcpStream> {
+    use std::net::ToSocketAddrs;
+    let name = format!("tcp://{hostport}");
+    let addrs: Vec<_> = hostport
+        .to_socket_addrs()
+        .map_err(|e| Error::io(&name, e))?
+        .collect();
+    let t0 = Instant::now();
+    loop {
+        let mut last = None;
+        for a in &addrs {
+            match std::net::TcpStream::connect_timeout(a, Duration::from_millis(500)) {
+                Ok(s) => return Ok(s),
+                Err(e) => last = Some(e),
+            }
+        }
+        if t0.elapsed() >= policy.connect_within {
+            let e = last.unwrap_or_else(|| std::io::Error::other("no address"));
+            return Err(Error::io(&name, e));
+        }
+        thread::sleep(policy.retry_every);
+    }
+}
+
+fn nav_thread(
+    stage: &mut NavStage,
+    rx: Receiver<NavMsg>,
+    sink: &Sender<SinkMsg>,
+    file_base: bool,
+    stats: &Stats,
+) -> Result<()> {
+    let mut cells: Option<usize> = None;
+    let mut wms: Vec<f64> = Vec::new();
+    let mut base_wm = if file_base {
+        f64::INFINITY
+    } else {
+        f64::NEG_INFINITY
+    };
+    let mut base_done = file_base;
+    let mut last_uav_t = f64::NEG_INFINITY;
+    let mut uav_done_at: Option<Instant> = None;
+    let mut uav_end = false;
+    let mut last_progress = f64::NEG_INFINITY;
+    let mut disconnected = false;
+    loop {
+        let msg = match rx.recv_timeout(Duration::from_millis(POLL_MS)) {
+            Ok(m) => Some(m),
+            Err(RecvTimeoutError::Timeout) => None,
+            Err(RecvTimeoutError::Disconnected) => {
+                disconnected = true;
+                None
+            }
+        };
+        match msg {
+            Some(NavMsg::Cells(n)) => {
+                cells = Some(n);
+                wms = vec![f64::NEG_INFINITY; n];
+            }
+            Some(NavMsg::Epochs {
+                cell,
+                epochs,
+                at,
+                watermark_s,
+            }) => {
+                for e in epochs {
+                    last_uav_t = last_uav_t.max(e.t.as_f64());
+                    stage.uav(e, at);
+                }
+                if let Some(w) = wms.get_mut(cell) {
+                    *w = w.max(watermark_s);
+                }
+            }
+            Some(NavMsg::CellDone(i)) => {
+                if let Some(w) = wms.get_mut(i) {
+                    *w = f64::INFINITY;
+                }
+            }
+            Some(NavMsg::Base(b)) => match b {
+                BaseLine::Alive => {}
+                BaseLine::Hello {
+                    position, clock_m, ..
+                } => {
+                    if let Some(n) = stage.navigator_mut() {
+                        n.set_base_position(position);
+                        n.set_base_clock_m(clock_m);
+                    }
+                }
+                BaseLine::Pr { .. } => {
+                    if let Some(r) = b.row() {
+                        // Rows of one frame of several cells may come in either order: the base's
+                        // progress lines carry the exact watermark; a row bounds it loosely.
+                        stage.base(r);
+                    }
+                }
+                BaseLine::Progress { t_s } => {
+                    base_wm = base_wm.max(t_s);
+                    stage.advance_base(t_s);
+                }
+                BaseLine::End => {
+                    base_done = true;
+                    base_wm = f64::INFINITY;
+                    stage.advance_base(f64::INFINITY);
+                }
+            },
+            Some(NavMsg::UavEnd) => uav_end = true,
+            Some(NavMsg::BaseGone) => {
+                base_done = true;
+                base_wm = f64::INFINITY;
+                stage.advance_base(f64::INFINITY);
+            }
+            None => {}
+        }
+        let uav_wm = match cells {
+            Some(_) => wms.iter().copied().fold(f64::INFINITY, f64::min),
+            None => f64::NEG_INFINITY,
+        };
+        let uav_done = uav_end || disconnected;
+        if uav_done {
+            uav_done_at.get_or_insert_with(Instant::now);
+        }
+        // Never +infinity before the end: that would also tell the navigator that every UAV row has
+        // waited out its base (BASE_WAIT_S); past the last row is all that finished trackers mean.
+        let adv = if uav_wm.is_finite() {
+            uav_wm
+        } else {
+            last_uav_t + navigator::navigate::EPOCH_GROUP_S
+        };
+        stage.advance_uav(adv);
+        let base_caught_up = base_done
+            || base_wm > last_uav_t + navigator::navigate::EPOCH_GROUP_S
+            || uav_done_at.is_some_and(|t| t.elapsed().as_secs_f64() > BASE_CATCH_UP_S);
+        let finished = uav_done && base_caught_up;
+        if finished {
+            stage.finish();
+        }
+        let out = stage.poll()?;
+        for e in out.pseudoranges {
+            if sink.send(SinkMsg::Pr(e)).is_err() {
+                return Ok(());
+            }
+        }
+        if uav_wm.is_finite() && uav_wm > last_progress {
+            last_progress = uav_wm;
+            if sink.send(SinkMsg::Progress(uav_wm)).is_err() {
+                return Ok(());
+            }
+        }
+        for (e, lat) in out.nav {
+            if let Some(l) = lat {
+                stats.latency(l);
+            }
+            Stats::add(&stats.nav_epochs, 1);
+            if sink.send(SinkMsg::Nav(Box::new(e))).is_err() {
+                return Ok(());
+            }
+        }
+        if finished {
+            return Ok(());
+        }
+    }
+}
+
+fn sink_thread(mut sink: Box<dyn Sink>, rx: Receiver<SinkMsg>, _stats: &Stats) -> Result<()> {
+    let mut result = Ok(());
+    for m in rx.iter() {
+        if result.is_err() {
+            continue;
+        }
+        let r = match &m {
+            SinkMsg::Pr(e) => sink.pseudorange(e),
+            SinkMsg::Nav(e) => sink.nav(e),
+            SinkMsg::Progress(t) => sink.progress(*t),
+        };
+        if let Err(e) = r {
+            // Keep draining so that upstream never blocks on a dead sink; report the first error.
+            if result.is_ok() {
+                tracing::error!("sink: {e}");
+                result = Err(e);
+            }
+        }
+    }
+    let f = sink.finish();
+    result.and(f)
+}

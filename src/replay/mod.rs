@@ -1,2 +1,687 @@
 //! The scenario replay: plans, flies the shortest and the planned route through a simulated city at
-//! signal level, and compares their position errors. (Being built: issue 8.)
+//! signal level (and at measurement level for Monte-Carlo runs), and compares their position errors.
+//!
+//! [`run`] is the whole job: thresholds (calibrated or fixed) -> plan -> the physical channel from the map
+//! (ray tracer) -> measurement-level runs over seeds -> signal-level runs (I/Q through the receiver) ->
+//! an [`Outcome`] that [`report`] writes as report.json, report.md and the plots.
+
+pub mod calibrate;
+pub mod channel;
+pub mod flight;
+pub mod measurement;
+pub mod report;
+pub mod scenario;
+pub mod score;
+pub mod signal;
+
+use crate::error::{Error, Result};
+use flight::{ClockTrack, Trajectory, FRAME_S};
+use measurement::{Link, TowerRadio};
+use navigator::accuracy::{Accuracy, EpochError};
+use navigator::track::TrackRow;
+use planner::building::V3;
+use planner::config::{Algorithm, MultipathMode, PlannerConfig};
+use planner::raytrace::{Polarisation, RayOptions, RayTracer};
+use rayon::prelude::*;
+use scenario::{PolarisationSpec, Scenario, Thresholds};
+use score::{score, truth_track, RunInputs, RunScore};
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// UNIX time of every flight's start, whole seconds (2026-12-01T12:00:00Z): frames align to it.
+pub const T0_UNIX_S: i64 = 1_796_126_400;
+/// Capture beyond the flight's end, s: the tracker's last frame and the acquisition's margin.
+const CAPTURE_TAIL_S: f64 = 0.2;
+/// Table rows farther than this from both routes are not handed to the EKF, m: its lookup radius (10 m)
+/// plus a margin for the estimate's error.
+const TABLE_CORRIDOR_M: f64 = 30.0;
+/// Seeds of signal-level runs start here above the scenario's seed, so they never repeat a
+/// measurement-level run's noise.
+const SIGNAL_SEED_OFFSET: u64 = 1_000_000;
+
+/// Which route.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Route {
+    Shortest,
+    Planned,
+}
+
+impl Route {
+    pub const BOTH: [Route; 2] = [Route::Shortest, Route::Planned];
+    pub fn name(self) -> &'static str {
+        match self {
+            Route::Shortest => "shortest",
+            Route::Planned => "planned",
+        }
+    }
+}
+
+/// Overrides from the command line.
+#[derive(Debug, Clone, Default)]
+pub struct Options {
+    pub monte_carlo: Option<usize>,
+    pub signal: Option<usize>,
+}
+
+/// Progress reports: (stage, fraction of the stage done).
+pub type Progress<'a> = &'a (dyn Fn(&str, f64) + Sync);
+
+/// The planner's tau thresholds actually used, and where they came from.
+#[derive(Debug, Clone, Serialize)]
+pub struct ThresholdsUsed {
+    pub source: &'static str,
+    pub tau_min_m: Option<f64>,
+    pub tau_max_m: f64,
+    pub calibration: Option<serde_json::Value>,
+}
+
+/// One graded run of one route.
+#[derive(Debug, Clone, Serialize)]
+pub struct RouteRun {
+    pub seed: u64,
+    pub accuracy: Accuracy,
+    /// Differential pseudorange error (measured minus true range difference and clock), per epoch used.
+    pub drho_error: ErrorStats,
+    pub towers_used: usize,
+    pub towers_excluded: usize,
+    pub towers_rejected: usize,
+    #[serde(skip)]
+    pub errors: Vec<EpochError>,
+}
+
+/// Mean, RMS and largest absolute value of a set of errors.
+#[derive(Debug, Clone, Copy, Serialize, Default, PartialEq)]
+pub struct ErrorStats {
+    pub count: usize,
+    pub mean_m: f64,
+    pub rms_m: f64,
+    pub max_abs_m: f64,
+}
+
+impl ErrorStats {
+    pub fn of(v: &[f64]) -> ErrorStats {
+        if v.is_empty() {
+            return ErrorStats::default();
+        }
+        let n = v.len() as f64;
+        ErrorStats {
+            count: v.len(),
+            mean_m: v.iter().sum::<f64>() / n,
+            rms_m: (v.iter().map(|x| x * x).sum::<f64>() / n).sqrt(),
+            max_abs_m: v.iter().fold(0.0f64, |m, x| m.max(x.abs())),
+        }
+    }
+}
+
+/// A route: its waypoints and the runs at both levels.
+#[derive(Debug, Clone, Serialize)]
+pub struct RouteOutcome {
+    pub route: Route,
+    pub length_m: f64,
+    pub waypoints: Vec<V3>,
+    pub duration_s: f64,
+    pub measurement: Vec<RouteRun>,
+    pub signal: Vec<RouteRun>,
+    /// Epochs of the measurement-level channel track at which a tower was not received, per tower.
+    pub epochs: usize,
+    pub unseen_epochs: Vec<usize>,
+    /// Signal level: the PCIs acquisition found (first signal run).
+    pub acquired: Vec<u16>,
+    /// The measurement level's channel along the route (seed-independent).
+    #[serde(skip)]
+    pub track: measurement::ChannelTrack,
+}
+
+/// Timings, s.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Timings {
+    pub thresholds: f64,
+    pub plan: f64,
+    pub channel_tracks: f64,
+    pub measurement_runs: f64,
+    pub signal_runs: f64,
+    /// Samples synthesised and received per second of wall time (all captures of the signal level).
+    pub signal_samples_per_s: f64,
+    pub signal_samples: u64,
+    pub total: f64,
+}
+
+/// Everything a replay found.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub scenario: Scenario,
+    pub thresholds: ThresholdsUsed,
+    pub planner_config: PlannerConfig,
+    pub plan: planner::planner::Plan,
+    pub routes: Vec<RouteOutcome>,
+    pub timings: Timings,
+}
+
+fn polarisation(p: PolarisationSpec) -> Polarisation {
+    match p {
+        PolarisationSpec::Te => Polarisation::Te,
+        PolarisationSpec::Tm => Polarisation::Tm,
+        PolarisationSpec::Average => Polarisation::Average,
+    }
+}
+
+/// The material most buildings have (the calibration's material).
+fn main_material(s: &Scenario) -> planner::building::Material {
+    use planner::building::Material;
+    let all = [
+        Material::Brick,
+        Material::Concrete,
+        Material::Glass,
+        Material::Wood,
+        Material::Metal,
+    ];
+    all.into_iter()
+        .max_by_key(|m| s.map.buildings.iter().filter(|b| b.material == *m).count())
+        .unwrap_or_default()
+}
+
+fn thresholds(s: &Scenario) -> Result<ThresholdsUsed> {
+    let p = &s.file.planner;
+    match p.thresholds {
+        Thresholds::Fixed => Ok(ThresholdsUsed {
+            source: "fixed",
+            tau_min_m: p.tau_min_m,
+            tau_max_m: p.tau_max_m,
+            calibration: None,
+        }),
+        Thresholds::Calibrated => {
+            // The narrowest tower bandwidth has the widest harmful interval: it bounds them all.
+            let n_rb = s.file.towers.iter().map(|t| t.n_rb).min().unwrap_or(15);
+            let cal = calibrate::calibrate(&calibrate::CalibrateConfig {
+                n_rb,
+                material: main_material(s),
+                b_max_m: p.b_max_m,
+                seed: s.file.runs.seed,
+                ..calibrate::CalibrateConfig::default()
+            })?;
+            Ok(ThresholdsUsed {
+                source: "calibrated",
+                tau_min_m: Some(cal.tau_min_m).filter(|t| *t > 0.0),
+                tau_max_m: cal.tau_max_m,
+                calibration: serde_json::to_value(&cal).ok(),
+            })
+        }
+    }
+}
+
+fn planner_config(s: &Scenario, th: &ThresholdsUsed) -> Result<PlannerConfig> {
+    let p = &s.file.planner;
+    let cfg = PlannerConfig {
+        tau_max_m: th.tau_max_m,
+        tau_min_m: th.tau_min_m,
+        multipath: if p.exact_tau {
+            MultipathMode::HullExact
+        } else {
+            MultipathMode::Hull
+        },
+        blocked_reflections: p.blocked_reflections,
+        lambda_bar_m2: p.lambda_bar_m2,
+        gnss_sigma_h_m: s.file.gnss.sigma_h_m,
+        gnss_sigma_v_m: s.file.gnss.sigma_v_m,
+        sigma_cell2_m2: s.file.filter.sigma_cell2_m2,
+        algorithm: Algorithm::Astar,
+        smooth: p.smooth,
+    };
+    cfg.validate()
+        .map_err(|e| Error::Invalid(format!("scenario table `planner`: {e}")))?;
+    Ok(cfg)
+}
+
+/// The shortest route flown: the unconstrained grid path, string-pulled through free space when the
+/// planned one is smoothed too (so both are flown the same way).
+fn shortest_route(s: &Scenario, plan: &planner::planner::Plan) -> Vec<V3> {
+    if !s.file.planner.smooth {
+        return plan.shortest.clone();
+    }
+    let t = &plan.table;
+    let free: Vec<bool> = (0..t.grid.len()).map(|i| t.is_free(i)).collect();
+    let index = planner::index::BuildingIndex::new(&s.map.buildings);
+    planner::planner::smooth(&plan.shortest, t, &free, &s.map, &index)
+}
+
+fn seg_dist(p: V3, a: V3, b: V3) -> f64 {
+    let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let l2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let f = if l2 > 0.0 {
+        (((p[0] - a[0]) * d[0] + (p[1] - a[1]) * d[1] + (p[2] - a[2]) * d[2]) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    flight::dist(p, [a[0] + f * d[0], a[1] + f * d[1], a[2] + f * d[2]])
+}
+
+/// The planner's table as the EKF uses it: the free grid points near either route with their flags.
+fn nav_table(plan: &planner::planner::Plan, routes: &[&[V3]]) -> navigator::table::Table {
+    let t = &plan.table;
+    let pcis: Vec<u16> = t.towers.iter().map(|x| x.pci).collect();
+    let near = |p: V3| {
+        routes.iter().any(|r| {
+            r.windows(2)
+                .any(|w| seg_dist(p, w[0], w[1]) <= TABLE_CORRIDOR_M)
+                || (r.len() == 1 && flight::dist(p, r[0]) <= TABLE_CORRIDOR_M)
+        })
+    };
+    let rows = (0..t.grid.len())
+        .filter(|&i| t.is_free(i))
+        .filter_map(|i| {
+            let p = t.grid.point(i);
+            if !near(p) {
+                return None;
+            }
+            let f = t.nlos(i) | t.multipath(i);
+            Some(navigator::table::TableRow {
+                pos_m: p,
+                flagged: (0..pcis.len())
+                    .filter(|m| f & (1 << m) != 0)
+                    .map(|m| pcis[m])
+                    .collect(),
+            })
+        })
+        .collect();
+    navigator::table::Table::new(rows, pcis)
+}
+
+fn radios(s: &Scenario) -> Vec<TowerRadio> {
+    s.file
+        .towers
+        .iter()
+        .map(|t| TowerRadio {
+            pci: t.pci,
+            pos: t.position,
+            n_rb: t.n_rb,
+            power_db: t.power_db,
+            clock_offset_s: t.clock_offset_s,
+        })
+        .collect()
+}
+
+/// The UAV clock of a seed over `frames` frames.
+fn clock(s: &Scenario, frames: usize, seed: u64) -> ClockTrack {
+    let f = &s.file.flight;
+    ClockTrack::new(
+        frames,
+        f.clock_bias_m,
+        f.clock_drift_mps,
+        s.file.filter.s_wdt_s,
+        s.file.filter.s_wdtdot_per_s,
+        seed,
+    )
+}
+
+/// Differential pseudorange errors of the rows: `(rho_u - rho_b) - (|r - r_m| - |b - r_m| + c dt)`.
+fn drho_errors(
+    uav: &[TrackRow],
+    base: &[TrackRow],
+    towers: &[TowerRadio],
+    traj: &Trajectory,
+    clock: &ClockTrack,
+    base_m: V3,
+    base_clock_m: f64,
+) -> Vec<f64> {
+    let (paired, _) = navigator::pairing::pair(uav, base);
+    paired
+        .iter()
+        .filter_map(|p| {
+            let tw = towers.iter().find(|t| t.pci == p.pci)?;
+            let t = p.t_s - T0_UNIX_S as f64;
+            let r = traj.at(t).0;
+            let truth =
+                flight::dist(r, tw.pos) - flight::dist(base_m, tw.pos) + clock.at(t) - base_clock_m;
+            Some(navigator::track::wrap_range_m(p.drho_m - truth))
+        })
+        .collect()
+}
+
+/// Keeps the rows of the frames on the navigator's epoch grid (every `per` frames from the start).
+fn decimate(rows: Vec<TrackRow>, per: i64) -> Vec<TrackRow> {
+    rows.into_iter()
+        .filter(|r| {
+            let k = ((r.t_s - T0_UNIX_S as f64) / FRAME_S).round() as i64;
+            k.rem_euclid(per) == 0
+        })
+        .collect()
+}
+
+struct RouteSetup {
+    route: Route,
+    traj: Arc<Trajectory>,
+    truth: Vec<(f64, [f64; 3])>,
+    table: Option<Arc<navigator::table::Table>>,
+}
+
+/// Runs the whole replay of `s`.
+pub fn run(s: Scenario, opts: &Options, progress: Progress<'_>) -> Result<Outcome> {
+    let t_all = Instant::now();
+    let mut tm = Timings::default();
+    progress("calibrating thresholds", 0.0);
+    let t = Instant::now();
+    let th = thresholds(&s)?;
+    tm.thresholds = t.elapsed().as_secs_f64();
+    tracing::info!(
+        "replay: thresholds {}: tau_min {:?} m, tau_max {:.1} m",
+        th.source,
+        th.tau_min_m,
+        th.tau_max_m
+    );
+    let pcfg = planner_config(&s, &th)?;
+    let ch = &s.file.channel;
+    let opts_ray = RayOptions {
+        carrier_hz: ch.carrier_hz,
+        polarisation: polarisation(ch.polarisation),
+        penetration_loss_db: ch.penetration_loss_db,
+        blocked_reflections: ch.blocked_reflections,
+        max_order: 1,
+    };
+    let tracer = Arc::new(RayTracer::try_new(&s.map, opts_ray)?);
+    let towers = radios(&s);
+    let nav_towers: Vec<navigator::navigate::Tower> = towers
+        .iter()
+        .map(|t| navigator::navigate::Tower {
+            pci: t.pci,
+            pos_m: t.pos,
+        })
+        .collect();
+    let link = Link {
+        carrier_hz: ch.carrier_hz,
+        snr_db_at_reference: ch.snr_db_at_reference,
+        reference_distance_m: ch.reference_distance_m,
+        min_total_snr: receiver::track::TrackConfig::default().min_total_snr,
+    };
+    // The base must receive every tower (else no tower can be differenced): checked before planning.
+    let base_m = s.file.base.position;
+    let base_seen = towers
+        .iter()
+        .map(|tw| measurement::see(&tracer, tw, base_m, &link))
+        .collect::<Result<Vec<_>>>()?;
+    for (tw, b) in towers.iter().zip(&base_seen) {
+        if b.is_none() {
+            return Err(Error::Invalid(format!(
+                "scenario key `base.position`: the base does not receive tower PCI {} (no path)",
+                tw.pci
+            )));
+        }
+    }
+    progress("planning", 0.0);
+    let t = Instant::now();
+    let f = &s.file.flight;
+    let plan = planner::planner::plan(
+        &s.map,
+        &s.towers,
+        f.start,
+        f.target,
+        s.bounds,
+        s.file.grid.resolution_m,
+        &pcfg,
+    )
+    .map_err(|e| Error::Invalid(format!("planner: {e}")))?;
+    tm.plan = t.elapsed().as_secs_f64();
+    let shortest = shortest_route(&s, &plan);
+    let planned = plan.waypoints.clone();
+    tracing::info!(
+        "replay: planned {:.1} m, shortest {:.1} m",
+        plan.length_m,
+        Trajectory::new(&shortest, 1.0).length_m()
+    );
+    let table = Arc::new(nav_table(&plan, &[&shortest, &planned]));
+    let speed = f.speed_mps;
+    let epoch_s = 1.0 / f.epoch_rate_hz;
+    let per = (f.epoch_rate_hz.recip() / FRAME_S).round() as i64;
+    let t0 = T0_UNIX_S as f64;
+    let setups: Vec<RouteSetup> = Route::BOTH
+        .iter()
+        .map(|&route| {
+            let pts = match route {
+                Route::Shortest => &shortest,
+                Route::Planned => &planned,
+            };
+            let traj = Arc::new(Trajectory::new(pts, speed).with_hover(f.hover_s));
+            let use_table = route == Route::Planned || s.file.planner.table_on_shortest;
+            RouteSetup {
+                route,
+                // Graded from the end of the hover: the route, not the filter's start-up.
+                truth: truth_track(&traj, t0)
+                    .into_iter()
+                    .filter(|(t, _)| *t >= t0 + traj.hover_s() - 1e-9)
+                    .collect(),
+                traj,
+                table: use_table.then(|| table.clone()),
+            }
+        })
+        .collect();
+    let base_clock_m = s.file.base.clock_m;
+    let gn = &s.file.gnss;
+
+    // Measurement level: the channel once per route, then the seeds.
+    progress("tracing the channel", 0.0);
+    let t = Instant::now();
+    let tracks = setups
+        .par_iter()
+        .map(|r| measurement::channel_track(&tracer, &towers, &r.traj, epoch_s, &link))
+        .collect::<Result<Vec<_>>>()?;
+    tm.channel_tracks = t.elapsed().as_secs_f64();
+    let mc = opts.monte_carlo.unwrap_or(s.file.runs.monte_carlo);
+    let sig = opts.signal.unwrap_or(s.file.runs.signal);
+    let seed0 = s.file.runs.seed;
+    let t = Instant::now();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let jobs: Vec<(usize, u64)> = (0..setups.len())
+        .flat_map(|r| (0..mc as u64).map(move |k| (r, seed0 + k)))
+        .collect();
+    let meas: Vec<(usize, RouteRun)> = jobs
+        .par_iter()
+        .map(|&(ri, seed)| {
+            let r = &setups[ri];
+            let track = &tracks[ri];
+            let frames = (r.traj.duration_s() / FRAME_S).ceil() as usize + 2;
+            let clk = clock(&s, frames, seed);
+            let uav = measurement::uav_rows(track, &towers, &clk, T0_UNIX_S, seed);
+            let base = measurement::base_rows(
+                &base_seen,
+                &towers,
+                &track.t,
+                base_clock_m,
+                T0_UNIX_S,
+                seed,
+            );
+            let gnss =
+                flight::gnss_fixes(&r.traj, t0, gn.rate_hz, gn.sigma_h_m, gn.sigma_v_m, seed);
+            let sc = score(
+                &RunInputs {
+                    gnss: &gnss,
+                    uav: &uav,
+                    base: &base,
+                    towers: &nav_towers,
+                    base_m,
+                    base_clock_m,
+                    table: r.table.as_deref(),
+                },
+                &s.model,
+                &r.truth,
+            )?;
+            let errs = drho_errors(&uav, &base, &towers, &r.traj, &clk, base_m, base_clock_m);
+            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(
+                "measurement-level runs",
+                n as f64 / jobs.len().max(1) as f64,
+            );
+            Ok((ri, route_run(seed, sc, &errs)))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    tm.measurement_runs = t.elapsed().as_secs_f64();
+
+    // Signal level.
+    let t = Instant::now();
+    let mut signal_runs: Vec<Vec<RouteRun>> = vec![Vec::new(); setups.len()];
+    let mut acquired: Vec<Vec<u16>> = vec![Vec::new(); setups.len()];
+    let mut samples = 0u64;
+    for k in 0..sig as u64 {
+        let seed = seed0 + SIGNAL_SEED_OFFSET + k;
+        let dur = setups
+            .iter()
+            .map(|r| r.traj.duration_s())
+            .fold(0.0, f64::max)
+            + CAPTURE_TAIL_S;
+        let frames = (dur / FRAME_S).ceil() as usize + 2;
+        // One UAV clock per run; both UAVs fly at once (as in the paper), each with its own receiver.
+        let clocks: Vec<Arc<ClockTrack>> = (0..setups.len())
+            .map(|i| Arc::new(clock(&s, frames, seed + 7919 * i as u64)))
+            .collect();
+        let mut specs: Vec<signal::CaptureSpec> = setups
+            .iter()
+            .zip(&clocks)
+            .map(|(r, c)| signal::CaptureSpec {
+                towers: towers.clone(),
+                rx: channel::Receiver::Flying(r.traj.clone()),
+                clock: c.clone(),
+                duration_s: r.traj.duration_s() + CAPTURE_TAIL_S,
+                carrier_hz: ch.carrier_hz,
+                snr_db_at_reference: ch.snr_db_at_reference,
+                reference_distance_m: ch.reference_distance_m,
+                t0_s: T0_UNIX_S,
+                seed: seed ^ (0x5A5A + r.route as u64),
+            })
+            .collect();
+        specs.push(signal::CaptureSpec {
+            towers: towers.clone(),
+            rx: channel::Receiver::Fixed(base_m),
+            clock: Arc::new(ClockTrack::constant(base_clock_m)),
+            duration_s: dur,
+            carrier_hz: ch.carrier_hz,
+            snr_db_at_reference: ch.snr_db_at_reference,
+            reference_distance_m: ch.reference_distance_m,
+            t0_s: T0_UNIX_S,
+            seed: seed ^ 0xBA5E,
+        });
+        let total: u64 = specs
+            .iter()
+            .map(|c| (c.duration_s * 3.84e6) as u64)
+            .sum::<u64>()
+            .max(1);
+        let fracs: Vec<std::sync::atomic::AtomicU64> = specs
+            .iter()
+            .map(|_| std::sync::atomic::AtomicU64::new(0))
+            .collect();
+        let caps = specs
+            .par_iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let fs = signal::sample_rate(&c.towers).unwrap_or(3.84e6);
+                let scale = 3.84e6 / fs;
+                signal::run_capture(c, &tracer, &|d, _| {
+                    fracs[i].store(
+                        (d as f64 * scale) as u64,
+                        std::sync::atomic::Ordering::Relaxed,
+                    );
+                    let sum: u64 = fracs
+                        .iter()
+                        .map(|a| a.load(std::sync::atomic::Ordering::Relaxed))
+                        .sum();
+                    progress(
+                        &format!("signal-level run {}/{}", k + 1, sig),
+                        sum as f64 / total as f64,
+                    );
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let base_cap = &caps[setups.len()];
+        samples += caps.iter().map(|c| c.samples).sum::<u64>();
+        let base_rows = decimate(base_cap.rows.clone(), per);
+        for (i, r) in setups.iter().enumerate() {
+            let uav = decimate(caps[i].rows.clone(), per);
+            if k == 0 {
+                acquired[i] = caps[i].acquired.clone();
+            }
+            let gnss = flight::gnss_fixes(
+                &r.traj,
+                t0,
+                gn.rate_hz,
+                gn.sigma_h_m,
+                gn.sigma_v_m,
+                seed + i as u64,
+            );
+            let sc = score(
+                &RunInputs {
+                    gnss: &gnss,
+                    uav: &uav,
+                    base: &base_rows,
+                    towers: &nav_towers,
+                    base_m,
+                    base_clock_m,
+                    table: r.table.as_deref(),
+                },
+                &s.model,
+                &r.truth,
+            )?;
+            let errs = drho_errors(
+                &uav,
+                &base_rows,
+                &towers,
+                &r.traj,
+                &clocks[i],
+                base_m,
+                base_clock_m,
+            );
+            signal_runs[i].push(route_run(seed, sc, &errs));
+        }
+    }
+    tm.signal_runs = t.elapsed().as_secs_f64();
+    tm.signal_samples = samples;
+    tm.signal_samples_per_s = if tm.signal_runs > 0.0 {
+        samples as f64 / tm.signal_runs
+    } else {
+        0.0
+    };
+    let mut routes = Vec::new();
+    for (i, r) in setups.iter().enumerate() {
+        let mut m: Vec<RouteRun> = meas
+            .iter()
+            .filter(|(ri, _)| *ri == i)
+            .map(|(_, x)| x.clone())
+            .collect();
+        m.sort_by_key(|x| x.seed);
+        let track = &tracks[i];
+        let unseen = (0..towers.len())
+            .map(|k| track.seen.iter().filter(|row| row[k].is_none()).count())
+            .collect();
+        routes.push(RouteOutcome {
+            route: r.route,
+            length_m: r.traj.length_m(),
+            waypoints: r.traj.points().to_vec(),
+            duration_s: r.traj.duration_s(),
+            measurement: m,
+            signal: std::mem::take(&mut signal_runs[i]),
+            epochs: track.t.len(),
+            unseen_epochs: unseen,
+            acquired: std::mem::take(&mut acquired[i]),
+            track: tracks[i].clone(),
+        });
+    }
+    tm.total = t_all.elapsed().as_secs_f64();
+    Ok(Outcome {
+        scenario: s,
+        thresholds: th,
+        planner_config: pcfg,
+        plan,
+        routes,
+        timings: tm,
+    })
+}
+
+fn route_run(seed: u64, sc: RunScore, drho: &[f64]) -> RouteRun {
+    RouteRun {
+        seed,
+        accuracy: sc.accuracy,
+        drho_error: ErrorStats::of(drho),
+        towers_used: sc.counters.tower_used,
+        towers_excluded: sc.counters.tower_excluded,
+        towers_rejected: sc.counters.tower_rejected,
+        errors: sc.errors,
+    }
+}

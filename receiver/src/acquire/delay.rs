@@ -6,18 +6,54 @@ use crate::Complex32;
 /// One symbol's de-modulated pilots: (frequency index in subcarrier spacings, received * conj(pilot)).
 pub type PilotSymbol = Vec<(f64, Complex32)>;
 
-fn score(symbols: &[PilotSymbol], n_fft: f64, tau: f64) -> f64 {
+fn score(symbols: &[PilotSymbol], n_fft: f64, tau: f64, table: &mut Vec<Complex32>) -> f64 {
     let w = 2.0 * std::f64::consts::PI * tau / n_fft;
-    symbols
-        .iter()
-        .map(|s| {
-            let c: Complex32 = s
+    match integer_span(symbols) {
+        // Pilots sit on whole subcarriers: one phasor per subcarrier, not one sin/cos per pilot.
+        Some((lo, hi)) => {
+            table.clear();
+            table.extend((lo..=hi).map(|f| {
+                let (s, c) = (w * f as f64).sin_cos();
+                Complex32::new(c as f32, s as f32)
+            }));
+            symbols
                 .iter()
-                .map(|&(f, z)| z * Complex32::from_polar(1.0, (w * f) as f32))
-                .sum();
-            f64::from(c.norm_sqr())
-        })
-        .sum()
+                .map(|s| {
+                    let c: Complex32 = s
+                        .iter()
+                        .map(|&(f, z)| z * table[(f as i64 - lo) as usize])
+                        .sum();
+                    f64::from(c.norm_sqr())
+                })
+                .sum()
+        }
+        None => symbols
+            .iter()
+            .map(|s| {
+                let c: Complex32 = s
+                    .iter()
+                    .map(|&(f, z)| z * Complex32::from_polar(1.0, (w * f) as f32))
+                    .sum();
+                f64::from(c.norm_sqr())
+            })
+            .sum(),
+    }
+}
+
+/// The smallest and largest frequency index when every pilot is on a whole subcarrier within a
+/// span a table covers cheaply (LTE: at most 1200 subcarriers), else None.
+fn integer_span(symbols: &[PilotSymbol]) -> Option<(i64, i64)> {
+    const MAX_SPAN: i64 = 4096;
+    let mut lo = i64::MAX;
+    let mut hi = i64::MIN;
+    for &(f, _) in symbols.iter().flatten() {
+        if f.fract() != 0.0 || !f.is_finite() || f.abs() > MAX_SPAN as f64 {
+            return None;
+        }
+        lo = lo.min(f as i64);
+        hi = hi.max(f as i64);
+    }
+    (lo <= hi).then_some((lo, hi))
 }
 
 /// The delay (samples at the FFT's rate, N = `n_fft`) in [-range, range] that maximises the pilot
@@ -26,7 +62,11 @@ fn score(symbols: &[PilotSymbol], n_fft: f64, tau: f64) -> f64 {
 pub fn ml_delay(symbols: &[PilotSymbol], n_fft: f64, range: f64, step: f64) -> f64 {
     let n = (range / step).ceil() as i64;
     let taus: Vec<f64> = (-n..=n).map(|i| i as f64 * step).collect();
-    let scores: Vec<f64> = taus.iter().map(|&t| score(symbols, n_fft, t)).collect();
+    let mut table = Vec::new();
+    let scores: Vec<f64> = taus
+        .iter()
+        .map(|&t| score(symbols, n_fft, t, &mut table))
+        .collect();
     let Some((bi, _)) = scores.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) else {
         return 0.0;
     };

@@ -5,6 +5,7 @@
 //! with half-frame accumulation -> per peak, SSS decision (N_ID_1, subframe parity, CP) -> CRS
 //! refinement of carrier offset and timing -> PBCH/MIB, soft-combined over frames.
 
+pub mod cancel;
 pub mod delay;
 pub mod demod;
 pub mod mib;
@@ -13,12 +14,13 @@ pub mod refine;
 pub mod sync;
 pub mod threshold;
 
+use crate::dsp::halfband::decimate_pow2;
 use crate::dsp::resample::resample_fft;
 use crate::dsp::rotate::rotate_in_place;
 use crate::lte::numerology::CyclicPrefix;
 use crate::lte::{PhichDuration, PhichResource};
 use crate::{Complex32, Error, Result};
-use pss_search::{PssSearchConfig, PssSearcher, HALF_FRAME, SEARCH_RATE_HZ};
+use pss_search::{PssSearchConfig, PssSearcher, PssSurface, HALF_FRAME, SEARCH_RATE_HZ};
 use serde::{Deserialize, Serialize};
 
 /// Lowest capture rate accepted: the central 6 RB need 1.92 Msps (TS 36.211 table 6.12-1, N = 128).
@@ -46,6 +48,23 @@ pub const FRAME_START_TOLERANCE: f64 = 0.5;
 /// percentile 4.26) and 20 ms (K = 3: 5.48, 6.74); with this fraction the threshold at a 1% false-alarm
 /// rate is 4.47 (K = 7) and 8.3 (K = 3), both above the measured 99th percentiles.
 pub const EFFECTIVE_CELL_FRACTION: f64 = 0.2;
+
+/// Half the width of the central 6 RB, Hz: 36 subcarriers of 15 kHz (TS 36.211 6.12) carry PSS, SSS,
+/// PBCH and the CRS the acquisition uses; the decimator must keep them plus the carrier offset.
+const CENTRAL_6RB_HALF_WIDTH_HZ: f64 = 540e3;
+/// The half-band cascade keeps at most this much of the 1.92 Msps band flat, Hz: beyond it the last
+/// stage's transition (up to 1.92 MHz - passband) gets narrow and its filter long, and the FFT
+/// resampler (exact to +-960 kHz) is the cheaper choice (carrier searches beyond +-260 kHz).
+const MAX_HALFBAND_PASS_HZ: f64 = 800e3;
+
+/// Rounds of cancellation and search after the first search. Each round cancels every cell found so
+/// far; a round that finds nothing ends them. Three rounds reach a cell under three others, more
+/// than the cases (two cells of one N_ID_2, a cell 6 dB under another, three cells) need.
+const CANCEL_ROUNDS: usize = 3;
+/// Carrier-offset grid step of the search after cancellation, Hz: the search spans only
+/// +-CFO_COMMON_TOL_HZ about the strongest cell's offset, and 2 kHz steps lose at most
+/// |sinc(1 kHz * 66.7 us)|^2 = 0.06 dB.
+const RESEARCH_CFO_STEP_HZ: f64 = 2_000.0;
 
 /// Settings of the acquisition.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -110,6 +129,16 @@ pub struct CellReport {
     pub mib: Option<MibReport>,
 }
 
+/// The k of a ratio 2^k (k >= 1), if it is one.
+fn pow2_stages(ratio: f64) -> Option<u32> {
+    let r = ratio.round();
+    ((ratio - r).abs() < 1e-9
+        && r >= 2.0
+        && r <= f64::from(u32::MAX)
+        && (r as u32).is_power_of_two())
+    .then(|| (r as u32).trailing_zeros())
+}
+
 /// Finds the cells in `x`, sampled at `fs`.
 pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<CellReport>> {
     if !(fs.is_finite() && fs >= MIN_SAMPLE_RATE_HZ - 1e-6) {
@@ -121,8 +150,11 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
     let max_in = (cfg.max_window_ms * 1e-3 * fs) as usize;
     let x = &x[..x.len().min(max_in.max(1))];
     let ratio = fs / SEARCH_RATE_HZ;
+    let passband = CENTRAL_6RB_HALF_WIDTH_HZ + cfg.cfo_max_hz.abs();
     let mut y = if (ratio - 1.0).abs() < 1e-12 {
         x.to_vec()
+    } else if let Some(stages) = pow2_stages(ratio).filter(|_| passband <= MAX_HALFBAND_PASS_HZ) {
+        decimate_pow2(x, fs, stages, passband)?
     } else {
         resample_fft(x, fs, SEARCH_RATE_HZ)?
     };
@@ -146,58 +178,11 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
         cfo_step_hz: cfg.cfo_step_hz,
     })?;
     let surface = searcher.search(&y);
-    let cells_searched = (3 * surface.cfos.len() * HALF_FRAME) as f64 * EFFECTIVE_CELL_FRACTION;
-    let theta =
-        threshold::normalised_threshold(surface.half_frames, cfg.false_alarm / cells_searched);
-    tracing::debug!(
-        theta,
-        half_frames = surface.half_frames,
-        max = ?surface.stat.iter().map(|r| r.iter().copied().fold(0.0f32, f32::max)).collect::<Vec<_>>(),
-        "pss surface"
-    );
-    let mut taken: [Vec<usize>; 3] = Default::default();
+    let tol = FRAME_START_TOLERANCE / ratio;
     let mut cells: Vec<CellReport> = Vec::new();
-    // Each peak is examined at most once; a few more than max_cells allow for rejected candidates.
-    for _ in 0..(4 * cfg.max_cells) {
-        let mut best: Option<(usize, usize, f32)> = None;
-        for (root, (stat, taken)) in surface.stat.iter().zip(&taken).enumerate() {
-            for (lag, &s) in stat.iter().enumerate() {
-                let near = taken.iter().any(|&t| {
-                    let d = lag.abs_diff(t);
-                    d.min(HALF_FRAME - d) <= PEAK_EXCLUSION
-                });
-                if !near && best.is_none_or(|b| s > b.2) {
-                    best = Some((root, lag, s));
-                }
-            }
-        }
-        let Some((root, lag, s)) = best else { break };
-        if f64::from(s) < theta || cells.len() >= cfg.max_cells {
-            break;
-        }
-        taken[root].push(lag);
-        let coarse = surface.cfos[usize::from(surface.cfo_index[root][lag])];
-        let tol = FRAME_START_TOLERANCE / ratio;
-        let Some(cell) = examine(&y, root as u8, lag, coarse, &surface.stat[root], s, tol) else {
-            continue;
-        };
-        // The strongest confirmed cell fixes the receiver's carrier offset for all others.
-        if let Some(first) = cells.first() {
-            if (cell.cfo_hz - first.cfo_hz).abs() > CFO_COMMON_TOL_HZ {
-                tracing::debug!(
-                    pci = cell.pci,
-                    cfo = cell.cfo_hz,
-                    "rejected: carrier offset unlike the strongest cell's"
-                );
-                continue;
-            }
-        }
-        match cells.iter_mut().find(|c| c.pci == cell.pci) {
-            // The same cell again (a multipath echo, or a neighbouring offset): keep the stronger.
-            Some(c) if c.psr >= cell.psr => {}
-            Some(c) => *c = cell,
-            None => cells.push(cell),
-        }
+    examine_candidates(&y, &surface, 0.0, true, cfg, tol, &mut cells);
+    if !cells.is_empty() {
+        cancellation_rounds(&y, cfg, tol, &mut cells)?;
     }
     for c in &mut cells {
         c.frame_start_sample *= ratio;
@@ -206,15 +191,191 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
     Ok(cells)
 }
 
-/// From one PSS peak to a cell report, or None if the SSS does not confirm it.
+/// The detection threshold on a surface's normalised statistic for a false-alarm probability `pfa`
+/// over the whole surface.
+fn surface_threshold(surface: &PssSurface, pfa: f64) -> f64 {
+    let cells_searched = (3 * surface.cfos.len() * HALF_FRAME) as f64 * EFFECTIVE_CELL_FRACTION;
+    threshold::normalised_threshold(surface.half_frames, pfa / cells_searched)
+}
+
+/// The peaks of `surface` above `theta`, strongest first, at most `limit`; a lag within
+/// PEAK_EXCLUSION of a stronger peak of the same root belongs to that peak.
+fn peaks(surface: &PssSurface, theta: f64, limit: usize) -> Vec<(usize, usize, f32)> {
+    let mut above: Vec<(usize, usize, f32)> = surface
+        .stat
+        .iter()
+        .enumerate()
+        .flat_map(|(root, stat)| {
+            stat.iter()
+                .enumerate()
+                .filter(|&(_, &s)| f64::from(s) >= theta)
+                .map(move |(lag, &s)| (root, lag, s))
+        })
+        .collect();
+    above.sort_by(|a, b| b.2.total_cmp(&a.2));
+    let mut out: Vec<(usize, usize, f32)> = Vec::new();
+    for p in above {
+        if out.len() >= limit {
+            break;
+        }
+        let near = out.iter().any(|q| {
+            let d = p.1.abs_diff(q.1);
+            q.0 == p.0 && d.min(HALF_FRAME - d) <= PEAK_EXCLUSION
+        });
+        if !near {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// Examines the peaks of `surface` (searched on `y` turned by -`cfo_base`) on `y`, adding every
+/// confirmed cell to `cells` (timing at 1.92 Msps).
+///
+/// After cancellation (`first` false) two things differ. A known PCI found again is the residue of
+/// its own imperfect cancellation (multipath, gain error), not a better measurement: it is dropped.
+/// And the residual is no longer white noise (data REs, cancellation residues), so the threshold's
+/// false-alarm law does not hold there: a new cell counts only with a CRC-passing MIB (measured: the
+/// Amarisoft and HackRF captures gave one SSS-confirmed phantom each without this rule, while the
+/// HackRF's co-sited PCI 301 decodes).
+fn examine_candidates(
+    y: &[Complex32],
+    surface: &PssSurface,
+    cfo_base: f64,
+    first: bool,
+    cfg: &AcquireConfig,
+    start_tol: f64,
+    cells: &mut Vec<CellReport>,
+) {
+    let theta = surface_threshold(surface, cfg.false_alarm);
+    tracing::debug!(
+        theta,
+        half_frames = surface.half_frames,
+        cfos = surface.cfos.len(),
+        "pss surface"
+    );
+    let floors: Vec<f64> = surface
+        .stat
+        .iter()
+        .map(|stat| {
+            let mut sorted = stat.clone();
+            sorted.sort_by(f32::total_cmp);
+            f64::from(sorted[sorted.len() / 2]).max(1e-12)
+        })
+        .collect();
+    let step = surface
+        .cfos
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .fold(0.0f64, f64::max);
+    // Each peak is examined at most once; a few more than max_cells allow for rejected candidates.
+    for (root, lag, s) in peaks(surface, theta, 4 * cfg.max_cells) {
+        if cells.len() >= cfg.max_cells {
+            break;
+        }
+        let coarse = cfo_base + surface.cfos[usize::from(surface.cfo_index[root][lag])];
+        // The strongest confirmed cell fixes the receiver's carrier offset for all others; a grid
+        // point farther than the tolerance plus one step cannot hold a cell that agrees with it.
+        let reference = cells.first().map(|c| c.cfo_hz);
+        if reference.is_some_and(|r| (coarse - r).abs() > CFO_COMMON_TOL_HZ + step) {
+            continue;
+        }
+        let psr = f64::from(s) / floors[root];
+        let Some(cell) = examine(y, root as u8, lag, coarse, psr, start_tol, reference) else {
+            continue;
+        };
+        if !first && cell.mib.is_none() {
+            continue;
+        }
+        match cells.iter_mut().find(|c| c.pci == cell.pci) {
+            // The same cell again (a multipath echo, or a neighbouring offset): keep the stronger.
+            Some(c) if !first || c.psr >= cell.psr => {}
+            Some(c) => *c = cell,
+            None => cells.push(cell),
+        }
+    }
+}
+
+/// Successive cancellation: the known signals of every cell found so far are subtracted and the
+/// residual searched again about the common carrier offset, so that a cell under a stronger one
+/// (same N_ID_2 at nearly the same timing, or a PBCH drowned by a neighbour's) is found; a cell
+/// found without a MIB is examined again with the others cancelled.
+fn cancellation_rounds(
+    y: &[Complex32],
+    cfg: &AcquireConfig,
+    start_tol: f64,
+    cells: &mut Vec<CellReport>,
+) -> Result<()> {
+    let narrow = PssSearcher::new(&PssSearchConfig {
+        cfo_max_hz: CFO_COMMON_TOL_HZ,
+        cfo_step_hz: RESEARCH_CFO_STEP_HZ,
+    })?;
+    for _ in 0..CANCEL_ROUNDS {
+        let mut residual = y.to_vec();
+        for c in cells.iter() {
+            cancel::cancel_cell(&mut residual, SEARCH_RATE_HZ, c);
+        }
+        for i in 0..cells.len() {
+            if cells[i].mib.is_some() {
+                continue;
+            }
+            // The residual plus this cell's own known part back: y with only the others removed.
+            let mut others = y.to_vec();
+            for (j, c) in cells.iter().enumerate() {
+                if j != i {
+                    cancel::cancel_cell(&mut others, SEARCH_RATE_HZ, c);
+                }
+            }
+            if let Some(again) = reexamine(&others, &cells[i], start_tol) {
+                if again.mib.is_some() {
+                    cells[i] = again;
+                }
+            }
+        }
+        if cells.len() >= cfg.max_cells {
+            break;
+        }
+        let common = cells[0].cfo_hz;
+        let mut turned = residual.clone();
+        rotate_in_place(&mut turned, -common, SEARCH_RATE_HZ, 0.0);
+        let surface = narrow.search(&turned);
+        let before = cells.len();
+        examine_candidates(&residual, &surface, common, false, cfg, start_tol, cells);
+        if cells.len() == before {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// `cell` examined again in `y` from its own PSS timing and carrier offset.
+fn reexamine(y: &[Complex32], cell: &CellReport, start_tol: f64) -> Option<CellReport> {
+    let num = crate::lte::Numerology::central_6rb(cell.cp);
+    let l = crate::lte::pss::pss_symbol_in_slot(cell.cp);
+    let body = cell.frame_start_sample + num.symbol_body_start(l) as f64;
+    let lag = (body.round() as i64).rem_euclid(HALF_FRAME as i64) as usize;
+    let again = examine(
+        y,
+        cell.n_id_2,
+        lag,
+        cell.cfo_hz,
+        cell.psr,
+        start_tol,
+        Some(cell.cfo_hz),
+    )?;
+    (again.pci == cell.pci).then_some(again)
+}
+
+/// From one PSS peak to a cell report, or None if the SSS does not confirm it or its carrier offset
+/// disagrees with `reference` (the strongest cell's) by more than CFO_COMMON_TOL_HZ.
 fn examine(
     y: &[Complex32],
     n_id_2: u8,
     lag: usize,
     coarse_cfo: f64,
-    stat: &[f32],
-    peak: f32,
+    psr: f64,
     start_tol: f64,
+    reference: Option<f64>,
 ) -> Option<CellReport> {
     let mut yc = y.to_vec();
     rotate_in_place(&mut yc, -coarse_cfo, SEARCH_RATE_HZ, 0.0);
@@ -233,10 +394,9 @@ fn examine(
         return None;
     }
     let pci = 3 * sync.n_id_1 + u16::from(sync.n_id_2);
-    let mut cfo = coarse_cfo + sync.cfo_residual_hz;
-    let mut yf = y.to_vec();
-    rotate_in_place(&mut yf, -cfo, SEARCH_RATE_HZ, 0.0);
-    let r = refine::refine(&yf, pci, sync.cp, sync.frame_start);
+    // Rotations compose: turning the already turned copy by the correction alone.
+    rotate_in_place(&mut yc, -sync.cfo_residual_hz, SEARCH_RATE_HZ, 0.0);
+    let r = refine::refine(&yc, pci, sync.cp, sync.frame_start);
     tracing::debug!(
         pci,
         sss_frame_start = sync.frame_start,
@@ -245,18 +405,22 @@ fn examine(
         cfo_sigma = r.cfo_sigma_hz,
         "refined"
     );
-    cfo += r.dcfo_hz;
+    let cfo = coarse_cfo + sync.cfo_residual_hz + r.dcfo_hz;
+    if reference.is_some_and(|f| (cfo - f).abs() > CFO_COMMON_TOL_HZ) {
+        tracing::debug!(
+            pci,
+            cfo,
+            "rejected: carrier offset unlike the strongest cell's"
+        );
+        return None;
+    }
     let frame_len = (2 * HALF_FRAME) as f64;
     let mut frame_start = (sync.frame_start + r.dtau).rem_euclid(frame_len);
     if frame_start > frame_len - start_tol {
         frame_start -= frame_len;
     }
-    let mut yf = y.to_vec();
-    rotate_in_place(&mut yf, -cfo, SEARCH_RATE_HZ, 0.0);
-    let mib = mib::decode_mib(&yf, pci, sync.cp, frame_start);
-    let mut sorted: Vec<f32> = stat.to_vec();
-    sorted.sort_by(f32::total_cmp);
-    let floor = f64::from(sorted[sorted.len() / 2]).max(1e-12);
+    rotate_in_place(&mut yc, -r.dcfo_hz, SEARCH_RATE_HZ, 0.0);
+    let mib = mib::decode_mib(&yc, pci, sync.cp, frame_start);
     Some(CellReport {
         pci,
         n_id_1: sync.n_id_1,
@@ -264,7 +428,7 @@ fn examine(
         frame_start_sample: frame_start,
         sfn: mib.map(|m| m.sfn_first),
         cfo_hz: cfo,
-        psr: f64::from(peak) / floor,
+        psr,
         snr_db: sync.snr_db,
         cp: sync.cp,
         duplex: "fdd".to_string(),

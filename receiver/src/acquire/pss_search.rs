@@ -13,11 +13,17 @@ use std::sync::Arc;
 pub const HALF_FRAME: usize = 9_600;
 /// Sample rate of the search, Hz: the central 6 RB (72 subcarriers) that carry PSS, SSS and PBCH.
 pub const SEARCH_RATE_HZ: f64 = 1.92e6;
+/// Half the PSS bandwidth, Hz: 31 subcarriers of 15 kHz each side of DC (TS 36.211 6.11.1.2).
+const PSS_HALF_WIDTH_HZ: f64 = 31.0 * 15e3;
 /// Length of the PSS template: one OFDM symbol body at 1.92 Msps.
 pub const TEMPLATE_LEN: usize = 128;
 /// Overlap-save FFT size; each block yields BLOCK - TEMPLATE_LEN + 1 valid lags, of which we use STEP.
-const BLOCK: usize = 256;
-const STEP: usize = 128;
+/// STEP divides the half-frame, so a range of STEP lags is accumulated over every half-frame while
+/// its sums (3 x 41 hypotheses x STEP floats, 400 kB) stay in cache; 1024 was the fastest size
+/// measured (256: 51 ms, 512: 43, 1024: 40, 2048: 41 ms per 40 ms capture, whole acquisition).
+const BLOCK: usize = 1024;
+const STEP: usize = 800;
+const _: () = assert!(HALF_FRAME.is_multiple_of(STEP) && STEP + TEMPLATE_LEN <= BLOCK + 1);
 
 /// Settings of the PSS search.
 #[derive(Debug, Clone, PartialEq)]
@@ -147,12 +153,30 @@ impl PssSearcher {
     pub fn search(&self, y: &[Complex32]) -> PssSurface {
         let n_cfo = self.cfos.len();
         let n_hyp = 3 * n_cfo;
-        let mut acc = vec![0.0f32; n_hyp * HALF_FRAME];
         let n_lags = (y.len() + 1).saturating_sub(TEMPLATE_LEN);
         let mut count = vec![0u32; HALF_FRAME];
         for (lag, c) in count.iter_mut().enumerate().take(n_lags.min(HALF_FRAME)) {
             *c = ((n_lags - 1 - lag) / HALF_FRAME + 1) as u32;
         }
+        // The noise floor is measured where the filters look: the PSS band widened by the largest
+        // offset searched. A decimator's transition band (the half-band cascade's response falls
+        // to -6 dB at 960 kHz) must not lower the estimate and so the threshold's false-alarm rate.
+        let band_hz = PSS_HALF_WIDTH_HZ + self.cfos.iter().fold(0.0f64, |m, f| m.max(f.abs()));
+        let in_band: Vec<usize> = (0..BLOCK)
+            .filter(|&k| {
+                let k = if k > BLOCK / 2 {
+                    k as f64 - BLOCK as f64
+                } else {
+                    k as f64
+                };
+                (k * SEARCH_RATE_HZ / BLOCK as f64).abs() <= band_hz
+            })
+            .collect();
+        let mut band_energy = 0.0f64;
+        let mut full_blocks = 0usize;
+        let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
+        let mut cfo_index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
+        let mut acc = vec![0.0f32; n_hyp * STEP];
         let mut blk = vec![Complex32::default(); BLOCK];
         let mut prod = vec![Complex32::default(); BLOCK];
         let mut scratch = vec![
@@ -161,51 +185,65 @@ impl PssSearcher {
                 .get_inplace_scratch_len()
                 .max(self.ifft.get_inplace_scratch_len())
         ];
-        let mut start = 0;
-        while start < n_lags {
-            blk.fill(Complex32::default());
-            let end = (start + BLOCK).min(y.len());
-            blk[..end - start].copy_from_slice(&y[start..end]);
-            self.fft.process_with_scratch(&mut blk, &mut scratch);
-            let valid = STEP.min(n_lags - start);
-            for (h, filt) in self.filters.iter().enumerate() {
-                for ((p, a), b) in prod.iter_mut().zip(&blk).zip(filt) {
-                    *p = a * b;
+        for lag0 in (0..HALF_FRAME.min(n_lags)).step_by(STEP) {
+            acc.fill(0.0);
+            let mut start = lag0;
+            while start < n_lags {
+                blk.fill(Complex32::default());
+                let end = (start + BLOCK).min(y.len());
+                blk[..end - start].copy_from_slice(&y[start..end]);
+                self.fft.process_with_scratch(&mut blk, &mut scratch);
+                if end - start == BLOCK {
+                    band_energy += in_band
+                        .iter()
+                        .map(|&k| f64::from(blk[k].norm_sqr()))
+                        .sum::<f64>();
+                    full_blocks += 1;
                 }
-                self.ifft.process_with_scratch(&mut prod, &mut scratch);
-                let row = &mut acc[h * HALF_FRAME..(h + 1) * HALF_FRAME];
-                let mut bin = start % HALF_FRAME;
-                for c in &prod[..valid] {
-                    row[bin] += c.norm_sqr();
-                    bin += 1;
-                    if bin == HALF_FRAME {
-                        bin = 0;
+                let valid = STEP.min(n_lags - start);
+                for (filt, row) in self.filters.iter().zip(acc.chunks_exact_mut(STEP)) {
+                    for ((p, a), b) in prod.iter_mut().zip(&blk).zip(filt) {
+                        *p = a * b;
                     }
+                    self.ifft.process_with_scratch(&mut prod, &mut scratch);
+                    for (r, c) in row[..valid].iter_mut().zip(&prod[..valid]) {
+                        *r += c.norm_sqr();
+                    }
+                }
+                start += HALF_FRAME;
+            }
+            // The best carrier offset per root and lag of this range.
+            for root in 0..3 {
+                for i in 0..STEP.min(HALF_FRAME - lag0) {
+                    let lag = lag0 + i;
+                    if count[lag] == 0 {
+                        continue;
+                    }
+                    let mut best = 0.0f32;
+                    let mut bi = 0usize;
+                    for k in 0..n_cfo {
+                        let v = acc[(root * n_cfo + k) * STEP + i];
+                        if v > best {
+                            best = v;
+                            bi = k;
+                        }
+                    }
+                    stat[root][lag] = best / count[lag] as f32;
+                    cfo_index[root][lag] = bi as u16;
                 }
             }
-            start += STEP;
         }
-        // Noise-only E|c|^2 = sigma^2 * E_t * BLOCK^2 (unnormalised FFT pair).
-        let sigma2 = y.iter().map(|v| v.norm_sqr()).sum::<f32>() / y.len().max(1) as f32;
+        // Noise-only E|Y_k|^2 = sigma^2 * BLOCK per bin, and E|c|^2 = sigma^2 * E_t * BLOCK^2 (an
+        // unnormalised FFT pair); a capture shorter than a block falls back to its mean power.
+        let sigma2 = if full_blocks > 0 && !in_band.is_empty() {
+            (band_energy / (full_blocks * in_band.len() * BLOCK) as f64) as f32
+        } else {
+            y.iter().map(|v| v.norm_sqr()).sum::<f32>() / y.len().max(1) as f32
+        };
         let norm = (sigma2 * self.template_energy).max(f32::MIN_POSITIVE) * (BLOCK * BLOCK) as f32;
-        let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
-        let mut cfo_index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
-        for root in 0..3 {
-            for lag in 0..HALF_FRAME {
-                if count[lag] == 0 {
-                    continue;
-                }
-                let mut best = 0.0f32;
-                let mut bi = 0usize;
-                for i in 0..n_cfo {
-                    let v = acc[(root * n_cfo + i) * HALF_FRAME + lag];
-                    if v > best {
-                        best = v;
-                        bi = i;
-                    }
-                }
-                stat[root][lag] = best / (norm * count[lag] as f32);
-                cfo_index[root][lag] = bi as u16;
+        for row in &mut stat {
+            for v in row.iter_mut() {
+                *v /= norm;
             }
         }
         let half_frames = count.iter().copied().filter(|&c| c > 0).min().unwrap_or(0);

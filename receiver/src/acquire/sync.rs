@@ -9,6 +9,7 @@ use crate::lte::ofdm::OfdmDemodulator;
 use crate::lte::pss::{pss_sequence, pss_symbol_in_slot, sync_subcarrier, SYNC_LEN};
 use crate::lte::sss::{sss_sequence, N_ID_1_MAX};
 use crate::Complex32;
+use std::sync::OnceLock;
 
 /// The PSS peak is at the best integer lag, so the true start lies within +-0.5 sample of it; search
 /// +-1.5 to tolerate a peak shifted by noise (1.92 Msps samples).
@@ -43,6 +44,18 @@ pub struct SyncResult {
     pub snr_db: f64,
     /// Half-frames used.
     pub occurrences: usize,
+}
+
+/// The SSS of every N_ID_1 for one N_ID_2, subframes 0 and 5, as real +-1 values: built once per
+/// process (168 x 2 sequences per root), since every PSS candidate tests all of them.
+fn sss_table(n_id_2: u8) -> &'static [[[f32; SYNC_LEN]; 2]] {
+    static TABLES: [OnceLock<Vec<[[f32; SYNC_LEN]; 2]>>; 3] =
+        [OnceLock::new(), OnceLock::new(), OnceLock::new()];
+    TABLES[usize::from(n_id_2 % 3)].get_or_init(|| {
+        (0..=N_ID_1_MAX)
+            .map(|n1| [0u8, 5].map(|sf| sss_sequence(n1, n_id_2 % 3, sf).map(|v| v.re)))
+            .collect()
+    })
 }
 
 /// The frequency index (in subcarrier spacings, DC excluded) of PSS/SSS element n.
@@ -159,17 +172,29 @@ fn detect_sss_cp(
     let snr = (sig / noise.max(1e-30)).max(1e-6);
     // SSS: m_j = sum_n Y_sss conj(S) conj(h_j) for the subframe hypothesis of occurrence j; the
     // residual carrier offset turns every m_j by the same angle, so |sum_j m_j| combines coherently.
+    // The SSS values are real (+-1), so the occurrences of each subframe hypothesis fold into one
+    // channel-weighted sum first: a[j % 2][n] = sum over those j of Y_sss,j[n] conj(h_j).
+    let mut folded = [[Complex32::default(); SYNC_LEN]; 2];
+    for (j, o) in occ.iter().enumerate() {
+        let hc = o.h.conj();
+        for (f, &v) in folded[j % 2].iter_mut().zip(&o.sss) {
+            *f += v * hc;
+        }
+    }
+    let table = sss_table(n_id_2);
     let mut metrics = Vec::with_capacity(2 * (usize::from(N_ID_1_MAX) + 1));
-    for n_id_1 in 0..=N_ID_1_MAX {
-        let s0 = sss_sequence(n_id_1, n_id_2, 0);
-        let s5 = sss_sequence(n_id_1, n_id_2, 5);
-        for parity in 0..2usize {
-            let mut m = Complex32::default();
-            for (j, o) in occ.iter().enumerate() {
-                let s = if (j + parity) % 2 == 0 { &s0 } else { &s5 };
-                let c: Complex32 = o.sss.iter().zip(s).map(|(a, b)| a * b.conj()).sum();
-                m += c * o.h.conj();
-            }
+    for (n_id_1, [s0, s5]) in (0..=N_ID_1_MAX).zip(table.iter()) {
+        let dot = |s: &[f32; SYNC_LEN], a: &[Complex32; SYNC_LEN]| -> Complex32 {
+            s.iter().zip(a).map(|(&w, &v)| v * w).sum()
+        };
+        let (e0, e5, o0, o5) = (
+            dot(s0, &folded[0]),
+            dot(s5, &folded[0]),
+            dot(s0, &folded[1]),
+            dot(s5, &folded[1]),
+        );
+        // Parity 0: the even occurrences are subframe 0; parity 1: they are subframe 5.
+        for (parity, m) in [(0usize, e0 + o5), (1usize, e5 + o0)] {
             metrics.push((m.norm(), m, n_id_1, parity));
         }
     }

@@ -145,4 +145,26 @@ mod tests {
             "early-late {worst_el} m vs first path {worst_fp} m"
         );
     }
+
+    /// At 3 MHz (15 PRB) the paths of a reflection under ~110 m are not resolved: the tracker must
+    /// then fall back to the lobe's peak, never picking a spurious early component that makes its
+    /// bias worse than a plain early-late DLL's (what broke: -39 m early picks at 15 PRB).
+    #[test]
+    fn narrowband_first_path_never_worse_than_early_late() {
+        for amp in [0.5, 0.8] {
+            for phase in [0.0, std::f64::consts::PI] {
+                let mut tau = 30.0;
+                while tau <= 150.0 {
+                    let taps = [Tap::from_excess(tau, amp, phase)];
+                    let fp = multipath_bias_m(&taps, 15, Discriminator::FirstPath).expect("std");
+                    let el = multipath_bias_m(&taps, 15, Discriminator::EarlyLate).expect("std");
+                    assert!(
+                        fp.abs() <= el.abs() + 0.5,
+                        "tau {tau} m a {amp} phase {phase}: first path {fp} m, early-late {el} m"
+                    );
+                    tau += 5.0;
+                }
+            }
+        }
+    }
 }

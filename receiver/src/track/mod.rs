@@ -6,6 +6,7 @@ pub mod bias;
 pub mod buffer;
 pub mod paths;
 pub mod pseudorange;
+pub mod reacquire;
 
 use crate::acquire::demod::demod_symbol_at;
 use crate::lte::crs::{crs_symbols_in_slot, CrsTable};
@@ -40,6 +41,12 @@ pub struct TrackConfig {
     pub loss_frames: u32,
     /// Consecutive frames with a measurement needed to declare lock (again).
     pub lock_frames: u32,
+    /// Frames without a measurement, beyond `loss_frames`, after which a PSS search over a whole
+    /// half-frame of timings looks for the cell (the widened window had its chance first: 5 = 50 ms).
+    pub reacq_after_frames: u32,
+    /// Frames between two PSS searches while the cell stays lost (10 = 100 ms: a returning cell is
+    /// found within 100 ms plus `lock_frames`).
+    pub reacq_interval_frames: u32,
 }
 
 impl Default for TrackConfig {
@@ -53,6 +60,8 @@ impl Default for TrackConfig {
             min_total_snr: 30.0,
             loss_frames: 10,
             lock_frames: 2,
+            reacq_after_frames: 5,
+            reacq_interval_frames: 10,
         }
     }
 }
@@ -218,6 +227,9 @@ pub struct CellTracker {
     hits: u32,
     misses: u32,
     ever_locked: bool,
+    /// The PSS correlator of the cell's N_ID_2, planned at the first search.
+    searcher: Option<reacquire::PssSearcher>,
+    reacquisitions: u32,
 }
 
 impl CellTracker {
@@ -250,6 +262,8 @@ impl CellTracker {
             hits: 0,
             misses: 0,
             ever_locked: false,
+            searcher: None,
+            reacquisitions: 0,
             cell: cell.clone(),
         })
     }
@@ -261,6 +275,27 @@ impl CellTracker {
     /// Whether the cell was ever locked (a cell never locked was not found in the capture).
     pub fn ever_locked(&self) -> bool {
         self.ever_locked
+    }
+
+    /// How many times a PSS search moved the tracker to a new timing.
+    pub fn reacquisitions(&self) -> u32 {
+        self.reacquisitions
+    }
+
+    /// Whether this frame, if it has no measurement, is followed by a PSS search.
+    fn search_due(&self) -> bool {
+        let first = self.cfg.loss_frames + self.cfg.reacq_after_frames;
+        // `misses` counts the frames before this one; the search runs when this one misses too.
+        let m = self.misses + 1;
+        !self.locked
+            && m >= first
+            && (m - first).is_multiple_of(self.cfg.reacq_interval_frames.max(1))
+    }
+
+    /// Samples a PSS search of this frame reads beyond `needs().0`.
+    fn search_span(&self) -> usize {
+        // Two half-frames of timings plus one symbol (as `PssSearcher::span`).
+        self.num.samples_per_frame() + self.num.fft_size
     }
 
     fn frame_len(&self) -> f64 {
@@ -285,9 +320,12 @@ impl CellTracker {
     pub fn needs(&self) -> (u64, u64) {
         let margin = self.window().ceil() + 2.0;
         let a = (self.next_start - margin).floor().max(0.0) as u64;
-        let b = (self.next_start + self.frame_len() + margin)
+        let mut b = (self.next_start + self.frame_len() + margin)
             .ceil()
             .max(0.0) as u64;
+        if self.search_due() {
+            b = b.max(a + self.search_span() as u64);
+        }
         (a, b)
     }
 
@@ -355,6 +393,7 @@ impl CellTracker {
                 })
             }
             None => {
+                let search = self.search_due();
                 self.hits = 0;
                 self.misses += 1;
                 if self.locked && self.misses >= self.cfg.loss_frames {
@@ -364,12 +403,41 @@ impl CellTracker {
                         frame_start_sample: s.max(0.0) as u64,
                     });
                 }
-                self.next_start = s + frame_len + self.rate();
+                let mut start = s;
+                if search && a >= buf_start && b <= buf_start + buf.len() as u64 {
+                    if let Some(found) = self.search_pss(buf, buf_start, a) {
+                        start = found;
+                        self.reacquisitions += 1;
+                    }
+                }
+                self.next_start = start + frame_len + self.rate();
                 None
             }
         };
         self.sfn = (self.sfn + 1) % 1024;
         (epoch, event)
+    }
+
+    /// Searches the PSS of the cell's N_ID_2 over the half-frame of timings from sample `a` on: the
+    /// frame start of this frame that the strongest PSS gives, taken within half a half-frame of the
+    /// prediction (a PSS repeats every 5 ms; a cell lost by more than 2.5 ms is not a UAV's drift).
+    /// The CRS measurement of the next frames confirms it is this cell (another with the same N_ID_2
+    /// fails the CRS and is searched past at the next interval).
+    fn search_pss(&mut self, buf: &[Complex32], buf_start: u64, a: u64) -> Option<f64> {
+        let off = usize::try_from(a - buf_start).ok()?;
+        let x = buf.get(off..off + self.search_span())?;
+        let num = &self.num;
+        let n_id_2 = (self.cell.pci % 3) as u8;
+        let searcher = self
+            .searcher
+            .get_or_insert_with(|| reacquire::PssSearcher::new(num, n_id_2));
+        // The NCO's frequency; its phase does not matter to a power search.
+        let hit = searcher.search(x, self.cfo_hz / self.fs)?;
+        let l = crate::lte::pss::pss_symbol_in_slot(self.num.cp);
+        let frame0 = a as f64 + hit.body_offset - self.num.symbol_body_start(l) as f64;
+        let h = self.frame_len() / 2.0;
+        let s = self.next_start;
+        Some(s + (frame0 - s + h / 2.0).rem_euclid(h) - h / 2.0)
     }
 
     /// Samples per frame beyond the nominal: the carrier offset compresses or stretches time by
@@ -422,25 +490,34 @@ impl CellTracker {
                     return None;
                 }
                 // Remove the carrier with the NCO (phase continuous over the capture), then demodulate.
+                // The NCO's phasor steps by one complex multiply per sample (f64: the drift over
+                // one symbol's 2048 steps is ~1e-13), its start computed exactly per symbol.
                 tmp.truncate(0);
-                for (i, v) in buf[off..off + num.fft_size].iter().enumerate() {
-                    let n_abs = bi + i as f64;
-                    let ph = -(self.nco_phase0 + w_nco * n_abs);
-                    tmp.push(
-                        v * Complex32::from_polar(1.0, ph.rem_euclid(std::f64::consts::TAU) as f32),
-                    );
+                let ph0 = -(self.nco_phase0 + w_nco * bi).rem_euclid(std::f64::consts::TAU);
+                let step = num_complex::Complex64::from_polar(1.0, -w_nco);
+                let mut ph = num_complex::Complex64::from_polar(1.0, ph0);
+                for v in &buf[off..off + num.fft_size] {
+                    tmp.push(v * Complex32::new(ph.re as f32, ph.im as f32));
+                    ph *= step;
                 }
-                let body_local = body - bi;
-                if !demod_symbol_at(&mut self.demod, &num, &tmp, body_local, &mut res) {
+                // Demodulated at the whole-sample window; the fraction `frac` (the symbol sits
+                // that late in the window) is undone on the pilots only, as a phase per subcarrier.
+                let frac = body - bi;
+                if !demod_symbol_at(&mut self.demod, &num, &tmp, 0.0, &mut res) {
                     return None;
                 }
                 for port in 0..n_ports {
                     let Some(c) = self.crs.in_subframe(port, sf, l_sf) else {
                         continue;
                     };
+                    let wf = 2.0 * std::f64::consts::PI * frac / num.fft_size as f64;
                     let cfr: Cfr = c
                         .iter()
-                        .map(|(k, v)| (num.subcarrier_freq_index(k) as f64, res[k] * v.conj()))
+                        .map(|(k, v)| {
+                            let f = num.subcarrier_freq_index(k) as f64;
+                            let undo = Complex32::from_polar(1.0, (wf * f) as f32);
+                            (f, res[k] * v.conj() * undo)
+                        })
                         .collect();
                     symbols.push(cfr);
                     times.push((body, usize::from(port)));

@@ -3,6 +3,7 @@
 //! jointly, and the earliest significant path taken: not the strongest, which multipath may be.
 
 use crate::Complex32;
+use num_complex::Complex64;
 
 /// At most this many paths are fitted: the LOS and the two strongest echoes capture the bias that
 /// matters at LTE bandwidths (the paper's Section III.B reasons with the first reflection only).
@@ -15,6 +16,13 @@ pub const FIRST_PATH_MIN_REL: f64 = 0.063;
 const MIN_SEPARATION: f64 = 0.5;
 /// Coordinate-descent sweeps of the joint path refinement.
 const REFINE_SWEEPS: usize = 4;
+/// An earlier component counts as the first path only if it is at least this many resolution cells
+/// (N / pilot span) before the strongest: closer, the two are not resolved (Rayleigh: one cell), and
+/// the split of one lobe into two is an artefact of the fit's freedom, not a path.
+const MIN_RESOLVED: f64 = 1.0;
+/// Joint refinement stops once no delay moved by more than this fraction of the resolution in a
+/// sweep (1e-4 of a resolution cell: under 1 cm at 20 MHz, 10 cm at 1.4 MHz).
+const REFINE_TOL: f64 = 1e-4;
 /// Golden-section iterations of each one-dimensional delay refinement (window / 1.6^n).
 const GOLDEN_ITERS: usize = 24;
 
@@ -48,32 +56,100 @@ pub struct DelayEstimate {
     pub rms_freq: f64,
 }
 
-/// Least-squares complex amplitudes of paths at `delays` in one symbol: the normal equations
-/// (A^H A) x = A^H y solved by Gaussian elimination, lightly regularised so that coinciding delays
-/// cannot make them singular.
-fn ls_amplitudes(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> Vec<Complex32> {
-    use num_complex::Complex64;
+/// exp(-j 2 pi f d / N) over the pilot frequencies f of a symbol, in order: a recurrence across
+/// uniformly spaced pilots (one complex multiply each instead of a sin/cos, the path fit's hot loop),
+/// restarted exactly wherever the spacing changes (the DC gap). f64 keeps the drift over a symbol's
+/// few hundred pilots under 1e-12.
+struct Steer {
+    w: f64,
+    last: f64,
+    df: f64,
+    step: Complex64,
+    ph: Complex64,
+}
+
+impl Steer {
+    fn new(n_fft: f64, delay: f64) -> Self {
+        Steer {
+            w: -2.0 * std::f64::consts::PI * delay / n_fft,
+            last: f64::NAN,
+            df: f64::NAN,
+            step: Complex64::new(1.0, 0.0),
+            ph: Complex64::new(1.0, 0.0),
+        }
+    }
+
+    /// The phasor at pilot frequency `f` (called with the symbol's pilots in order).
+    #[inline]
+    fn at(&mut self, f: f64) -> Complex64 {
+        let df = f - self.last;
+        if (df - self.df).abs() < 1e-9 {
+            self.ph *= self.step;
+        } else {
+            if df.is_finite() {
+                self.df = df;
+                self.step = Complex64::from_polar(1.0, self.w * df);
+            }
+            self.ph = Complex64::from_polar(1.0, self.w * f);
+        }
+        self.last = f;
+        self.ph
+    }
+}
+
+#[inline]
+fn c64(z: Complex32) -> Complex64 {
+    Complex64::new(f64::from(z.re), f64::from(z.im))
+}
+
+/// The Gram matrix A^H A (p x p, row-major) of the steering vectors of `delays` over the pilots of
+/// `cfr`: it depends on the pilot frequencies only, so symbols sharing a pilot pattern share it.
+fn gram(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> Vec<Complex64> {
     let p = delays.len();
     let mut g = vec![Complex64::new(0.0, 0.0); p * p];
-    let mut b = vec![Complex64::new(0.0, 0.0); p];
     let mut col = vec![Complex64::new(0.0, 0.0); p];
-    for &(f, z) in cfr {
-        for (c, d) in col.iter_mut().zip(delays) {
-            *c = Complex64::from_polar(1.0, -2.0 * std::f64::consts::PI * f * d / n_fft);
+    let mut steer: Vec<Steer> = delays.iter().map(|&d| Steer::new(n_fft, d)).collect();
+    for &(f, _) in cfr {
+        for (c, st) in col.iter_mut().zip(steer.iter_mut()) {
+            *c = st.at(f);
         }
-        let z = Complex64::new(f64::from(z.re), f64::from(z.im));
         for r in 0..p {
-            b[r] += col[r].conj() * z;
-            for c in 0..p {
+            for c in r..p {
                 g[r * p + c] += col[r].conj() * col[c];
             }
         }
     }
-    let reg = 1e-9 * cfr.len() as f64;
+    for r in 0..p {
+        for c in 0..r {
+            g[r * p + c] = g[c * p + r].conj();
+        }
+    }
+    g
+}
+
+/// A^H y for the steering vectors of `delays`, and ||y||^2.
+fn rhs(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> (Vec<Complex64>, f64) {
+    let mut b = vec![Complex64::new(0.0, 0.0); delays.len()];
+    let mut steer: Vec<Steer> = delays.iter().map(|&d| Steer::new(n_fft, d)).collect();
+    let mut yy = 0.0;
+    for &(f, z) in cfr {
+        let z = c64(z);
+        yy += z.norm_sqr();
+        for (br, st) in b.iter_mut().zip(steer.iter_mut()) {
+            *br += st.at(f).conj() * z;
+        }
+    }
+    (b, yy)
+}
+
+/// Solves (G + reg I) x = b by Gaussian elimination with partial pivoting; the light regularisation
+/// keeps coinciding delays from making G singular.
+fn solve(mut g: Vec<Complex64>, mut b: Vec<Complex64>, n_pilots: usize) -> Vec<Complex64> {
+    let p = b.len();
+    let reg = 1e-9 * n_pilots as f64;
     for r in 0..p {
         g[r * p + r] += reg;
     }
-    // Gaussian elimination with partial pivoting.
     for c in 0..p {
         let piv = (c..p)
             .max_by(|&x, &y| g[x * p + c].norm().total_cmp(&g[y * p + c].norm()))
@@ -103,24 +179,47 @@ fn ls_amplitudes(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> Vec<Complex32> {
         }
         x[r] = acc / g[r * p + r];
     }
-    x.iter()
+    x
+}
+
+/// Least-squares complex amplitudes of paths at `delays` in one symbol, and the residual energy
+/// ||y||^2 - Re(b^H x) of the fit (the normal equations (A^H A) x = A^H y).
+fn ls_fit(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> (Vec<Complex64>, f64) {
+    let g = gram(cfr, n_fft, delays);
+    let (b, yy) = rhs(cfr, n_fft, delays);
+    let x = solve(g, b.clone(), cfr.len());
+    let explained: f64 = b.iter().zip(&x).map(|(b, x)| (b.conj() * x).re).sum();
+    (x, (yy - explained).max(0.0))
+}
+
+/// Least-squares complex amplitudes of paths at `delays` in one symbol.
+fn ls_amplitudes(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> Vec<Complex32> {
+    ls_fit(cfr, n_fft, delays)
+        .0
+        .iter()
         .map(|v| Complex32::new(v.re as f32, v.im as f32))
         .collect()
 }
 
 /// Residual energy after the least-squares fit of paths at `delays` in every symbol.
 fn projection_cost(symbols: &[Cfr], n_fft: f64, delays: &[f64]) -> f64 {
-    let mut cost = 0.0f64;
+    // Symbols of the same pilot pattern (first frequency and count) share one Gram matrix.
+    let mut grams: Vec<(Option<f64>, usize, Vec<Complex64>)> = Vec::new();
+    let mut cost = 0.0;
     for s in symbols {
-        let a = ls_amplitudes(s, n_fft, delays);
-        for &(f, z) in s {
-            let mut m = Complex32::default();
-            for (p, d) in delays.iter().enumerate() {
-                let ph = -2.0 * std::f64::consts::PI * f * d / n_fft;
-                m += a[p] * Complex32::from_polar(1.0, ph as f32);
+        let key = (s.first().map(|p| p.0), s.len());
+        let g = match grams.iter().find(|g| (g.0, g.1) == key) {
+            Some(g) => g.2.clone(),
+            None => {
+                let g = gram(s, n_fft, delays);
+                grams.push((key.0, key.1, g.clone()));
+                g
             }
-            cost += f64::from((z - m).norm_sqr());
-        }
+        };
+        let (b, yy) = rhs(s, n_fft, delays);
+        let x = solve(g, b.clone(), s.len());
+        let explained: f64 = b.iter().zip(&x).map(|(b, x)| (b.conj() * x).re).sum();
+        cost += (yy - explained).max(0.0);
     }
     cost
 }
@@ -150,12 +249,10 @@ fn golden_min(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {
 
 /// Per-symbol complex amplitude of a path at `delay` (samples, N-point FFT), from residual `cfr`.
 fn amplitude(cfr: &Cfr, n_fft: f64, delay: f64) -> Complex32 {
-    let w = 2.0 * std::f64::consts::PI * delay / n_fft;
-    let s: Complex32 = cfr
-        .iter()
-        .map(|&(f, z)| z * Complex32::from_polar(1.0, (w * f) as f32))
-        .sum();
-    s / cfr.len().max(1) as f32
+    let mut st = Steer::new(n_fft, delay);
+    let s: Complex64 = cfr.iter().map(|&(f, z)| c64(z) * st.at(f).conj()).sum();
+    let a = s / cfr.len().max(1) as f64;
+    Complex32::new(a.re as f32, a.im as f32)
 }
 
 fn energy(symbols: &[Cfr], n_fft: f64, delay: f64) -> f64 {
@@ -166,27 +263,91 @@ fn energy(symbols: &[Cfr], n_fft: f64, delay: f64) -> f64 {
 }
 
 fn subtract(symbols: &mut [Cfr], n_fft: f64, delay: f64, amps: &[Complex32], sign: f32) {
-    let w = 2.0 * std::f64::consts::PI * delay / n_fft;
     for (s, &a) in symbols.iter_mut().zip(amps) {
+        let mut st = Steer::new(n_fft, delay);
+        let a = c64(a) * f64::from(sign);
         for (f, z) in s.iter_mut() {
-            *z -= a * Complex32::from_polar(sign, -(w * *f) as f32);
+            let m = a * st.at(*f);
+            *z -= Complex32::new(m.re as f32, m.im as f32);
         }
     }
 }
 
-/// Maximises the energy over [lo, hi] by a grid of `grid` points and golden-section refinement.
-fn argmax(symbols: &[Cfr], n_fft: f64, lo: f64, hi: f64, grid: usize) -> f64 {
-    let step = (hi - lo) / grid.max(1) as f64;
-    let mut best = lo;
-    let mut best_e = f64::MIN;
-    for i in 0..=grid {
-        let t = lo + i as f64 * step;
-        let e = energy(symbols, n_fft, t);
-        if e > best_e {
-            best_e = e;
-            best = t;
+/// The best delay of the energy on a grid at least as fine as `grid` points over [lo, hi], and the
+/// grid's step: the whole delay profile of each symbol by one inverse FFT over its (integer) pilot
+/// frequencies, zero-padded so that the FFT's delay spacing N / P is that fine, instead of a
+/// correlation per grid point (the fit's costliest loop at 20 MHz: ~700 points x 800 pilots).
+/// None if the pilot frequencies are not whole subcarrier indices.
+fn grid_argmax_fft(
+    symbols: &[Cfr],
+    n_fft: f64,
+    lo: f64,
+    hi: f64,
+    grid: usize,
+) -> Option<(f64, f64)> {
+    let fmin = symbols
+        .iter()
+        .flatten()
+        .map(|p| p.0)
+        .fold(f64::INFINITY, f64::min);
+    let fmax = symbols
+        .iter()
+        .flatten()
+        .map(|p| p.0)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if !(fmin.is_finite() && fmax.is_finite())
+        || symbols.iter().flatten().any(|p| p.0.fract() != 0.0)
+        || hi - lo >= n_fft
+    {
+        return None;
+    }
+    let want = (grid.max(1) as f64 * n_fft / (hi - lo)).ceil() as usize;
+    let p = want.max((fmax - fmin) as usize + 1).next_power_of_two();
+    let fft = rustfft::FftPlanner::<f32>::new().plan_fft_inverse(p);
+    let mut buf = vec![Complex32::default(); p];
+    let mut scratch = vec![Complex32::default(); fft.get_inplace_scratch_len()];
+    let step = n_fft / p as f64;
+    let i_lo = (lo / step).ceil() as i64;
+    let i_hi = (hi / step).floor() as i64;
+    let mut power = vec![0.0f64; usize::try_from(i_hi - i_lo + 1).ok()?];
+    for s in symbols {
+        buf.fill(Complex32::default());
+        for &(f, z) in s {
+            buf[(f - fmin) as usize] += z;
+        }
+        fft.process_with_scratch(&mut buf, &mut scratch);
+        for (j, pw) in power.iter_mut().enumerate() {
+            let i = (i_lo + j as i64).rem_euclid(p as i64) as usize;
+            *pw += f64::from(buf[i].norm_sqr());
         }
     }
+    let j = power
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(b.1))
+        .map(|(j, _)| j)?;
+    Some(((i_lo + j as i64) as f64 * step, step))
+}
+
+/// Maximises the energy over [lo, hi] by a grid of `grid` points and golden-section refinement.
+fn argmax(symbols: &[Cfr], n_fft: f64, lo: f64, hi: f64, grid: usize) -> f64 {
+    let (best, step) = match grid_argmax_fft(symbols, n_fft, lo, hi, grid) {
+        Some(b) => b,
+        None => {
+            let step = (hi - lo) / grid.max(1) as f64;
+            let mut best = lo;
+            let mut best_e = f64::MIN;
+            for i in 0..=grid {
+                let t = lo + i as f64 * step;
+                let e = energy(symbols, n_fft, t);
+                if e > best_e {
+                    best_e = e;
+                    best = t;
+                }
+            }
+            (best, step)
+        }
+    };
     let (mut a, mut b) = ((best - step).max(lo), (best + step).min(hi));
     let g = 0.5 * (5f64.sqrt() - 1.0);
     let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
@@ -241,8 +402,11 @@ pub fn estimate_paths(
         .flatten()
         .map(|p| f64::from(p.1.norm_sqr()))
         .sum::<f64>();
+    let mut peak = None;
     for _ in 0..MAX_PATHS {
         let t = argmax(&resid, n_fft, lo, hi, grid);
+        // The single-path peak of the whole profile: the answer when the fit cannot resolve paths.
+        peak.get_or_insert(t);
         let a: Vec<Complex32> = resid.iter().map(|s| amplitude(s, n_fft, t)).collect();
         let p_energy: f64 = a.iter().map(|v| f64::from(v.norm_sqr())).sum::<f64>()
             * (n_pilots as f64 / symbols.len() as f64);
@@ -266,6 +430,7 @@ pub fn estimate_paths(
     // than the resolution (where fitting one path with the others frozen crawls).
     let w = (n_fft / span).max(0.25);
     for _ in 0..REFINE_SWEEPS {
+        let before = delays.clone();
         for i in 0..delays.len() {
             let (mut a, mut b) = ((delays[i] - w).max(lo), (delays[i] + w).min(hi));
             // Keep the separation from the neighbours on each side.
@@ -289,14 +454,24 @@ pub fn estimate_paths(
                 projection_cost(symbols, n_fft, &d)
             });
         }
+        // Converged (or a lone path, which one sweep places): further sweeps would not move it.
+        let moved = before
+            .iter()
+            .zip(&delays)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f64, f64::max);
+        if delays.len() == 1 || moved < REFINE_TOL * w {
+            break;
+        }
     }
     resid = symbols.to_vec();
     for s in resid.iter_mut() {
         let a = ls_amplitudes(s, n_fft, &delays);
-        for (f, z) in s.iter_mut() {
-            for (p, d) in delays.iter().enumerate() {
-                let ph = -2.0 * std::f64::consts::PI * *f * d / n_fft;
-                *z -= a[p] * Complex32::from_polar(1.0, ph as f32);
+        for (p, &d) in delays.iter().enumerate() {
+            let mut st = Steer::new(n_fft, d);
+            for (f, z) in s.iter_mut() {
+                let m = c64(a[p]) * st.at(*f);
+                *z -= Complex32::new(m.re as f32, m.im as f32);
             }
         }
     }
@@ -340,8 +515,20 @@ pub fn estimate_paths(
         })
         .copied()
         .unwrap_or(strongest);
+    // An earlier component closer to the strongest than the resolution is one lobe split in two by
+    // the fit (narrow bands: 110 m at 3 MHz), as likely early as late: not a path to trust. Then the
+    // lobe's single-path peak is the estimate, the strongest-path rule of a plain DLL.
+    let res = n_fft / span;
+    let unresolved = paths
+        .iter()
+        .any(|p| p.delay != first.delay && (p.delay - first.delay).abs() < MIN_RESOLVED * res);
+    let first_delay = if first.delay < strongest.delay && unresolved {
+        peak.unwrap_or(strongest.delay)
+    } else {
+        first.delay
+    };
     Some(DelayEstimate {
-        first_path: first.delay,
+        first_path: first_delay,
         strongest: strongest.delay,
         paths,
         noise_var,

@@ -1,0 +1,98 @@
+//! Acquisition speed (issue 3): CPU time of a blind search with MIB over a 40 ms capture at 7.68 Msps
+//! (25 PRB) and 30.72 Msps (100 PRB), one thread. Target at 7.68 Msps: <= 4 ms of CPU per 40 ms.
+//! Run: `cargo bench --bench acquire_speed` (CELLNAV_RUNS=15 by default); prints the median and the
+//! minimum of the runs and the real-time factor.
+
+use receiver::acquire::{acquire, AcquireConfig};
+use receiver::synth::{generate, CellSpec, SynthConfig};
+use receiver::Complex32;
+use std::time::Instant;
+
+/// The 40 ms of the issue's speed target: one BCH period.
+const DURATION_MS: f64 = 40.0;
+
+/// CPU time of the calling thread, ns, from the scheduler's own account (Linux); None elsewhere.
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+fn capture(fs: f64, n_rb: u16, two_cells: bool) -> Vec<Complex32> {
+    let mut a = CellSpec::new(17, n_rb);
+    a.cfo = 4_321.0;
+    a.sfn = 100;
+    let mut cells = vec![a];
+    if two_cells {
+        let mut b = CellSpec::new(250, n_rb);
+        b.cfo = 4_321.0;
+        b.power_db = -3.0;
+        b.delay = 555.25 * fs / 7.68e6;
+        b.sfn = 7;
+        cells.push(b);
+    }
+    let cfg = SynthConfig {
+        sample_rate: Some(fs),
+        duration_ms: DURATION_MS,
+        snr_db: Some(0.0),
+        seed: 7,
+        center_frequency: Some(1.955e9),
+        datetime: None,
+        start_offset: 12_345,
+        datatype: Default::default(),
+        carrier_phase: false,
+        cells,
+    };
+    match generate(&cfg, "speed") {
+        Ok((x, _)) => x,
+        Err(e) => panic!("synthesis failed: {e}"),
+    }
+}
+
+fn measure(label: &str, x: &[Complex32], fs: f64, runs: usize, want: usize) {
+    let cfg = AcquireConfig::default();
+    let mut cpu = Vec::with_capacity(runs);
+    let mut wall = Vec::with_capacity(runs);
+    let mut found = 0;
+    for _ in 0..runs {
+        let c0 = thread_cpu_ns();
+        let t0 = Instant::now();
+        let cells = acquire(x, fs, &cfg).unwrap_or_default();
+        let w = t0.elapsed().as_secs_f64() * 1e3;
+        wall.push(w);
+        cpu.push(match (c0, thread_cpu_ns()) {
+            (Some(a), Some(b)) => (b - a) as f64 * 1e-6,
+            _ => w,
+        });
+        found = cells.iter().filter(|c| c.mib.is_some()).count();
+    }
+    cpu.sort_by(f64::total_cmp);
+    wall.sort_by(f64::total_cmp);
+    let med = cpu[cpu.len() / 2];
+    println!(
+        "{label:<34} cpu median {med:8.2} ms  min {:8.2} ms  wall median {:8.2} ms  {:6.1}x real time  cells with MIB {found}/{want}",
+        cpu[0],
+        wall[wall.len() / 2],
+        DURATION_MS / med,
+    );
+}
+
+fn main() {
+    let runs: usize = std::env::var("CELLNAV_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(15)
+        .max(1);
+    println!("acquisition speed: 40 ms captures, 0 dB per-RE SNR, {runs} runs each, one thread");
+    for (fs, n_rb) in [(1.92e6, 6u16), (7.68e6, 25), (30.72e6, 100)] {
+        for two in [false, true] {
+            let x = capture(fs, n_rb, two);
+            let label = format!(
+                "{:.2} Msps {n_rb} PRB, {} cell{}",
+                fs / 1e6,
+                1 + usize::from(two),
+                if two { "s" } else { "" }
+            );
+            measure(&label, &x, fs, runs, 1 + usize::from(two));
+        }
+    }
+}

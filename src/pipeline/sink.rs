@@ -1,0 +1,138 @@
+//! Where the pipeline's results go: a trait the sink thread calls, and the CSV sink of `stream`
+//! (the `track` pseudorange CSV and the navigation CSV, written as they come and flushed at the end).
+
+use crate::{Error, Result};
+use navigator::navigate::NavEpoch;
+use receiver::track::Epoch;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// A consumer of pipeline results. Called from the sink thread only, in time order.
+pub trait Sink: Send {
+    /// A pseudorange row (UAV, or the base's own in `base`).
+    fn pseudorange(&mut self, e: &Epoch) -> Result<()>;
+    /// A navigation epoch.
+    fn nav(&mut self, e: &NavEpoch) -> Result<()>;
+    /// No pseudorange before `t_s` (UNIX s) will follow.
+    fn progress(&mut self, _t_s: f64) -> Result<()> {
+        Ok(())
+    }
+    /// End of stream (or Ctrl-C, or a failed stage): flush everything.
+    fn finish(&mut self) -> Result<()>;
+}
+
+/// The `track` CSV header (SPEC section 6).
+pub const PR_HEADER: &str =
+    "t_s,pci,sfn,frame_start_sample,pseudorange_m,doppler_hz,cn0_dbhz,locked,sigma_m";
+/// The navigation CSV header (navigator::export::nav_csv).
+pub const NAV_HEADER: &str = "t_s,x_m,y_m,z_m,vx_mps,vy_mps,vz_mps,clock_m,clock_drift_mps,sx_m,sy_m,sz_m,used,excluded,rejected";
+
+/// One `track` CSV row, formatted as `cellnav track` writes it.
+pub fn pr_line(e: &Epoch) -> String {
+    format!(
+        "{:.9},{},{},{:.4},{:.4},{:.3},{:.2},{},{:.4}",
+        e.t.as_f64(),
+        e.pci,
+        e.sfn,
+        e.frame_start_sample,
+        e.pseudorange_m,
+        e.doppler_hz,
+        e.cn0_dbhz,
+        u8::from(e.locked),
+        e.sigma_m
+    )
+}
+
+/// One navigation CSV row, exactly as `cellnav navigate` writes it (navigator::export::nav_csv).
+pub fn nav_line(e: &NavEpoch) -> String {
+    let text = navigator::export::nav_csv(std::slice::from_ref(e));
+    text.lines().nth(1).unwrap_or_default().to_string()
+}
+
+struct Out {
+    path: PathBuf,
+    w: Box<dyn Write + Send>,
+}
+
+impl Out {
+    fn create(path: &Path, header: &str) -> Result<Self> {
+        let w: Box<dyn Write + Send> = if path.as_os_str() == "-" {
+            Box::new(std::io::stdout())
+        } else {
+            let f = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+            Box::new(std::io::BufWriter::new(f))
+        };
+        let mut o = Out {
+            path: path.to_path_buf(),
+            w,
+        };
+        o.line(header)?;
+        Ok(o)
+    }
+    fn line(&mut self, s: &str) -> Result<()> {
+        writeln!(self.w, "{s}").map_err(|e| Error::io(&self.path, e))
+    }
+    fn flush(&mut self) -> Result<()> {
+        self.w.flush().map_err(|e| Error::io(&self.path, e))
+    }
+}
+
+/// Writes the pseudorange and navigation CSVs. Flushes every `FLUSH_EVERY` rows so that a reader
+/// following the file sees recent rows, and at the end.
+pub struct CsvSink {
+    pr: Option<Out>,
+    nav: Option<Out>,
+    rows: usize,
+}
+
+/// Rows between flushes (one second of 10 ms epochs).
+const FLUSH_EVERY: usize = 100;
+
+impl CsvSink {
+    pub fn new(pr: Option<&Path>, nav: Option<&Path>) -> Result<Self> {
+        Ok(CsvSink {
+            pr: pr.map(|p| Out::create(p, PR_HEADER)).transpose()?,
+            nav: nav.map(|p| Out::create(p, NAV_HEADER)).transpose()?,
+            rows: 0,
+        })
+    }
+    fn tick(&mut self) -> Result<()> {
+        self.rows += 1;
+        if self.rows.is_multiple_of(FLUSH_EVERY) {
+            self.finish()?;
+        }
+        Ok(())
+    }
+}
+
+impl std::fmt::Debug for CsvSink {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CsvSink").field("rows", &self.rows).finish()
+    }
+}
+
+impl Sink for CsvSink {
+    fn pseudorange(&mut self, e: &Epoch) -> Result<()> {
+        if let Some(o) = &mut self.pr {
+            o.line(&pr_line(e))?;
+            self.tick()?;
+        }
+        Ok(())
+    }
+    fn nav(&mut self, e: &NavEpoch) -> Result<()> {
+        if let Some(o) = &mut self.nav {
+            o.line(&nav_line(e))?;
+            self.tick()?;
+        }
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<()> {
+        if let Some(o) = &mut self.pr {
+            o.flush()?;
+        }
+        if let Some(o) = &mut self.nav {
+            o.flush()?;
+        }
+        Ok(())
+    }
+}

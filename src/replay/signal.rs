@@ -1,0 +1,203 @@
+//! The signal level: a receiver's I/Q synthesised block by block (every tower through its ray-traced
+//! channel, white noise from the link budget), then exactly the path a real capture takes: blind
+//! acquisition over the first frames, then one tracker per acquired cell, streamed through a sliding
+//! window (constant memory), giving the `track` rows the navigator pairs and filters.
+
+use super::channel::{RayChannel, Receiver};
+use super::flight::ClockTrack;
+use super::measurement::TowerRadio;
+use crate::error::{Error, Result};
+use navigator::track::TrackRow;
+use num_complex::Complex32;
+use planner::raytrace::RayTracer;
+use receiver::acquire::{acquire, AcquireConfig};
+use receiver::iq::SampleChunk;
+use receiver::synth::{build, lte_source, Awgn, CellSpec, StaticChannel, SynthCell, Synthesizer};
+use receiver::time::Timestamp;
+use receiver::track::buffer::SampleWindow;
+use receiver::track::{CellTracker, TrackCell, TrackConfig};
+use std::sync::Arc;
+
+/// Capture searched by the acquisition before tracking starts, ms: 80 ms is 8 PBCH frames (two full
+/// MIB periods of 40 ms, TS 36.211 6.6), enough to soft-combine the MIB and integrate 16 PSS.
+pub const ACQUISITION_MS: f64 = 80.0;
+
+/// One capture to synthesise and receive.
+#[derive(Debug, Clone)]
+pub struct CaptureSpec {
+    pub towers: Vec<TowerRadio>,
+    pub rx: Receiver,
+    pub clock: Arc<ClockTrack>,
+    pub duration_s: f64,
+    pub carrier_hz: f64,
+    pub snr_db_at_reference: f64,
+    pub reference_distance_m: f64,
+    /// Capture start, whole UNIX seconds (frames align to it).
+    pub t0_s: i64,
+    pub seed: u64,
+}
+
+/// What a capture gave.
+#[derive(Debug, Clone, Default)]
+pub struct CaptureResult {
+    pub rows: Vec<TrackRow>,
+    pub acquired: Vec<u16>,
+    pub samples: u64,
+    pub sample_rate: f64,
+    pub elapsed_s: f64,
+}
+
+/// The capture rate: the widest tower's standard rate.
+pub fn sample_rate(towers: &[TowerRadio]) -> Result<f64> {
+    let n_rb = towers.iter().map(|t| t.n_rb).max().unwrap_or(6);
+    Ok(receiver::lte::Numerology::new(n_rb, receiver::lte::CyclicPrefix::Normal)?.sample_rate_hz())
+}
+
+fn cell_spec(t: &TowerRadio) -> CellSpec {
+    CellSpec::new(t.pci, t.n_rb)
+}
+
+/// Noise per sample for the link budget: the per-RE power of a unit-amplitude cell in free space at the
+/// reference distance, over 10^(SNR/10).
+fn noise_variance(spec: &CaptureSpec, fs: f64) -> Result<f64> {
+    let t = spec
+        .towers
+        .first()
+        .ok_or_else(|| Error::Invalid("replay: no tower".into()))?;
+    let mut src = lte_source(&cell_spec(t), build::cell_seed(spec.seed, t.pci))?;
+    let mut ch = StaticChannel::los(0.0);
+    let weights = vec![Complex32::new(1.0, 0.0)];
+    let p = build::re_power(src.as_mut(), &mut ch, 1.0, &weights, 0, fs);
+    Ok(p / 10f64.powf(spec.snr_db_at_reference / 10.0))
+}
+
+/// Synthesises the capture and runs acquisition and tracking on it; `progress(done, total)` in samples.
+pub fn run_capture(
+    spec: &CaptureSpec,
+    tracer: &Arc<RayTracer>,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<CaptureResult> {
+    let started = std::time::Instant::now();
+    let fs = sample_rate(&spec.towers)?;
+    let fft = receiver::synth::capture_fft_size(fs)?;
+    let sfn0 = (spec.t0_s * 100).rem_euclid(1024) as u16;
+    let mut cells = Vec::with_capacity(spec.towers.len());
+    for t in &spec.towers {
+        let ch = RayChannel::new(
+            tracer.clone(),
+            t.pos,
+            spec.rx.clone(),
+            spec.clock.clone(),
+            t.clock_offset_s,
+            spec.carrier_hz,
+            spec.reference_distance_m,
+        );
+        cells.push(SynthCell {
+            source: lte_source(&cell_spec(t), build::cell_seed(spec.seed, t.pci))?,
+            channel: Box::new(ch),
+            amplitude: 10f64.powf(t.power_db / 20.0) as f32,
+            port_weights: vec![Complex32::new(1.0, 0.0)],
+            rotation_hz: 0.0,
+            sfn: sfn0,
+        });
+    }
+    let total = (spec.duration_s * fs).ceil() as u64;
+    let noise = Awgn::new(noise_variance(spec, fs)?, build::noise_seed(spec.seed));
+    let mut synth = Synthesizer::new(fs, fft, 0, total, cells, Some(noise))?;
+    let t0 = Timestamp::new(spec.t0_s, 0.0);
+    let mut block = Vec::with_capacity(synth.block_len());
+    // Acquisition on the first frames, kept in memory once.
+    let acq_len = ((ACQUISITION_MS * 1e-3 * fs) as u64).min(total);
+    let mut win = SampleWindow::new();
+    let mut emitted = 0u64;
+    let push = |win: &mut SampleWindow, block: &[Complex32], emitted: &mut u64| {
+        win.push(&SampleChunk {
+            first_sample: *emitted,
+            time: t0.at_sample(*emitted, fs),
+            gap_before: None,
+            non_finite: 0,
+            samples: block.to_vec(),
+        });
+        *emitted += block.len() as u64;
+    };
+    while emitted < acq_len && synth.next_block(&mut block)? {
+        push(&mut win, &block, &mut emitted);
+    }
+    let acfg = AcquireConfig {
+        max_cells: spec.towers.len().max(1),
+        max_window_ms: ACQUISITION_MS,
+        ..AcquireConfig::default()
+    };
+    let head = win.slice(0, emitted).unwrap_or(&[]);
+    let reports = acquire(head, fs, &acfg)?;
+    let cfg = TrackConfig::default();
+    let mut trackers = Vec::new();
+    let mut acquired = Vec::new();
+    for r in &reports {
+        if !spec.towers.iter().any(|t| t.pci == r.pci) {
+            tracing::warn!(
+                "replay: acquisition reported PCI {}, which is no tower: ignored",
+                r.pci
+            );
+            continue;
+        }
+        if let Some(tc) = TrackCell::from_acquired(r) {
+            acquired.push(r.pci);
+            trackers.push(CellTracker::new(&cfg, &tc, fs, Some(spec.carrier_hz), t0)?);
+        }
+    }
+    let mut rows = Vec::new();
+    let mut eof = false;
+    loop {
+        let ready = trackers
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.needs().1 <= win.end())
+            .min_by_key(|(_, t)| t.needs().0)
+            .map(|(i, _)| i);
+        if let Some(i) = ready {
+            let (a, _) = trackers[i].needs();
+            let a = a.max(win.start());
+            let (epoch, _event) = match win.slice(a, win.end()) {
+                Some(buf) => trackers[i].process_frame(buf, a),
+                None => trackers[i].process_frame(&[], 0),
+            };
+            if let Some(e) = epoch {
+                rows.push(TrackRow {
+                    t_s: e.t.as_f64(),
+                    pci: e.pci,
+                    sfn: e.sfn,
+                    frame_start_sample: e.frame_start_sample,
+                    pseudorange_m: e.pseudorange_m,
+                    doppler_hz: e.doppler_hz,
+                    cn0_dbhz: e.cn0_dbhz,
+                    locked: e.locked,
+                    sigma_m: e.sigma_m,
+                });
+            }
+            if let Some(lo) = trackers.iter().map(|t| t.needs().0).min() {
+                win.discard_before(lo);
+            }
+            continue;
+        }
+        if eof || trackers.is_empty() {
+            break;
+        }
+        if synth.next_block(&mut block)? {
+            push(&mut win, &block, &mut emitted);
+            if emitted % (fs as u64 / 10).max(1) < block.len() as u64 {
+                progress(emitted, total);
+            }
+        } else {
+            eof = true;
+        }
+    }
+    progress(total, total);
+    Ok(CaptureResult {
+        rows,
+        acquired,
+        samples: emitted,
+        sample_rate: fs,
+        elapsed_s: started.elapsed().as_secs_f64(),
+    })
+}

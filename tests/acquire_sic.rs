@@ -1,0 +1,197 @@
+//! Several cells in one capture (issue 3): two cells sharing one N_ID_2, a cell 6 dB under a stronger
+//! one (other and same N_ID_2, a few hundred samples apart and at nearly the same timing), and three
+//! cells. Each must be found with its PCI, frame timing within +-1 sample, carrier offset within 50 Hz
+//! and a CRC-passing MIB, and nothing else may be reported.
+
+use receiver::acquire::{acquire, AcquireConfig, CellReport};
+use receiver::synth::{generate, CellSpec, SynthConfig};
+
+const FS: f64 = 7.68e6;
+/// The receiver's oscillator error, common to all cells (SPEC: cheap receivers are tens of ppm off).
+const CFO_HZ: f64 = -7_345.0;
+
+struct Cell {
+    pci: u16,
+    power_db: f64,
+    delay: f64,
+    sfn: u16,
+}
+
+fn cell(pci: u16, power_db: f64, delay: f64, sfn: u16) -> Cell {
+    Cell {
+        pci,
+        power_db,
+        delay,
+        sfn,
+    }
+}
+
+/// Synthesises the cells (25 PRB, 40 ms, the strongest at `snr_db` per RE), acquires, and checks every
+/// cell against the truth. Returns the reports for further checks.
+fn check(cells: &[Cell], snr_db: f64, seed: u64) -> Vec<CellReport> {
+    let specs: Vec<CellSpec> = cells
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let mut s = CellSpec::new(c.pci, 25);
+            s.power_db = c.power_db;
+            s.delay = c.delay;
+            s.sfn = c.sfn;
+            // Each tower's own frequency error and a little Doppler: a few tens of Hz apart.
+            s.cfo = CFO_HZ + 40.0 * i as f64;
+            s
+        })
+        .collect();
+    let cfg = SynthConfig {
+        sample_rate: Some(FS),
+        duration_ms: 40.0,
+        snr_db: Some(snr_db),
+        seed,
+        center_frequency: Some(1.955e9),
+        datetime: None,
+        start_offset: 23_456,
+        datatype: Default::default(),
+        carrier_phase: false,
+        cells: specs,
+    };
+    let (x, truth) = generate(&cfg, "sic").expect("synthesis");
+    let found = acquire(&x, FS, &AcquireConfig::default()).expect("acquisition runs");
+    let summary: Vec<_> = found
+        .iter()
+        .map(|c| (c.pci, c.frame_start_sample, c.cfo_hz, c.mib.is_some()))
+        .collect();
+    let frame = FS * 0.01;
+    for (t, spec) in truth.cells.iter().zip(&cfg.cells) {
+        let c = found
+            .iter()
+            .find(|c| c.pci == t.pci)
+            .unwrap_or_else(|| panic!("PCI {} not found; found {summary:?}", t.pci));
+        let d = (c.frame_start_sample - t.frame_start_sample).rem_euclid(frame);
+        assert!(
+            d.min(frame - d) <= 1.0,
+            "PCI {}: frame start {} vs truth {}",
+            t.pci,
+            c.frame_start_sample,
+            t.frame_start_sample
+        );
+        assert!(
+            (c.cfo_hz - spec.cfo).abs() <= 50.0,
+            "PCI {}: CFO {} vs {}",
+            t.pci,
+            c.cfo_hz,
+            spec.cfo
+        );
+        let mib = c
+            .mib
+            .as_ref()
+            .unwrap_or_else(|| panic!("PCI {}: no MIB; found {summary:?}", t.pci));
+        assert!(
+            mib.crc_ok && mib.n_rb == 25 && mib.ports == 1,
+            "PCI {}",
+            t.pci
+        );
+        assert_eq!(c.sfn, Some(t.sfn_at_frame_start), "PCI {}", t.pci);
+    }
+    assert_eq!(
+        found.len(),
+        cells.len(),
+        "extra cells reported: {summary:?}"
+    );
+    found
+}
+
+/// PCI 31 and 121 share N_ID_2 = 1; equal power, 1234.5 samples apart.
+#[test]
+fn two_cells_sharing_n_id_2_equal_power() {
+    for (snr, seed) in [(0.0, 1), (10.0, 2)] {
+        check(
+            &[
+                cell(3 * 10 + 1, 0.0, 0.0, 100),
+                cell(3 * 40 + 1, 0.0, 1234.5, 517),
+            ],
+            snr,
+            seed,
+        );
+    }
+}
+
+/// A cell 6 dB under a stronger one, a few hundred samples later, with a different N_ID_2.
+#[test]
+fn weak_cell_6db_under_other_n_id_2() {
+    for (snr, seed) in [(0.0, 3), (10.0, 4)] {
+        check(
+            &[cell(100, 0.0, 0.0, 3), cell(202, -6.0, 345.25, 900)],
+            snr,
+            seed,
+        );
+    }
+}
+
+/// A cell 6 dB under a stronger one with the same N_ID_2 (2), a few hundred samples later.
+#[test]
+fn weak_cell_6db_under_same_n_id_2() {
+    for (snr, seed) in [(0.0, 5), (10.0, 6)] {
+        check(
+            &[cell(101, 0.0, 0.0, 3), cell(203, -6.0, 456.75, 44)],
+            snr,
+            seed,
+        );
+    }
+}
+
+/// The same N_ID_2, 6 dB weaker, 10 samples (1.3 us, 390 m) later: inside the strong cell's PSS
+/// main lobe at the 1.92 Msps search rate, found only after the strong cell is cancelled.
+#[test]
+fn weak_cell_6db_under_same_n_id_2_at_nearly_the_same_timing() {
+    for (snr, seed) in [(10.0, 7), (0.0, 8)] {
+        check(
+            &[cell(55, 0.0, 0.0, 12), cell(250, -6.0, 10.0, 13)],
+            snr,
+            seed,
+        );
+    }
+}
+
+/// Three cells: two sharing N_ID_2 = 0, one at another root, at different powers and timings. With
+/// full-load neighbours the weakest cell's PBCH shares its REs with the others' unknown data, so its
+/// SINR is set by them: -4 dB under two cells at 0 and -2 dB is -6 dB at 10 dB SNR, and 0/-1/-2 dB at
+/// 0 dB SNR is -7 dB, where the MIB still decodes (acquire_sensitivity: MIB 99.5% at -6 dB).
+#[test]
+fn three_cells() {
+    for (snr, seed, p2, p3) in [(10.0, 10, -2.0, -4.0), (0.0, 9, -1.0, -2.0)] {
+        check(
+            &[
+                cell(3, 0.0, 0.0, 1),
+                cell(300, p2, 2222.0, 600),
+                cell(17, p3, 5000.5, 33),
+            ],
+            snr,
+            seed,
+        );
+    }
+}
+
+/// White noise alone at the sensitivity bench's rate and length: no cell (the re-search after
+/// cancellation must not add false alarms).
+#[test]
+fn noise_only_gives_no_cell_after_cancellation_searches() {
+    use rand::{Rng, SeedableRng};
+    use rand_distr::StandardNormal;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(12);
+    for trial in 0..4 {
+        let x: Vec<receiver::Complex32> = (0..(FS * 0.04) as usize)
+            .map(|_| {
+                receiver::Complex32::new(
+                    rng.sample::<f32, _>(StandardNormal),
+                    rng.sample::<f32, _>(StandardNormal),
+                )
+            })
+            .collect();
+        let cells = acquire(&x, FS, &AcquireConfig::default()).expect("runs");
+        assert!(
+            cells.is_empty(),
+            "trial {trial}: {} false cells",
+            cells.len()
+        );
+    }
+}

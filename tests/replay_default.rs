@@ -1,0 +1,152 @@
+//! The replay on the built-in default scenario (the paper's experiment): the planned route must avoid the
+//! multipath the shortest route flies through, and the EKF's errors must show it; the signal level (I/Q
+//! through the receiver) must agree with the measurement level; runs are deterministic per seed.
+#![allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
+
+use cellnav::replay::report::{figures, reductions};
+use cellnav::replay::scenario::{parse, Scenario, DEFAULT_SCENARIO_TOML};
+use cellnav::replay::{run, Options, Outcome, Route, RouteOutcome};
+use std::path::Path;
+
+fn route(o: &Outcome, r: Route) -> &RouteOutcome {
+    o.routes.iter().find(|x| x.route == r).unwrap()
+}
+
+fn quiet(_: &str, _: f64) {}
+
+#[test]
+fn default_scenario_planned_route_is_clean_short_and_more_accurate() {
+    let s = Scenario::builtin_default().unwrap();
+    let o = run(
+        s,
+        &Options {
+            monte_carlo: Some(20),
+            signal: Some(0),
+        },
+        &quiet,
+    )
+    .unwrap();
+    let (sh, pl) = (route(&o, Route::Shortest), route(&o, Route::Planned));
+    let ratio = pl.length_m / sh.length_m;
+    assert!(
+        ratio <= 1.5,
+        "planned {:.1} m vs shortest {:.1} m",
+        pl.length_m,
+        sh.length_m
+    );
+    // The multipath the EKF sees: the planned route's differential pseudorange errors stay under b_max
+    // (the planner's promise, checked against the physical channel), the shortest route's do not.
+    let b_max = o.scenario.file.planner.b_max_m;
+    let worst = |r: &RouteOutcome| {
+        r.measurement
+            .iter()
+            .map(|x| x.drho_error.max_abs_m)
+            .fold(0.0, f64::max)
+    };
+    let rms = |r: &RouteOutcome| {
+        r.measurement
+            .iter()
+            .map(|x| x.drho_error.rms_m)
+            .sum::<f64>()
+            / r.measurement.len() as f64
+    };
+    println!(
+        "drho error: shortest rms {:.2} max {:.2} m; planned rms {:.2} max {:.2} m; length ratio {ratio:.3}",
+        rms(sh), worst(sh), rms(pl), worst(pl)
+    );
+    assert!(
+        worst(sh) > b_max,
+        "the shortest route should cross harmful multipath: {:.2} m",
+        worst(sh)
+    );
+    assert!(
+        worst(pl) <= b_max,
+        "planned route max |drho error| {:.2} m > b_max {b_max} m",
+        worst(pl)
+    );
+    assert!(rms(pl) < 0.5 * rms(sh));
+    let (r_rmse, r_max) = reductions(&o, "measurement").unwrap();
+    let fs = figures(&sh.measurement).unwrap();
+    let fp = figures(&pl.measurement).unwrap();
+    println!(
+        "measurement level over {} runs: 2-D RMSE {:.2} +- {:.2} -> {:.2} +- {:.2} m ({r_rmse:.2}%), max {:.2} -> {:.2} m \
+         ({r_max:.2}%); paper: -30.69% and -58.86%",
+        sh.measurement.len(), fs.rmse_2d.mean, fs.rmse_2d.std, fp.rmse_2d.mean, fp.rmse_2d.std,
+        fs.max_error_2d.mean, fp.max_error_2d.mean
+    );
+    // The paper's -30.69% is not reached here (see docs/replay.md): one tower's pseudorange is mostly
+    // absorbed by the clock state, so GNSS noise dominates the position error. What holds: a reduction.
+    assert!(r_rmse > 0.0, "2-D RMSE reduction {r_rmse:.2}%");
+}
+
+#[test]
+fn replay_is_deterministic_per_seed() {
+    let opts = Options {
+        monte_carlo: Some(3),
+        signal: Some(0),
+    };
+    let a = run(Scenario::builtin_default().unwrap(), &opts, &quiet).unwrap();
+    let b = run(Scenario::builtin_default().unwrap(), &opts, &quiet).unwrap();
+    for (ra, rb) in a.routes.iter().zip(&b.routes) {
+        assert_eq!(ra.waypoints, rb.waypoints);
+        for (x, y) in ra.measurement.iter().zip(&rb.measurement) {
+            assert_eq!(x.seed, y.seed);
+            assert_eq!(x.accuracy, y.accuracy);
+        }
+    }
+    // Different seeds give different noise.
+    let r = route(&a, Route::Shortest);
+    assert_ne!(r.measurement[0].accuracy, r.measurement[1].accuracy);
+}
+
+/// A short flight at signal level: I/Q synthesised through the ray-traced channel, acquired and tracked
+/// by the receiver; its differential pseudorange errors must match the measurement level's bias model.
+#[test]
+fn signal_level_short_flight_agrees_with_measurement_level() {
+    let mut f = parse(DEFAULT_SCENARIO_TOML, "default").unwrap();
+    // 6 s: into the library wall's multipath volume, west of the hall's shadow.
+    f.flight.start = [-115.0, 12.0, 20.0];
+    f.flight.target = [-40.0, 12.0, 20.0];
+    f.runs.seed = 7;
+    let s = Scenario::from_file(f, Path::new(".")).unwrap();
+    let o = run(
+        s,
+        &Options {
+            monte_carlo: Some(1),
+            signal: Some(1),
+        },
+        &quiet,
+    )
+    .unwrap();
+    for r in &o.routes {
+        assert_eq!(r.acquired, vec![101], "{:?}: acquisition", r.route);
+        let (sg, me) = (&r.signal[0].drho_error, &r.measurement[0].drho_error);
+        println!(
+            "{:?}: signal rms {:.2} max {:.2} mean {:.2} (n {}); measurement rms {:.2} max {:.2} mean {:.2} (n {})",
+            r.route, sg.rms_m, sg.max_abs_m, sg.mean_m, sg.count, me.rms_m, me.max_abs_m, me.mean_m, me.count
+        );
+        assert!(
+            sg.count as f64 >= 0.9 * me.count as f64,
+            "signal level lost epochs"
+        );
+        // Stated bound: the two levels' RMS differential errors agree within 1 m, their extremes within 2.5 m
+        // (the tracker averages a frame's channel, the bias model takes it at one instant).
+        assert!(
+            (sg.rms_m - me.rms_m).abs() <= 1.0,
+            "rms {} vs {}",
+            sg.rms_m,
+            me.rms_m
+        );
+        assert!(
+            (sg.max_abs_m - me.max_abs_m).abs() <= 2.5,
+            "max {} vs {}",
+            sg.max_abs_m,
+            me.max_abs_m
+        );
+        let (a, b) = (
+            r.signal[0].accuracy.rmse_2d_m,
+            r.measurement[0].accuracy.rmse_2d_m,
+        );
+        assert!(a.is_finite() && b.is_finite());
+    }
+}
