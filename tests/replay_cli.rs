@@ -139,3 +139,9 @@ fn demo_quick_writes_the_report_of_spec_section_6() {
     let eff = std::fs::read_to_string(out.join("scenario.effective.toml")).unwrap();
     cellnav::replay::scenario::parse(&eff, "effective").unwrap();
 }
+
+#[test]
+fn negative_acceleration_is_named() {
+    let e = bad(&DEFAULT.replace("accel_mps2 = 2.0", "accel_mps2 = -1.0"));
+    assert!(e.contains("flight.accel_mps2"), "{e}");
+}

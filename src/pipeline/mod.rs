@@ -733,10 +733,13 @@ fn nav_thread(
         }
         // Never +infinity before the end: that would also tell the navigator that every UAV row has
         // waited out its base (BASE_WAIT_S); past the last row is all that finished trackers mean.
-        let adv = if uav_wm.is_finite() {
-            uav_wm
-        } else {
+        // -infinity (a tracker that has not reported yet) holds the watermark where it is: advancing
+        // past the other cells' rows let a late first row arrive before the filter's time (a race
+        // that failed stream_from_a_capture_file_equals_offline_navigate on a loaded machine).
+        let adv = if uav_wm == f64::INFINITY {
             last_uav_t + navigator::navigate::EPOCH_GROUP_S
+        } else {
+            uav_wm
         };
         stage.advance_uav(adv);
         let base_caught_up = base_done

@@ -21,6 +21,9 @@ pub struct Trajectory {
     speed: f64,
     /// Seconds at rest over the first point before the route is flown.
     hover_s: f64,
+    /// Acceleration to cruise speed after the hover and braking into the target, m/s^2 (0: the speed
+    /// steps, the white-noise-acceleration model's worst case).
+    accel: f64,
 }
 
 impl Trajectory {
@@ -39,12 +42,24 @@ impl Trajectory {
             cum,
             speed: speed_mps,
             hover_s: 0.0,
+            accel: 0.0,
         }
     }
 
     /// The same route flown after hovering `hover_s` s (>= 0) over its first point.
     pub fn with_hover(mut self, hover_s: f64) -> Trajectory {
         self.hover_s = hover_s.max(0.0);
+        self
+    }
+
+    /// The same route, accelerating from the hover and braking into the target at `accel_mps2` (> 0;
+    /// otherwise the speed steps).
+    pub fn with_accel(mut self, accel_mps2: f64) -> Trajectory {
+        self.accel = if accel_mps2.is_finite() && accel_mps2 > 0.0 {
+            accel_mps2
+        } else {
+            0.0
+        };
         self
     }
 
@@ -63,13 +78,58 @@ impl Trajectory {
 
     /// Flight time, s.
     pub fn duration_s(&self) -> f64 {
-        self.hover_s + self.length_m() / self.speed
+        self.hover_s + self.profile().total_s
+    }
+
+    /// The speed profile along the route: trapezoidal (triangular when the route is too short to reach
+    /// cruise speed), or a step when there is no acceleration.
+    fn profile(&self) -> Profile {
+        let l = self.length_m();
+        if self.accel <= 0.0 {
+            return Profile {
+                peak: self.speed,
+                ramp_s: 0.0,
+                total_s: l / self.speed,
+            };
+        }
+        let peak = self.speed.min((self.accel * l).sqrt());
+        let ramp_s = peak / self.accel;
+        let cruise_m = l - peak * ramp_s;
+        Profile {
+            peak,
+            ramp_s,
+            total_s: 2.0 * ramp_s + cruise_m.max(0.0) / peak,
+        }
+    }
+
+    /// Distance flown (m) and speed (m/s) at `t` s after the hover.
+    fn along(&self, t: f64) -> (f64, f64) {
+        let l = self.length_m();
+        let p = self.profile();
+        if t <= 0.0 || p.peak <= 0.0 {
+            return (0.0, 0.0);
+        }
+        if t >= p.total_s {
+            return (l, 0.0);
+        }
+        if p.ramp_s <= 0.0 {
+            return ((t * p.peak).min(l), p.peak);
+        }
+        let ramp_m = 0.5 * p.peak * p.ramp_s;
+        if t < p.ramp_s {
+            (0.5 * self.accel * t * t, self.accel * t)
+        } else if t <= p.total_s - p.ramp_s {
+            (ramp_m + p.peak * (t - p.ramp_s), p.peak)
+        } else {
+            let tau = p.total_s - t;
+            (l - 0.5 * self.accel * tau * tau, self.accel * tau)
+        }
     }
 
     /// Position and velocity at `t` s from the start (clamped to the ends, at rest there).
     pub fn at(&self, t: f64) -> (V3, V3) {
-        let t = t - self.hover_s;
-        let s = (t * self.speed).clamp(0.0, self.length_m());
+        let (s, speed) = self.along(t - self.hover_s);
+        let s = s.clamp(0.0, self.length_m());
         let i = self
             .cum
             .partition_point(|&c| c <= s)
@@ -88,12 +148,7 @@ impl Trajectory {
             (b[1] - a[1]) / len,
             (b[2] - a[2]) / len,
         ];
-        let moving = t > 0.0 && t < self.length_m() / self.speed;
-        let v = if moving {
-            [u[0] * self.speed, u[1] * self.speed, u[2] * self.speed]
-        } else {
-            [0.0; 3]
-        };
+        let v = [u[0] * speed, u[1] * speed, u[2] * speed];
         (
             [
                 a[0] + f * (b[0] - a[0]),
@@ -103,6 +158,14 @@ impl Trajectory {
             v,
         )
     }
+}
+
+/// A speed profile: peak speed (m/s), the time to reach it (s) and the route's flight time (s).
+#[derive(Debug, Clone, Copy)]
+struct Profile {
+    peak: f64,
+    ramp_s: f64,
+    total_s: f64,
 }
 
 pub fn dist(a: V3, b: V3) -> f64 {
@@ -211,6 +274,26 @@ mod tests {
         let (p, v) = t.at(3.0);
         assert!((p[1] - 5.0).abs() < 1e-12 && (p[0] - 10.0).abs() < 1e-12 && v[1] == 5.0);
         assert_eq!(t.at(100.0).0, [10.0, 20.0, 10.0]);
+    }
+
+    #[test]
+    fn trajectory_accelerates_from_the_hover_and_brakes_into_the_target() {
+        // 100 m at 10 m/s with 2 m/s^2: 5 s ramps (25 m each), 50 m cruise (5 s): 15 s after a 3 s hover.
+        let t = Trajectory::new(&[[0.0, 0.0, 10.0], [100.0, 0.0, 10.0]], 10.0)
+            .with_hover(3.0)
+            .with_accel(2.0);
+        assert!((t.duration_s() - 18.0).abs() < 1e-12);
+        let (p, v) = t.at(4.0);
+        assert!((p[0] - 1.0).abs() < 1e-12 && (v[0] - 2.0).abs() < 1e-12);
+        let (p, v) = t.at(10.0);
+        assert!((p[0] - 45.0).abs() < 1e-12 && v[0] == 10.0);
+        let (p, v) = t.at(17.0);
+        assert!((p[0] - 99.0).abs() < 1e-12 && (v[0] - 2.0).abs() < 1e-12);
+        assert_eq!(t.at(18.5), ([100.0, 0.0, 10.0], [0.0; 3]));
+        // Too short to reach cruise speed: a triangle, peak sqrt(a L) = 4 m/s after 2 s.
+        let short = Trajectory::new(&[[0.0; 3], [8.0, 0.0, 0.0]], 10.0).with_accel(2.0);
+        assert!((short.duration_s() - 4.0).abs() < 1e-12);
+        assert!((short.at(2.0).1[0] - 4.0).abs() < 1e-12);
     }
 
     #[test]

@@ -441,7 +441,11 @@ pub fn run(s: Scenario, opts: &Options, progress: Progress<'_>) -> Result<Outcom
                 Route::Shortest => &shortest,
                 Route::Planned => &planned,
             };
-            let traj = Arc::new(Trajectory::new(pts, speed).with_hover(f.hover_s));
+            let traj = Arc::new(
+                Trajectory::new(pts, speed)
+                    .with_hover(f.hover_s)
+                    .with_accel(f.accel_mps2),
+            );
             let use_table = route == Route::Planned || s.file.planner.table_on_shortest;
             RouteSetup {
                 route,

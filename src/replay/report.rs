@@ -354,7 +354,8 @@ fn channel_csv(o: &Outcome, r: &RouteOutcome) -> String {
     }
     s.push('\n');
     let traj = super::flight::Trajectory::new(&r.waypoints, f.flight.speed_mps)
-        .with_hover(f.flight.hover_s);
+        .with_hover(f.flight.hover_s)
+        .with_accel(f.flight.accel_mps2);
     for (k, t) in r.track.t.iter().enumerate() {
         let p = traj.at(*t).0;
         let _ = write!(s, "{t:.2},{:.2},{:.2},{:.2}", p[0], p[1], p[2]);

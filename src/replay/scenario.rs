@@ -136,10 +136,21 @@ pub struct FlightSpec {
     /// graded over the route itself, from the end of the hover.
     #[serde(default = "default_hover")]
     pub hover_s: f64,
+    /// Acceleration out of the hover and braking into the target, m/s^2 (0: the speed steps from 0 to
+    /// `speed_mps`, which no airframe does and which the EKF's white-noise-acceleration model lags by
+    /// metres for seconds, the same on both routes).
+    #[serde(default = "default_accel")]
+    pub accel_mps2: f64,
 }
 
 fn default_hover() -> f64 {
     5.0
+}
+
+/// A multirotor's gentle waypoint-mission acceleration, m/s^2 (about 0.2 g; DJI-class UAVs allow 3-5):
+/// 12 m/s in 6 s. Within the filter's q = 20 m^2/s^3 (paper Table I) per second of flight.
+fn default_accel() -> f64 {
+    2.0
 }
 
 fn default_epoch_rate() -> f64 {
@@ -529,6 +540,12 @@ impl Scenario {
         let start = finite3("flight.start", f.start)?;
         let target = finite3("flight.target", f.target)?;
         positive("flight.speed_mps", f.speed_mps)?;
+        if !(f.accel_mps2.is_finite() && (0.0..=50.0).contains(&f.accel_mps2)) {
+            return Err(bad(
+                "flight.accel_mps2",
+                "must be between 0 and 50 m/s^2 (0: no ramp)",
+            ));
+        }
         if !(f.hover_s.is_finite() && (0.0..=600.0).contains(&f.hover_s)) {
             return Err(bad("flight.hover_s", "must be between 0 and 600 s"));
         }
