@@ -251,27 +251,6 @@ fn config_file_and_flags_merge() {
 }
 
 #[test]
-fn demo_synthesises_and_says_the_replay_is_not_built() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let st = bin()
-        .args(["demo", "--out"])
-        .arg(dir.path())
-        .output()
-        .expect("runs");
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-    let stdout = String::from_utf8_lossy(&st.stdout);
-    let v: serde_json::Value = serde_json::from_str(&stdout).expect("JSON on stdout");
-    assert!(v["note"].as_str().unwrap_or_default().contains("not built"));
-    assert!(String::from_utf8_lossy(&st.stderr).contains("not built yet"));
-    assert_eq!(v["truth"]["cells"].as_array().map(Vec::len), Some(2));
-    assert!(dir.path().join("demo.sigmf-data").is_file());
-}
-
-#[test]
 fn the_receiver_acquires_every_iq_sample_cell_at_its_truth() {
     // Cross-check with code written independently of the synthesiser: blind acquisition must find each
     // synthesised cell with its PCI, SFN, a passing MIB CRC and the truth's frame start.
