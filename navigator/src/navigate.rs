@@ -187,62 +187,20 @@ pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> R
             }
             k += 1;
         }
-        c.epochs += 1;
-        ekf.predict_to(t0)?;
-        let was_init = ekf.is_initialised();
-        // Table exclusion at the predicted position.
-        let mut excluded = 0u32;
-        let mut off_table = false;
-        if was_init {
-            let pos = ekf.position();
-            match inputs.table.map(|t| t.lookup(pos, model.table_radius_m)) {
-                Some(Lookup::On { flagged, .. }) => {
-                    let before = towers.len();
-                    towers.retain(|m| !flagged.contains(&m.pci));
-                    excluded = (before - towers.len()) as u32;
-                }
-                Some(Lookup::Off) => {
-                    off_table = true;
-                    c.off_table_epochs += 1;
-                    if model.off_table == OffTablePolicy::ExcludeAll {
-                        excluded = towers.len() as u32;
-                        towers.clear();
-                    }
-                }
-                None => {}
-            }
-        }
-        let rep = ekf.update(fix, &towers);
-        if !ekf.is_initialised() {
-            c.epochs_before_init += 1;
+        let rejections = &mut run.rejections;
+        let Some(epoch) = filter_epoch(
+            &mut ekf,
+            model,
+            inputs.table,
+            c,
+            t0,
+            fix,
+            &mut towers,
+            |r| rejections.push(r),
+        )?
+        else {
             continue;
-        }
-        if rep.initialised_position {
-            // The epoch that initialised: its towers are not applied (the clock comes with the next one).
-            excluded = 0;
-        }
-        c.tower_used += rep.used as usize;
-        c.tower_excluded += excluded as usize;
-        c.tower_rejected += rep.rejected as usize;
-        c.tower_overflow += rep.overflow as usize;
-        c.gnss_used += usize::from(rep.gnss_used);
-        c.gnss_rejected += usize::from(rep.gnss_rejected);
-        c.epoch_check_failures += usize::from(rep.epoch_check_failed);
-        c.clock_steps += usize::from(rep.clock_step_m.is_some());
-        if fix.is_none() && rep.used > 0 {
-            c.cellular_only_epochs += 1;
-        }
-        if rep.gnss_rejected {
-            run.rejections.push(Rejection { t_s: t0, pci: None });
-        }
-        for (i, m) in towers.iter().enumerate() {
-            if rep.rejected_mask & (1 << i) != 0 {
-                run.rejections.push(Rejection {
-                    t_s: t0,
-                    pci: Some(m.pci),
-                });
-            }
-        }
+        };
         if keep_predictions {
             let (x, p, f) = ekf.prediction();
             run.predictions.push(Prediction {
@@ -251,22 +209,96 @@ pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> R
                 f: *f,
             });
         }
-        run.epochs.push(NavEpoch {
-            t_s: t0,
-            x: *ekf.state(),
-            p: *ekf.covariance(),
-            used: rep.used,
-            excluded,
-            rejected: rep.rejected,
-            gnss_used: rep.gnss_used,
-            gnss_rejected: rep.gnss_rejected,
-            off_table,
-            reset: rep.initialised_position || rep.initialised_clock || rep.clock_step_m.is_some(),
-        });
+        run.epochs.push(epoch);
     }
     Ok(run)
 }
 
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+/// One epoch of the filter, shared by the batch run and the online navigator so both give the same
+/// numbers: predicts to `t0`, drops the towers the table flags at the predicted position (or all of them
+/// off the table under `ExcludeAll`), updates, counts into `c` and hands each rejected measurement to
+/// `reject`. None while the filter is not initialised (before the first GNSS fix).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn filter_epoch(
+    ekf: &mut Ekf,
+    model: &Model,
+    table: Option<&Table>,
+    c: &mut Counters,
+    t0: f64,
+    fix: Option<&GnssFix>,
+    towers: &mut Vec<TowerMeas>,
+    mut reject: impl FnMut(Rejection),
+) -> Result<Option<NavEpoch>> {
+    c.epochs += 1;
+    ekf.predict_to(t0)?;
+    let was_init = ekf.is_initialised();
+    // Table exclusion at the predicted position.
+    let mut excluded = 0u32;
+    let mut off_table = false;
+    if was_init {
+        let pos = ekf.position();
+        match table.map(|t| t.lookup(pos, model.table_radius_m)) {
+            Some(Lookup::On { flagged, .. }) => {
+                let before = towers.len();
+                towers.retain(|m| !flagged.contains(&m.pci));
+                excluded = (before - towers.len()) as u32;
+            }
+            Some(Lookup::Off) => {
+                off_table = true;
+                c.off_table_epochs += 1;
+                if model.off_table == OffTablePolicy::ExcludeAll {
+                    excluded = towers.len() as u32;
+                    towers.clear();
+                }
+            }
+            None => {}
+        }
+    }
+    let rep = ekf.update(fix, towers);
+    if !ekf.is_initialised() {
+        c.epochs_before_init += 1;
+        return Ok(None);
+    }
+    if rep.initialised_position {
+        // The epoch that initialised: its towers are not applied (the clock comes with the next one).
+        excluded = 0;
+    }
+    c.tower_used += rep.used as usize;
+    c.tower_excluded += excluded as usize;
+    c.tower_rejected += rep.rejected as usize;
+    c.tower_overflow += rep.overflow as usize;
+    c.gnss_used += usize::from(rep.gnss_used);
+    c.gnss_rejected += usize::from(rep.gnss_rejected);
+    c.epoch_check_failures += usize::from(rep.epoch_check_failed);
+    c.clock_steps += usize::from(rep.clock_step_m.is_some());
+    if fix.is_none() && rep.used > 0 {
+        c.cellular_only_epochs += 1;
+    }
+    if rep.gnss_rejected {
+        reject(Rejection { t_s: t0, pci: None });
+    }
+    for (i, m) in towers.iter().enumerate() {
+        if rep.rejected_mask & (1 << i) != 0 {
+            reject(Rejection {
+                t_s: t0,
+                pci: Some(m.pci),
+            });
+        }
+    }
+    Ok(Some(NavEpoch {
+        t_s: t0,
+        x: *ekf.state(),
+        p: *ekf.covariance(),
+        used: rep.used,
+        excluded,
+        rejected: rep.rejected,
+        gnss_used: rep.gnss_used,
+        gnss_rejected: rep.gnss_rejected,
+        off_table,
+        reset: rep.initialised_position || rep.initialised_clock || rep.clock_step_m.is_some(),
+    }))
+}
+
+pub(crate) fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }

@@ -12,9 +12,9 @@
 
 use crate::ekf::{Ekf, GnssFix, TowerMeas};
 use crate::error::Result;
-use crate::model::{Model, OffTablePolicy, MAX_TOWERS};
-use crate::navigate::{Counters, NavEpoch, Rejection, Tower, EPOCH_GROUP_S};
-use crate::table::{Lookup, Table};
+use crate::model::{Model, MAX_TOWERS};
+use crate::navigate::{dist, filter_epoch, Counters, NavEpoch, Rejection, Tower, EPOCH_GROUP_S};
+use crate::table::Table;
 use crate::track::{wrap_range_m, TrackRow, WRAP_HALF_S};
 use std::collections::{HashMap, VecDeque};
 
@@ -310,85 +310,24 @@ impl OnlineNavigator {
             k += 1;
         }
         self.items.drain(..k);
-        let c = &mut self.counters;
-        let model = &self.model;
-        let ekf = &mut self.ekf;
-        c.epochs += 1;
-        ekf.predict_to(t0)?;
-        let was_init = ekf.is_initialised();
-        let mut excluded = 0u32;
-        let mut off_table = false;
-        if was_init {
-            let pos = ekf.position();
-            match self
-                .table
-                .as_ref()
-                .map(|t| t.lookup(pos, model.table_radius_m))
-            {
-                Some(Lookup::On { flagged, .. }) => {
-                    let before = towers.len();
-                    towers.retain(|m| !flagged.contains(&m.pci));
-                    excluded = (before - towers.len()) as u32;
+        let rejections = &mut self.rejections;
+        let epoch = filter_epoch(
+            &mut self.ekf,
+            &self.model,
+            self.table.as_ref(),
+            &mut self.counters,
+            t0,
+            fix.as_ref(),
+            &mut towers,
+            |r| {
+                if rejections.len() < MAX_REJECTIONS_KEPT {
+                    rejections.push(r);
                 }
-                Some(Lookup::Off) => {
-                    off_table = true;
-                    c.off_table_epochs += 1;
-                    if model.off_table == OffTablePolicy::ExcludeAll {
-                        excluded = towers.len() as u32;
-                        towers.clear();
-                    }
-                }
-                None => {}
-            }
-        }
-        let rep = ekf.update(fix.as_ref(), &towers);
-        if !ekf.is_initialised() {
-            c.epochs_before_init += 1;
-            return Ok(());
-        }
-        if rep.initialised_position {
-            // The epoch that initialised: its towers are not applied (the clock comes with the next one).
-            excluded = 0;
-        }
-        c.tower_used += rep.used as usize;
-        c.tower_excluded += excluded as usize;
-        c.tower_rejected += rep.rejected as usize;
-        c.tower_overflow += rep.overflow as usize;
-        c.gnss_used += usize::from(rep.gnss_used);
-        c.gnss_rejected += usize::from(rep.gnss_rejected);
-        c.epoch_check_failures += usize::from(rep.epoch_check_failed);
-        if fix.is_none() && rep.used > 0 {
-            c.cellular_only_epochs += 1;
-        }
-        if rep.gnss_rejected && self.rejections.len() < MAX_REJECTIONS_KEPT {
-            self.rejections.push(Rejection { t_s: t0, pci: None });
-        }
-        for (i, m) in towers.iter().enumerate() {
-            if rep.rejected_mask & (1 << i) != 0 && self.rejections.len() < MAX_REJECTIONS_KEPT {
-                self.rejections.push(Rejection {
-                    t_s: t0,
-                    pci: Some(m.pci),
-                });
-            }
-        }
-        out.push(NavEpoch {
-            t_s: t0,
-            x: *ekf.state(),
-            p: *ekf.covariance(),
-            used: rep.used,
-            excluded,
-            rejected: rep.rejected,
-            gnss_used: rep.gnss_used,
-            gnss_rejected: rep.gnss_rejected,
-            off_table,
-            reset: rep.initialised_position || rep.initialised_clock,
-        });
+            },
+        )?;
+        out.extend(epoch);
         Ok(())
     }
-}
-
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 #[cfg(test)]
