@@ -54,24 +54,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             std::fs::File::create(&args.out).with_context(|| format!("{}", args.out.display()))?;
         Box::new(std::io::BufWriter::new(f))
     };
-    writeln!(
-        out,
-        "t_s,pci,sfn,frame_start_sample,pseudorange_m,doppler_hz,cn0_dbhz,locked,sigma_m"
-    )?;
+    // The same header and row format as the live pipeline's sink (one definition of the CSV).
+    writeln!(out, "{}", cellnav::pipeline::sink::PR_HEADER)?;
     let rows = track_reader(&name, &mut reader, reports, &mut |e| {
-        writeln!(
-            out,
-            "{:.9},{},{},{:.4},{:.4},{:.3},{:.2},{},{:.4}",
-            e.t.as_f64(),
-            e.pci,
-            e.sfn,
-            e.frame_start_sample,
-            e.pseudorange_m,
-            e.doppler_hz,
-            e.cn0_dbhz,
-            u8::from(e.locked),
-            e.sigma_m
-        )?;
+        writeln!(out, "{}", cellnav::pipeline::sink::pr_line(e))?;
         Ok(())
     })?;
     out.flush()?;
