@@ -114,14 +114,7 @@ pub fn decimate_pow2(
 mod tests {
     use super::*;
 
-    fn tone(n: usize, f: f64, fs: f64) -> Vec<Complex32> {
-        (0..n)
-            .map(|i| {
-                let ph = 2.0 * std::f64::consts::PI * f * i as f64 / fs;
-                Complex32::new(ph.cos() as f32, ph.sin() as f32)
-            })
-            .collect()
-    }
+    use crate::dsp::test_tone as tone;
 
     #[test]
     fn keeps_in_band_tones_with_their_timing() {

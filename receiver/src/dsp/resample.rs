@@ -82,14 +82,7 @@ pub fn resample_fft(x: &[Complex32], fs_in: f64, fs_out: f64) -> Result<Vec<Comp
 mod tests {
     use super::*;
 
-    fn tone(n: usize, f: f64, fs: f64) -> Vec<Complex32> {
-        (0..n)
-            .map(|i| {
-                let ph = 2.0 * std::f64::consts::PI * f * i as f64 / fs;
-                Complex32::new(ph.cos() as f32, ph.sin() as f32)
-            })
-            .collect()
-    }
+    use crate::dsp::test_tone as tone;
 
     #[test]
     fn downsampling_keeps_in_band_tone_and_timing() {
