@@ -4,62 +4,13 @@
 
 use navigator::chi2::chi2_quantile;
 use navigator::model::{FilterConfig, State};
-use navigator::navigate::{navigate, Inputs, NavRun, Tower};
-use navigator::sim::{simulate, BiasStep, SimConfig, SimEpoch, Trajectory};
+use navigator::navigate::{navigate, Inputs, NavRun};
+use navigator::sim::{BiasStep, SimConfig, Trajectory};
 use navigator::table::{Table, TableRow};
 use navigator::track::TrackRow;
 
-struct Flight {
-    epochs: Vec<SimEpoch>,
-    towers: Vec<Tower>,
-    cfg: SimConfig,
-}
-
-fn fly(cfg: SimConfig) -> Flight {
-    let epochs = simulate(&cfg).unwrap();
-    let towers = cfg
-        .towers
-        .iter()
-        .map(|t| Tower {
-            pci: t.pci,
-            pos_m: t.pos_m,
-        })
-        .collect();
-    Flight {
-        epochs,
-        towers,
-        cfg,
-    }
-}
-
-fn run(f: &Flight, table: Option<&Table>, smooth: bool) -> NavRun {
-    let gnss: Vec<_> = f.epochs.iter().filter_map(|e| e.gnss).collect();
-    let uav: Vec<TrackRow> = f.epochs.iter().flat_map(|e| e.uav.clone()).collect();
-    let base: Vec<TrackRow> = f.epochs.iter().flat_map(|e| e.base.clone()).collect();
-    let model = FilterConfig::default().validate().unwrap();
-    navigate(
-        &Inputs {
-            gnss: &gnss,
-            uav: &uav,
-            base: &base,
-            towers: &f.towers,
-            base_m: f.cfg.base_m,
-            base_clock_m: f.cfg.base_clock_m,
-            table,
-        },
-        &model,
-        smooth,
-    )
-    .unwrap()
-}
-
-fn truth_at(f: &Flight, t: f64) -> State {
-    f.epochs
-        .iter()
-        .find(|e| (e.t_s - t).abs() < 1e-6)
-        .map(|e| e.truth)
-        .unwrap()
-}
+mod common;
+use common::sim_flight::{fly, run, truth_at, Flight};
 
 /// Epochs skipped at the start of consistency statistics: the filter starts from a GNSS fix with velocity
 /// and drift priors of 20 m/s and 30 m/s 1-sigma; 5 s lets those converge.

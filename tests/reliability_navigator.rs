@@ -5,64 +5,18 @@
 
 use navigator::chi2::chi2_quantile;
 use navigator::ekf::{Ekf, GnssFix, TowerMeas};
-use navigator::model::{Cov, FilterConfig, State};
-use navigator::navigate::{navigate, Inputs, NavRun, Tower};
-use navigator::sim::{simulate, BiasStep, SimConfig, SimEpoch};
-use navigator::track::TrackRow;
+use navigator::model::{Cov, FilterConfig};
+use navigator::navigate::NavRun;
+use navigator::sim::{BiasStep, SimConfig};
 
 /// One sample at 7.68 Msps in metres: what an untagged one-sample slip adds to every pseudorange.
 const ONE_SAMPLE_7M68_M: f64 = 299_792_458.0 / 7.68e6;
 
-struct Flight {
-    epochs: Vec<SimEpoch>,
-    towers: Vec<Tower>,
-    cfg: SimConfig,
-}
-
-fn fly(cfg: SimConfig) -> Flight {
-    let epochs = simulate(&cfg).unwrap();
-    let towers = cfg
-        .towers
-        .iter()
-        .map(|t| Tower {
-            pci: t.pci,
-            pos_m: t.pos_m,
-        })
-        .collect();
-    Flight {
-        epochs,
-        towers,
-        cfg,
-    }
-}
+mod common;
+use common::sim_flight::{fly, truth_at, Flight};
 
 fn run(f: &Flight) -> NavRun {
-    let gnss: Vec<_> = f.epochs.iter().filter_map(|e| e.gnss).collect();
-    let uav: Vec<TrackRow> = f.epochs.iter().flat_map(|e| e.uav.clone()).collect();
-    let base: Vec<TrackRow> = f.epochs.iter().flat_map(|e| e.base.clone()).collect();
-    let model = FilterConfig::default().validate().unwrap();
-    navigate(
-        &Inputs {
-            gnss: &gnss,
-            uav: &uav,
-            base: &base,
-            towers: &f.towers,
-            base_m: f.cfg.base_m,
-            base_clock_m: f.cfg.base_clock_m,
-            table: None,
-        },
-        &model,
-        false,
-    )
-    .unwrap()
-}
-
-fn truth_at(f: &Flight, t: f64) -> State {
-    f.epochs
-        .iter()
-        .find(|e| (e.t_s - t).abs() < 1e-6)
-        .map(|e| e.truth)
-        .unwrap()
+    common::sim_flight::run(f, None, false)
 }
 
 /// Position NEES of each epoch after `skip_s`, and the fraction of epochs whose x and y errors are both

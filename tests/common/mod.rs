@@ -2,6 +2,8 @@
 //! fixtures several of them use.
 #![allow(dead_code)]
 
+pub mod sim_flight;
+
 use std::path::{Path, PathBuf};
 
 /// The workspace root (the directory whose Cargo.toml has `[workspace]`).
