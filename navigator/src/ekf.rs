@@ -27,6 +27,13 @@ const MIN_TOWER_RANGE_M: f64 = 1.0;
 /// faulty tower: with one tower a step and a bias look the same; with two, agreement of both is the
 /// evidence (a position error moves them differently unless the geometry is degenerate).
 const MIN_TOWERS_FOR_CLOCK_STEP: usize = 2;
+/// Consecutive GNSS fixes rejected by the gates after which the filter takes itself as lost and restarts
+/// from the fix: several towers received NLOS at once (a UAV low among buildings, replay scenario
+/// `brussels`) can drag the state tens of metres away while they still pass their gates, and the gates
+/// then refuse every fix that would bring it back (that run diverged to 100 m RMSE). GNSS is this
+/// navigator's absolute reference; a healthy filter fails the 99.9% gate three fixes running with
+/// probability ~1e-9.
+pub const GNSS_REJECTIONS_BEFORE_RESET: u32 = 3;
 
 /// A GNSS position fix in the local ENU frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,6 +88,9 @@ pub struct EpochReport {
     /// innovation); the clock was re-initialised and the epoch processed again.
     pub clock_step_m: Option<f64>,
     pub initialised_clock: bool,
+    /// The GNSS fix was rejected for the [`GNSS_REJECTIONS_BEFORE_RESET`]th time running: position and
+    /// velocity were re-initialised from it, the clock is re-initialised from the next towers.
+    pub position_reset: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -105,6 +115,8 @@ pub struct Ekf {
     /// Per-epoch work arrays, kept between epochs: zero-filling them each epoch was a fifth of the
     /// filter's instructions (callgrind). Taken out of `self` during `update` (None only then).
     scratch: Option<Box<Scratch>>,
+    /// GNSS fixes rejected in a row.
+    gnss_rejected_run: u32,
 }
 
 /// Work arrays of one `update`: measurement rows, `P h` per row, and the innovation covariance.
@@ -138,6 +150,7 @@ impl Ekf {
             p_pred: Cov::identity(),
             f_last: SMatrix::identity(),
             scratch: Some(Box::default()),
+            gnss_rejected_run: 0,
         }
     }
 
@@ -476,6 +489,21 @@ impl Ekf {
                 }
             }
         }
+        if let Some(fix) = gnss {
+            self.gnss_rejected_run = if rep.gnss_rejected {
+                self.gnss_rejected_run + 1
+            } else {
+                0
+            };
+            if self.gnss_rejected_run >= GNSS_REJECTIONS_BEFORE_RESET {
+                let t = self.t_s;
+                self.init_from_fix(fix);
+                self.t_s = t;
+                self.clock_ready = false;
+                self.gnss_rejected_run = 0;
+                rep.position_reset = true;
+            }
+        }
         rep
     }
 
@@ -688,6 +716,63 @@ mod tests {
         let rep = ekf.update(Some(&fix(0.1, [500.0, 0.0, 0.0])), &[]);
         assert!(rep.gnss_rejected && !rep.gnss_used);
         assert!(ekf.position()[0].abs() < 1.0);
+    }
+
+    #[test]
+    fn a_filter_dragged_off_by_biased_towers_restarts_from_gnss_after_three_rejected_fixes() {
+        // Regression (replay scenario `brussels`): four NLOS towers, all +60 m, pull the estimate away
+        // during a GNSS outage; afterwards every fix failed its gate and the filter never came back.
+        let mut ekf = Ekf::new(FilterConfig::default().validate().unwrap());
+        let towers_at = |p: [f64; 3], bias: f64| -> Vec<TowerMeas> {
+            [
+                [500.0, 0.0, 30.0],
+                [0.0, 500.0, 30.0],
+                [-500.0, 0.0, 30.0],
+                [0.0, -500.0, 30.0],
+            ]
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                let d = |a: [f64; 3]| {
+                    ((a[0] - t[0]).powi(2) + (a[1] - t[1]).powi(2) + (a[2] - t[2]).powi(2)).sqrt()
+                };
+                TowerMeas {
+                    pci: i as u16,
+                    tower_m: *t,
+                    base_range_m: d([0.0, 0.0, 0.0]),
+                    base_clock_m: 0.0,
+                    drho_m: d(p) - d([0.0, 0.0, 0.0]) + bias * if i < 2 { 1.0 } else { -1.0 },
+                }
+            })
+            .collect()
+        };
+        let truth = [0.0, 0.0, 10.0];
+        ekf.update(Some(&fix(0.0, truth)), &[]);
+        let mut t = 0.0;
+        let mut resets = 0;
+        let mut rejected_fixes = 0;
+        // 10 s with clean towers and fixes, 20 s of biased towers without GNSS, then GNSS is back.
+        for k in 1..=600 {
+            t = k as f64 * 0.1;
+            ekf.predict_to(t).unwrap();
+            let bias = if k > 100 {
+                60.0 * ((k - 100) as f64 / 100.0).min(1.0)
+            } else {
+                0.0
+            };
+            let gnss = (k % 10 == 0 && !(101..=300).contains(&k)).then(|| fix(t, truth));
+            let rep = ekf.update(gnss.as_ref(), &towers_at(truth, bias));
+            resets += usize::from(rep.position_reset);
+            rejected_fixes += usize::from(rep.gnss_rejected);
+            if k == 300 {
+                // The towers did drag the state off (the premise of the test).
+                let p = ekf.position();
+                assert!(p[0].hypot(p[1]) > 20.0, "not dragged: {p:?}");
+            }
+        }
+        let p = ekf.position();
+        assert!(resets >= 1, "no reset; {rejected_fixes} fixes rejected");
+        assert!(p[0].hypot(p[1]) < 15.0, "still lost at t = {t}: {p:?}");
     }
 
     #[test]

@@ -88,6 +88,9 @@ pub struct Counters {
     pub epoch_check_failures: usize,
     /// Epochs where a clock step common to every tower was seen and the clock re-initialised.
     pub clock_steps: usize,
+    /// GNSS fixes rejected [`crate::ekf::GNSS_REJECTIONS_BEFORE_RESET`] times running: the filter
+    /// restarted from the fix.
+    pub position_resets: usize,
     pub off_table_epochs: usize,
     /// Epochs with towers applied and no GNSS fix (coasting through an outage on cellular alone).
     pub cellular_only_epochs: usize,
@@ -271,6 +274,7 @@ pub(crate) fn filter_epoch(
     c.gnss_rejected += usize::from(rep.gnss_rejected);
     c.epoch_check_failures += usize::from(rep.epoch_check_failed);
     c.clock_steps += usize::from(rep.clock_step_m.is_some());
+    c.position_resets += usize::from(rep.position_reset);
     if fix.is_none() && rep.used > 0 {
         c.cellular_only_epochs += 1;
     }
@@ -295,7 +299,10 @@ pub(crate) fn filter_epoch(
         gnss_used: rep.gnss_used,
         gnss_rejected: rep.gnss_rejected,
         off_table,
-        reset: rep.initialised_position || rep.initialised_clock || rep.clock_step_m.is_some(),
+        reset: rep.initialised_position
+            || rep.initialised_clock
+            || rep.clock_step_m.is_some()
+            || rep.position_reset,
     }))
 }
 

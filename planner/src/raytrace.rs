@@ -339,6 +339,13 @@ impl RayTracer {
         self.walls.len() + self.roofs.len()
     }
 
+    /// Whether any building blocks the segment a->b (the line-of-sight test the tracer itself uses; the
+    /// replay's GNSS sky view asks it for each satellite).
+    pub fn segment_blocked(&self, a: V3, b: V3) -> bool {
+        let mut s = Scratch::default();
+        self.index.segment_blocked(&self.buildings, a, b, &mut s)
+    }
+
     /// Buildings the open segment a->b passes through.
     fn crossings(
         &self,

@@ -1,7 +1,6 @@
 //! One simulated flight's truth: the UAV along the waypoint polyline at a set speed, its receiver clock
 //! per the paper's two-state model, and GNSS fixes with R_GNSS noise. Pure and deterministic for a seed.
 
-use navigator::ekf::GnssFix;
 use navigator::model::C_MPS;
 use planner::building::V3;
 use rand::SeedableRng;
@@ -226,35 +225,6 @@ impl ClockTrack {
         let f = x - i as f64;
         self.bias_m[i] * (1.0 - f) + self.bias_m[i + 1] * f
     }
-}
-
-/// GNSS fixes every `1 / rate_hz` s over `[0, duration]`, at UNIX time `t0 + t`, with per-axis noise.
-pub fn gnss_fixes(
-    traj: &Trajectory,
-    t0_s: f64,
-    rate_hz: f64,
-    sigma_h: f64,
-    sigma_v: f64,
-    seed: u64,
-) -> Vec<GnssFix> {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed ^ 0x0006_7355);
-    let n = (traj.duration_s() * rate_hz).floor() as usize;
-    (0..=n)
-        .map(|k| {
-            let t = k as f64 / rate_hz;
-            let (p, _) = traj.at(t);
-            GnssFix {
-                t_s: t0_s + t,
-                pos_m: [
-                    p[0] + sigma_h * gauss(&mut rng),
-                    p[1] + sigma_h * gauss(&mut rng),
-                    p[2] + sigma_v * gauss(&mut rng),
-                ],
-                sigma_h_m: sigma_h,
-                sigma_v_m: sigma_v,
-            }
-        })
-        .collect()
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@
 pub mod calibrate;
 pub mod channel;
 pub mod flight;
+pub mod gnss;
 pub mod measurement;
 pub mod report;
 pub mod scenario;
@@ -129,9 +130,39 @@ pub struct RouteOutcome {
     pub unseen_epochs: Vec<usize>,
     /// Signal level: the PCIs acquisition found (first signal run).
     pub acquired: Vec<u16>,
+    /// The GNSS sky along the route.
+    pub gnss: GnssSummary,
     /// The measurement level's channel along the route (seed-independent).
     #[serde(skip)]
     pub track: measurement::ChannelTrack,
+}
+
+/// What the GNSS receiver saw along a route (`[gnss] sky`).
+#[derive(Debug, Clone, Serialize)]
+pub struct GnssSummary {
+    pub sky: gnss::SkyModel,
+    pub fixes: usize,
+    /// Fixes withheld: fewer than four satellites in view, or PDOP above [`gnss::MAX_PDOP`].
+    pub outages: usize,
+    /// Satellites used per fix (sky = "map"; null in open sky).
+    pub mean_satellites: Option<f64>,
+    pub min_satellites: Option<usize>,
+    /// Mean horizontal sigma of the fixes over the open-sky one.
+    pub mean_sigma_h_ratio: f64,
+}
+
+impl GnssSummary {
+    fn of(sky: gnss::SkyModel, g: &gnss::GnssTrack) -> GnssSummary {
+        let map = sky == gnss::SkyModel::Map;
+        GnssSummary {
+            sky,
+            fixes: g.len() - g.outages,
+            outages: g.outages,
+            mean_satellites: map.then_some(g.mean_sats),
+            min_satellites: map.then_some(g.min_sats),
+            mean_sigma_h_ratio: g.mean_sigma_h_ratio,
+        }
+    }
 }
 
 /// Timings, s.
@@ -461,6 +492,19 @@ pub fn run(s: Scenario, opts: &Options, progress: Progress<'_>) -> Result<Outcom
         .collect();
     let base_clock_m = s.file.base.clock_m;
     let gn = &s.file.gnss;
+    // The GNSS sky along each route (seed-independent, like the channel).
+    let sky = gnss::SkyConfig {
+        model: gn.sky,
+        constellations: &gn.constellations,
+        site: gnss::site_of(&s.map),
+        sigma_h_m: gn.sigma_h_m,
+        sigma_v_m: gn.sigma_v_m,
+        rate_hz: gn.rate_hz,
+    };
+    let gnss_tracks: Vec<gnss::GnssTrack> = setups
+        .par_iter()
+        .map(|r| gnss::GnssTrack::new(&sky, &r.traj, t0, &tracer))
+        .collect();
 
     // Measurement level: the channel once per route, then the seeds.
     progress("tracing the channel", 0.0);
@@ -494,8 +538,7 @@ pub fn run(s: Scenario, opts: &Options, progress: Progress<'_>) -> Result<Outcom
                 T0_UNIX_S,
                 seed,
             );
-            let gnss =
-                flight::gnss_fixes(&r.traj, t0, gn.rate_hz, gn.sigma_h_m, gn.sigma_v_m, seed);
+            let gnss = gnss_tracks[ri].fixes(seed);
             let sc = score(
                 &RunInputs {
                     gnss: &gnss,
@@ -602,14 +645,7 @@ pub fn run(s: Scenario, opts: &Options, progress: Progress<'_>) -> Result<Outcom
             if k == 0 {
                 acquired[i] = caps[i].acquired.clone();
             }
-            let gnss = flight::gnss_fixes(
-                &r.traj,
-                t0,
-                gn.rate_hz,
-                gn.sigma_h_m,
-                gn.sigma_v_m,
-                seed + i as u64,
-            );
+            let gnss = gnss_tracks[i].fixes(seed + i as u64);
             let sc = score(
                 &RunInputs {
                     gnss: &gnss,
@@ -664,6 +700,7 @@ pub fn run(s: Scenario, opts: &Options, progress: Progress<'_>) -> Result<Outcom
             epochs: track.t.len(),
             unseen_epochs: unseen,
             acquired: std::mem::take(&mut acquired[i]),
+            gnss: GnssSummary::of(gn.sky, &gnss_tracks[i]),
             track: tracks[i].clone(),
         });
     }

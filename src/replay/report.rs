@@ -174,6 +174,7 @@ pub fn report_json(o: &Outcome) -> Value {
                 "unseen_epochs_per_tower": f.towers.iter().zip(&r.unseen_epochs)
                     .map(|(t, n)| json!({"pci": t.pci, "epochs": n})).collect::<Vec<_>>(),
                 "acquired_pcis": r.acquired,
+                "gnss": r.gnss,
                 "duration_s": r.duration_s,
                 "waypoints": r.waypoints.len(),
             })

@@ -1,6 +1,7 @@
 //! The replay scenario: the TOML a user writes (serde structs that reject unknown keys) and its one-time
 //! validation into typed values: the map, towers, base, flight, grid, thresholds, noise, filter and runs.
 
+use super::gnss::{Constellation, SkyModel};
 use crate::error::{Error, Result};
 use planner::building::{Building, Material, V3};
 use planner::map::{Frame, Map, SkipCounts};
@@ -234,13 +235,19 @@ impl Default for PlannerSpec {
     }
 }
 
-/// GNSS fixes.
+/// GNSS fixes (`super::gnss`). Missing keys take their defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct GnssSpec {
+    /// Horizontal per-axis and vertical 1-sigma of a fix under open sky, m.
     pub sigma_h_m: f64,
     pub sigma_v_m: f64,
     pub rate_hz: f64,
+    /// "open": every fix has the sigmas above (white noise per R_GNSS); "map": the buildings block
+    /// satellites and the fix covariance follows the ones left in view (no fix below four).
+    pub sky: SkyModel,
+    /// The constellations the receiver tracks with `sky = "map"`.
+    pub constellations: Vec<Constellation>,
 }
 
 impl Default for GnssSpec {
@@ -249,6 +256,8 @@ impl Default for GnssSpec {
             sigma_h_m: planner::config::GNSS_SIGMA_H_M,
             sigma_v_m: planner::config::GNSS_SIGMA_V_M,
             rate_hz: 1.0,
+            sky: SkyModel::Open,
+            constellations: vec![Constellation::Gps],
         }
     }
 }
@@ -635,6 +644,12 @@ impl Scenario {
         positive("gnss.sigma_h_m", gn.sigma_h_m)?;
         positive("gnss.sigma_v_m", gn.sigma_v_m)?;
         let gr = positive("gnss.rate_hz", gn.rate_hz)?;
+        if gn.sky == SkyModel::Map && gn.constellations.is_empty() {
+            return Err(bad(
+                "gnss.constellations",
+                "sky = \"map\" needs at least one constellation (gps, galileo)",
+            ));
+        }
         let per = rate / gr;
         if (per - per.round()).abs() > 1e-9 || per < 1.0 {
             return Err(bad(
