@@ -2,7 +2,8 @@
 //! of a decoded MIB, against per-RE SNR for 40 ms captures at 25 PRB with a random carrier offset in
 //! +-20 kHz, a random PCI and a random start; and the false-alarm rate on noise-only captures.
 //! Run: `cargo bench --bench acquire_sensitivity` (CELLNAV_TRIALS=200 by default; prints a table and
-//! writes target/acquire_sensitivity.svg).
+//! writes target/acquire_sensitivity.svg). CELLNAV_SNRS="-12,-10,-8,-6" runs only those points (quick
+//! mode; no plot).
 
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -121,7 +122,12 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(200);
-    let snrs: Vec<f64> = (0..=8).map(|i| -16.0 + 2.0 * f64::from(i)).collect();
+    let quick: Option<Vec<f64>> = std::env::var("CELLNAV_SNRS")
+        .ok()
+        .map(|v| v.split(',').filter_map(|s| s.trim().parse().ok()).collect());
+    let snrs: Vec<f64> = quick
+        .clone()
+        .unwrap_or_else(|| (0..=8).map(|i| -16.0 + 2.0 * f64::from(i)).collect());
     println!(
         "acquisition sensitivity: 25 PRB, 40 ms, CFO uniform +-20 kHz, {trials} trials per point"
     );
@@ -131,8 +137,10 @@ fn main() {
     );
     let mut rows = Vec::new();
     let t0 = std::time::Instant::now();
-    for (i, &snr) in snrs.iter().enumerate() {
-        let r = run_point(Some(snr), trials, 1_000_000 * (i as u64 + 1));
+    for &snr in &snrs {
+        // The seeds follow the SNR, not its position, so that a quick run repeats the full one's trials.
+        let point = ((snr + 16.0) / 2.0).round().max(0.0) as u64;
+        let r = run_point(Some(snr), trials, 1_000_000 * (point + 1));
         let pf = f64::from(r.found) / f64::from(r.trials.max(1));
         let pm = f64::from(r.mib) / f64::from(r.trials.max(1));
         println!("{snr:8.1} {pf:12.3} {pm:10.3} {:14}", r.false_cells);
@@ -146,6 +154,9 @@ fn main() {
         f64::from(fa.false_cells) / f64::from(fa.trials.max(1))
     );
     println!("elapsed {:.1} s", t0.elapsed().as_secs_f64());
+    if quick.is_some() {
+        return;
+    }
     let mut svg = String::new();
     let (px, py, pw, ph) = (60.0, 30.0, 560.0, 300.0);
     let _ = write!(svg, "<svg xmlns='http://www.w3.org/2000/svg' width='660' height='400' font-family='sans-serif' font-size='12'>");

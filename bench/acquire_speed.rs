@@ -1,7 +1,9 @@
 //! Acquisition speed (issue 3): CPU time of a blind search with MIB over a 40 ms capture at 7.68 Msps
 //! (25 PRB) and 30.72 Msps (100 PRB), one thread. Target at 7.68 Msps: <= 4 ms of CPU per 40 ms.
 //! Run: `cargo bench --bench acquire_speed` (CELLNAV_RUNS=15 by default); prints the median and the
-//! minimum of the runs and the real-time factor.
+//! minimum of the runs and the real-time factor. CELLNAV_ONLY=<text> keeps the cases whose label contains
+//! it (e.g. `CELLNAV_ONLY="7.68 Msps 25 PRB, 1 cell" CELLNAV_RUNS=1` under
+//! `valgrind --tool=callgrind --toggle-collect='receiver::acquire::acquire'` for instruction counts).
 
 use receiver::acquire::{acquire, AcquireConfig};
 use receiver::synth::{generate, CellSpec, SynthConfig};
@@ -82,16 +84,20 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(15)
         .max(1);
+    let only = std::env::var("CELLNAV_ONLY").unwrap_or_default();
     println!("acquisition speed: 40 ms captures, 0 dB per-RE SNR, {runs} runs each, one thread");
     for (fs, n_rb) in [(1.92e6, 6u16), (7.68e6, 25), (30.72e6, 100)] {
         for two in [false, true] {
-            let x = capture(fs, n_rb, two);
             let label = format!(
                 "{:.2} Msps {n_rb} PRB, {} cell{}",
                 fs / 1e6,
                 1 + usize::from(two),
                 if two { "s" } else { "" }
             );
+            if !label.contains(only.as_str()) {
+                continue;
+            }
+            let x = capture(fs, n_rb, two);
             measure(&label, &x, fs, runs, 1 + usize::from(two));
         }
     }

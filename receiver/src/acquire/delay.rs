@@ -6,38 +6,43 @@ use crate::Complex32;
 /// One symbol's de-modulated pilots: (frequency index in subcarrier spacings, received * conj(pilot)).
 pub type PilotSymbol = Vec<(f64, Complex32)>;
 
-fn score(symbols: &[PilotSymbol], n_fft: f64, tau: f64, table: &mut Vec<Complex32>) -> f64 {
+fn score(symbols: &[PilotSymbol], n_fft: f64, tau: f64) -> f64 {
     let w = 2.0 * std::f64::consts::PI * tau / n_fft;
-    match integer_span(symbols) {
-        // Pilots sit on whole subcarriers: one phasor per subcarrier, not one sin/cos per pilot.
-        Some((lo, hi)) => {
-            table.clear();
-            table.extend((lo..=hi).map(|f| {
-                let (s, c) = (w * f as f64).sin_cos();
-                Complex32::new(c as f32, s as f32)
-            }));
-            symbols
+    symbols
+        .iter()
+        .map(|s| {
+            let c: Complex32 = s
                 .iter()
-                .map(|s| {
-                    let c: Complex32 = s
-                        .iter()
-                        .map(|&(f, z)| z * table[(f as i64 - lo) as usize])
-                        .sum();
-                    f64::from(c.norm_sqr())
-                })
-                .sum()
-        }
-        None => symbols
-            .iter()
-            .map(|s| {
-                let c: Complex32 = s
-                    .iter()
-                    .map(|&(f, z)| z * Complex32::from_polar(1.0, (w * f) as f32))
-                    .sum();
-                f64::from(c.norm_sqr())
-            })
-            .sum(),
-    }
+                .map(|&(f, z)| z * Complex32::from_polar(1.0, (w * f) as f32))
+                .sum();
+            f64::from(c.norm_sqr())
+        })
+        .sum()
+}
+
+/// `score` for pilots on whole subcarriers, given as (index - lo, z): one phasor per
+/// subcarrier from a table, not one sin/cos per pilot.
+fn score_indexed(
+    symbols: &[Vec<(usize, Complex32)>],
+    lo: i64,
+    span: usize,
+    n_fft: f64,
+    tau: f64,
+    table: &mut Vec<Complex32>,
+) -> f64 {
+    let w = 2.0 * std::f64::consts::PI * tau / n_fft;
+    table.clear();
+    table.extend((0..span).map(|i| {
+        let (s, c) = (w * (lo + i as i64) as f64).sin_cos();
+        Complex32::new(c as f32, s as f32)
+    }));
+    symbols
+        .iter()
+        .map(|s| {
+            let c: Complex32 = s.iter().map(|&(i, z)| z * table[i]).sum();
+            f64::from(c.norm_sqr())
+        })
+        .sum()
 }
 
 /// The smallest and largest frequency index when every pilot is on a whole subcarrier within a
@@ -63,10 +68,24 @@ pub fn ml_delay(symbols: &[PilotSymbol], n_fft: f64, range: f64, step: f64) -> f
     let n = (range / step).ceil() as i64;
     let taus: Vec<f64> = (-n..=n).map(|i| i as f64 * step).collect();
     let mut table = Vec::new();
-    let scores: Vec<f64> = taus
-        .iter()
-        .map(|&t| score(symbols, n_fft, t, &mut table))
-        .collect();
+    // The span and the pilots' table indices are found once, not at every trial delay.
+    let scores: Vec<f64> = match integer_span(symbols) {
+        Some((lo, hi)) => {
+            let indexed: Vec<Vec<(usize, Complex32)>> = symbols
+                .iter()
+                .map(|s| {
+                    s.iter()
+                        .map(|&(f, z)| ((f as i64 - lo) as usize, z))
+                        .collect()
+                })
+                .collect();
+            let span = (hi - lo + 1) as usize;
+            taus.iter()
+                .map(|&t| score_indexed(&indexed, lo, span, n_fft, t, &mut table))
+                .collect()
+        }
+        None => taus.iter().map(|&t| score(symbols, n_fft, t)).collect(),
+    };
     let Some((bi, _)) = scores.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) else {
         return 0.0;
     };

@@ -61,9 +61,12 @@ const MAX_HALFBAND_PASS_HZ: f64 = 800e3;
 /// far; a round that finds nothing ends them. Three rounds reach a cell under three others, more
 /// than the cases (two cells of one N_ID_2, a cell 6 dB under another, three cells) need.
 const CANCEL_ROUNDS: usize = 3;
-/// Carrier-offset grid step of the search after cancellation, Hz: the search spans only
-/// +-CFO_COMMON_TOL_HZ about the strongest cell's offset, and 2 kHz steps lose at most
-/// |sinc(1 kHz * 66.7 us)|^2 = 0.06 dB.
+/// Carrier offsets searched after cancellation, +- Hz about the strongest cell's: that one alone.
+/// The cells agree within CFO_COMMON_TOL_HZ (typically a few hundred Hz: eNodeB error and Doppler),
+/// and 2 kHz off costs |sinc(2 kHz * 66.7 us)|^2 = 0.25 dB, less than the 3 offsets over +-2 kHz
+/// cost in time (a third of the residual search each).
+const RESEARCH_CFO_MAX_HZ: f64 = 0.0;
+/// The grid step of that search (irrelevant with a single offset; the searcher needs one).
 const RESEARCH_CFO_STEP_HZ: f64 = 2_000.0;
 
 /// Settings of the acquisition.
@@ -254,15 +257,7 @@ fn examine_candidates(
         cfos = surface.cfos.len(),
         "pss surface"
     );
-    let floors: Vec<f64> = surface
-        .stat
-        .iter()
-        .map(|stat| {
-            let mut sorted = stat.clone();
-            sorted.sort_by(f32::total_cmp);
-            f64::from(sorted[sorted.len() / 2]).max(1e-12)
-        })
-        .collect();
+    let floors = surface.floor;
     let step = surface
         .cfos
         .windows(2)
@@ -307,7 +302,7 @@ fn cancellation_rounds(
     cells: &mut Vec<CellReport>,
 ) -> Result<()> {
     let narrow = PssSearcher::new(&PssSearchConfig {
-        cfo_max_hz: CFO_COMMON_TOL_HZ,
+        cfo_max_hz: RESEARCH_CFO_MAX_HZ,
         cfo_step_hz: RESEARCH_CFO_STEP_HZ,
     })?;
     for _ in 0..CANCEL_ROUNDS {

@@ -1,5 +1,14 @@
 //! PSS search at 1.92 Msps: matched filtering of the three PSS roots over a grid of carrier offsets,
 //! |correlation|^2 accumulated non-coherently over half-frames (the PSS repeats every 5 ms).
+//!
+//! Wide offset ranges are searched in two stages. The coarse stage runs the overlap-save filter bank
+//! only for the offsets within +-COARSE_SPAN_HZ; an offset farther out still shows there, because a
+//! Zadoff-Chu sequence shifted in frequency resembles itself shifted in time (its delay-Doppler
+//! ridge), at a lag and with a loss that depend on the root and the offset difference (measured on
+//! our own templates at construction, `Image`). The strongest coarse lags of each root are then
+//! rescored with the exact template of every offset whose image they may be, at the lag that image
+//! implies, and only those exact values form the surface: the threshold applies to full-coherence
+//! correlations of the whole grid, as in a full search.
 
 use crate::lte::numerology::{CyclicPrefix, Numerology};
 use crate::lte::ofdm::OfdmModulator;
@@ -7,7 +16,7 @@ use crate::lte::pss::{pss_sequence, pss_symbol_in_slot, sync_subcarrier, SYNC_LE
 use crate::lte::ResourceGrid;
 use crate::{Complex32, Error, Result};
 use rustfft::{Fft, FftPlanner};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// Samples per half-frame (5 ms) at 1.92 Msps: the PSS period.
 pub const HALF_FRAME: usize = 9_600;
@@ -19,11 +28,30 @@ const PSS_HALF_WIDTH_HZ: f64 = 31.0 * 15e3;
 pub const TEMPLATE_LEN: usize = 128;
 /// Overlap-save FFT size; each block yields BLOCK - TEMPLATE_LEN + 1 valid lags, of which we use STEP.
 /// STEP divides the half-frame, so a range of STEP lags is accumulated over every half-frame while
-/// its sums (3 x 41 hypotheses x STEP floats, 400 kB) stay in cache; 1024 was the fastest size
-/// measured (256: 51 ms, 512: 43, 1024: 40, 2048: 41 ms per 40 ms capture, whole acquisition).
+/// its sums (hypotheses x STEP floats) stay in cache; 1024 was the fastest size measured (256: 51 ms,
+/// 512: 43, 1024: 40, 2048: 41 ms per 40 ms capture, whole acquisition, full 123-filter search).
 const BLOCK: usize = 1024;
 const STEP: usize = 800;
 const _: () = assert!(HALF_FRAME.is_multiple_of(STEP) && STEP + TEMPLATE_LEN <= BLOCK + 1);
+
+/// Carrier offsets the coarse stage searches exactly, +- Hz: one and a half subcarriers (15 kHz, TS
+/// 36.211 6.12) each side. Within it the two-stage search equals the full one, so the sensitivity
+/// benchmark's +-20 kHz loses nothing; beyond it the coarse stage sees an offset through its
+/// Zadoff-Chu image, whose worst loss over the three roots and +-100 kHz is 3.4 dB (amplitude 0.68,
+/// `images_cover_the_grid`) instead of the 5.7 dB of a coarse stage of the central subcarrier only.
+const COARSE_SPAN_HZ: f64 = 22.5e3;
+/// Coarse lags per root rescored exactly. Every cell makes one coarse peak per coarse offset (its
+/// images), a few apart; 16 leave room for the images of two or three cells and the noise peaks that
+/// may outrank a weak cell's best image.
+const RESCORE_PER_ROOT: usize = 16;
+/// Coarse lags within this many samples of a stronger one of the same root are its main lobe.
+const RESCORE_EXCLUSION: usize = 2;
+/// A coarse offset h rescores an exact offset g only if h's image of g has at least this fraction of
+/// the amplitude of g's best image: the others cannot hold g's strongest coarse response.
+const IMAGE_MARGIN: f32 = 0.9;
+/// Lags each side of the image-implied one that are rescored: the image lag is the argmax of a
+/// noiseless correlation; noise moves a weak coarse peak by a sample.
+const RESCORE_LAG_SPREAD: i64 = 1;
 
 /// Settings of the PSS search.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,11 +79,14 @@ pub struct PssSurface {
     /// Carrier offsets of the grid, Hz.
     pub cfos: Vec<f64>,
     /// stat[root][lag]: the best over carrier offsets, lag = body start of the PSS modulo HALF_FRAME.
+    /// After a two-stage search only the rescored lags are non-zero.
     pub stat: [Vec<f32>; 3],
     /// The carrier-offset index that gave stat[root][lag].
     pub cfo_index: [Vec<u16>; 3],
     /// Half-frames accumulated (the smallest count over lags).
     pub half_frames: u32,
+    /// Median of the statistic per root over all lags (the noise floor for the PSR).
+    pub floor: [f64; 3],
 }
 
 /// The PSS time-domain template of root `n_id_2` at 1.92 Msps, normal CP (the body does not depend on
@@ -75,12 +106,108 @@ pub fn pss_template(n_id_2: u8) -> Vec<Complex32> {
     out[cp..].to_vec()
 }
 
+/// How a PSS received with a carrier offset `delta` off a template's shows in that template's
+/// correlation: its strongest lag relative to the true one, and the amplitude there relative to a
+/// perfect match.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Image {
+    pub shift: i64,
+    pub amplitude: f32,
+}
+
+/// The images of root `n_id_2` for offset differences of `deltas_hz`: one PSS symbol with its
+/// normal CP (data around it is uncorrelated, so zeros) against the unturned template, at every
+/// lag at which the two overlap (one FFT correlation per difference).
+pub fn pss_images(n_id_2: u8, deltas_hz: &[f64]) -> Vec<Image> {
+    const N: usize = 512;
+    let t = pss_template(n_id_2);
+    let num = Numerology::central_6rb(CyclicPrefix::Normal);
+    let cp = num.cp_len(pss_symbol_in_slot(CyclicPrefix::Normal));
+    let n = t.len();
+    let energy: f32 = t.iter().map(|v| v.norm_sqr()).sum();
+    let mut planner = FftPlanner::new();
+    let fft = planner.plan_fft_forward(N);
+    let ifft = planner.plan_fft_inverse(N);
+    let mut tf = vec![Complex32::default(); N];
+    tf[..n].copy_from_slice(&t);
+    fft.process(&mut tf);
+    deltas_hz
+        .iter()
+        .map(|&delta| {
+            // CP + body turned continuously from the CP's first sample, zeros after: a circular
+            // correlation of length N >= 2 n + cp is the linear one.
+            let mut rx = vec![Complex32::default(); N];
+            for (i, r) in rx.iter_mut().enumerate().take(cp + n) {
+                *r = t[(i + n - cp) % n] * turn(delta, i);
+            }
+            fft.process(&mut rx);
+            for (r, b) in rx.iter_mut().zip(&tf) {
+                *r *= b.conj();
+            }
+            ifft.process(&mut rx);
+            let mut best = Image {
+                shift: 0,
+                amplitude: 0.0,
+            };
+            for (l, c) in rx.iter().enumerate() {
+                let a = c.norm() / (N as f32 * energy);
+                if a > best.amplitude {
+                    let lag = if l < N / 2 {
+                        l as i64
+                    } else {
+                        l as i64 - N as i64
+                    };
+                    best = Image {
+                        shift: lag - cp as i64,
+                        amplitude: a,
+                    };
+                }
+            }
+            best
+        })
+        .collect()
+}
+
+/// Images for offset differences of i * step, i = -span..=span, per root; built once per step and
+/// span in a process (their correlations cost more than a search).
+fn image_table(step_hz: f64, span: usize) -> Arc<[Vec<Image>; 3]> {
+    type Cache = Mutex<Vec<((u64, usize), Arc<[Vec<Image>; 3]>)>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let key = (step_hz.to_bits(), span);
+    let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
+    if let Ok(c) = cache.lock() {
+        if let Some((_, t)) = c.iter().find(|(k, _)| *k == key) {
+            return Arc::clone(t);
+        }
+    }
+    let s = span as i64;
+    let table: Arc<[Vec<Image>; 3]> = Arc::new(std::array::from_fn(|root| {
+        let deltas: Vec<f64> = (-s..=s).map(|i| i as f64 * step_hz).collect();
+        pss_images(root as u8, &deltas)
+    }));
+    if let Ok(mut c) = cache.lock() {
+        c.push((key, Arc::clone(&table)));
+    }
+    table
+}
+
+/// The exact stage of a two-stage search.
+struct Rescorer {
+    /// Conjugated templates turned by each grid offset, [root][grid], split into re and im.
+    templates: Vec<Vec<([f32; TEMPLATE_LEN], [f32; TEMPLATE_LEN])>>,
+    /// For each root and coarse hypothesis, the grid offsets it rescores with their image shifts.
+    plan: Vec<Vec<Vec<(usize, i64)>>>,
+}
+
 /// Matched-filter bank of the three PSS roots over the carrier-offset grid.
 pub struct PssSearcher {
     cfos: Vec<f64>,
-    /// conj(FFT_BLOCK(template rotated by cfo)), [root * n_cfo + i].
-    filters: Vec<Vec<Complex32>>,
+    /// Grid indices of the offsets the overlap-save stage searches (all of them without rescoring).
+    coarse: Vec<usize>,
+    /// conj(FFT_BLOCK(template rotated by cfo)) on its band (two bin ranges), [root * coarse.len() + i].
+    filters: Vec<([std::ops::Range<usize>; 2], Vec<Complex32>)>,
     template_energy: f32,
+    rescorer: Option<Rescorer>,
     fft: Arc<dyn Fft<f32>>,
     ifft: Arc<dyn Fft<f32>>,
 }
@@ -89,6 +216,7 @@ impl std::fmt::Debug for PssSearcher {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("PssSearcher")
             .field("cfos", &self.cfos.len())
+            .field("coarse", &self.coarse.len())
             .finish()
     }
 }
@@ -114,31 +242,97 @@ impl PssSearcher {
         let cfos: Vec<f64> = (-n_side..=n_side)
             .map(|i| i as f64 * cfg.cfo_step_hz)
             .collect();
+        let coarse: Vec<usize> = (0..cfos.len())
+            .filter(|&g| cfos[g].abs() <= COARSE_SPAN_HZ + 1e-6)
+            .collect();
         let mut planner = FftPlanner::new();
         let fft = planner.plan_fft_forward(BLOCK);
         let ifft = planner.plan_fft_inverse(BLOCK);
-        let mut filters = Vec::with_capacity(3 * cfos.len());
+        let mut filters = Vec::with_capacity(3 * coarse.len());
         let mut template_energy = 0.0;
-        for root in 0..3u8 {
-            let t = pss_template(root);
+        let templates: [Vec<Complex32>; 3] = std::array::from_fn(|r| pss_template(r as u8));
+        for t in &templates {
             template_energy = t.iter().map(|v| v.norm_sqr()).sum();
-            for &f in &cfos {
+            for &g in &coarse {
                 let mut buf = vec![Complex32::default(); BLOCK];
                 for (m, &v) in t.iter().enumerate() {
-                    let ph = 2.0 * std::f64::consts::PI * f * m as f64 / SEARCH_RATE_HZ;
-                    buf[m] = v * Complex32::from_polar(1.0, ph as f32);
+                    buf[m] = v * turn(cfos[g], m);
                 }
                 fft.process(&mut buf);
-                for v in &mut buf {
-                    *v = v.conj();
+                // Only the template's band is kept (outside it the product is noise and data of
+                // the neighbouring subcarriers), rescaled to the whole template's energy so that
+                // the noise normalisation holds for every filter alike.
+                let band = filter_band(cfos[g]);
+                let mut kept = vec![Complex32::default(); BLOCK];
+                for r in band.clone() {
+                    kept[r.clone()].copy_from_slice(&buf[r]);
                 }
-                filters.push(buf);
+                let e_kept: f32 = kept.iter().map(|v| v.norm_sqr()).sum::<f32>() / BLOCK as f32;
+                let e_full: f32 = t.iter().map(|v| v.norm_sqr()).sum();
+                let scale = (e_full / e_kept.max(f32::MIN_POSITIVE)).sqrt();
+                for v in &mut kept {
+                    *v = v.conj() * scale;
+                }
+                filters.push((band, kept));
             }
         }
+        let rescorer = (coarse.len() < cfos.len()).then(|| {
+            let images = image_table(cfg.cfo_step_hz, 2 * n_side as usize);
+            let image = |root: usize, g: usize, h: usize| images[root][g + cfos.len() - 1 - h];
+            let plan = (0..3)
+                .map(|root| {
+                    let best: Vec<f32> = (0..cfos.len())
+                        .map(|g| {
+                            coarse
+                                .iter()
+                                .map(|&h| image(root, g, h).amplitude)
+                                .fold(0.0, f32::max)
+                        })
+                        .collect();
+                    coarse
+                        .iter()
+                        .map(|&h| {
+                            // With the grid neighbours of each: noise moves a coarse peak
+                            // along the ridge as well as in lag.
+                            let sees =
+                                |g: usize| image(root, g, h).amplitude >= IMAGE_MARGIN * best[g];
+                            (0..cfos.len())
+                                .filter(|&g| {
+                                    sees(g)
+                                        || (g > 0 && sees(g - 1))
+                                        || (g + 1 < cfos.len() && sees(g + 1))
+                                })
+                                .map(|g| (g, image(root, g, h).shift))
+                                .collect()
+                        })
+                        .collect()
+                })
+                .collect();
+            let templates = templates
+                .iter()
+                .map(|t| {
+                    cfos.iter()
+                        .map(|&f| {
+                            let mut re = [0.0f32; TEMPLATE_LEN];
+                            let mut im = [0.0f32; TEMPLATE_LEN];
+                            for (m, &v) in t.iter().enumerate() {
+                                let c = (v * turn(f, m)).conj();
+                                re[m] = c.re;
+                                im[m] = c.im;
+                            }
+                            (re, im)
+                        })
+                        .collect()
+                })
+                .collect();
+            Rescorer { templates, plan }
+        });
         Ok(PssSearcher {
             cfos,
+            coarse,
             filters,
             template_energy,
+            rescorer,
             fft,
             ifft,
         })
@@ -151,7 +345,7 @@ impl PssSearcher {
 
     /// Correlates `y` (1.92 Msps) with every root and offset and accumulates over half-frames.
     pub fn search(&self, y: &[Complex32]) -> PssSurface {
-        let n_cfo = self.cfos.len();
+        let n_cfo = self.coarse.len();
         let n_hyp = 3 * n_cfo;
         let n_lags = (y.len() + 1).saturating_sub(TEMPLATE_LEN);
         let mut count = vec![0u32; HALF_FRAME];
@@ -201,9 +395,18 @@ impl PssSearcher {
                     full_blocks += 1;
                 }
                 let valid = STEP.min(n_lags - start);
-                for (filt, row) in self.filters.iter().zip(acc.chunks_exact_mut(STEP)) {
-                    for ((p, a), b) in prod.iter_mut().zip(&blk).zip(filt) {
-                        *p = a * b;
+                for ((band, filt), row) in self.filters.iter().zip(acc.chunks_exact_mut(STEP)) {
+                    // The IFFT leaves its buffer garbage: only the gap between the band's two
+                    // ranges needs zeros again, the ranges are overwritten.
+                    prod[band[0].end..band[1].start].fill(Complex32::default());
+                    for r in band.clone() {
+                        for ((p, a), b) in prod[r.clone()]
+                            .iter_mut()
+                            .zip(&blk[r.clone()])
+                            .zip(&filt[r])
+                        {
+                            *p = a * b;
+                        }
                     }
                     self.ifft.process_with_scratch(&mut prod, &mut scratch);
                     for (r, c) in row[..valid].iter_mut().zip(&prod[..valid]) {
@@ -229,7 +432,7 @@ impl PssSearcher {
                         }
                     }
                     stat[root][lag] = best / count[lag] as f32;
-                    cfo_index[root][lag] = bi as u16;
+                    cfo_index[root][lag] = self.coarse[bi] as u16;
                 }
             }
         }
@@ -240,11 +443,22 @@ impl PssSearcher {
         } else {
             y.iter().map(|v| v.norm_sqr()).sum::<f32>() / y.len().max(1) as f32
         };
-        let norm = (sigma2 * self.template_energy).max(f32::MIN_POSITIVE) * (BLOCK * BLOCK) as f32;
+        let noise = (sigma2 * self.template_energy).max(f32::MIN_POSITIVE);
+        let norm = noise * (BLOCK * BLOCK) as f32;
         for row in &mut stat {
             for v in row.iter_mut() {
                 *v /= norm;
             }
+        }
+        let floor: [f64; 3] = std::array::from_fn(|root| {
+            let mut sorted = stat[root].clone();
+            sorted.sort_by(f32::total_cmp);
+            f64::from(sorted[sorted.len() / 2]).max(1e-12)
+        });
+        if let Some(r) = &self.rescorer {
+            let (stat_x, index_x) = self.rescore(r, y, &stat, &cfo_index, &count, noise);
+            stat = stat_x;
+            cfo_index = index_x;
         }
         let half_frames = count.iter().copied().filter(|&c| c > 0).min().unwrap_or(0);
         PssSurface {
@@ -252,6 +466,213 @@ impl PssSearcher {
             stat,
             cfo_index,
             half_frames,
+            floor,
+        }
+    }
+
+    /// The exact stage: the strongest coarse lags of each root, rescored at every grid offset they
+    /// may be an image of, with the exact template at the implied lag (`noise`: sigma^2 * E_t).
+    fn rescore(
+        &self,
+        r: &Rescorer,
+        y: &[Complex32],
+        coarse_stat: &[Vec<f32>; 3],
+        coarse_index: &[Vec<u16>; 3],
+        count: &[u32],
+        noise: f32,
+    ) -> ([Vec<f32>; 3], [Vec<u16>; 3]) {
+        let re: Vec<f32> = y.iter().map(|v| v.re).collect();
+        let im: Vec<f32> = y.iter().map(|v| v.im).collect();
+        let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
+        let mut index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
+        let hf = HALF_FRAME as i64;
+        for root in 0..3 {
+            for lag in top_lags(&coarse_stat[root], RESCORE_PER_ROOT, RESCORE_EXCLUSION) {
+                let g_coarse = usize::from(coarse_index[root][lag]);
+                let Some(h) = self.coarse.iter().position(|&g| g == g_coarse) else {
+                    continue;
+                };
+                for &(g, shift) in &r.plan[root][h] {
+                    let (tr, ti) = &r.templates[root][g];
+                    let centre = lag as i64 - shift;
+                    for d in -RESCORE_LAG_SPREAD..=RESCORE_LAG_SPREAD {
+                        let l = (centre + d).rem_euclid(hf) as usize;
+                        if count[l] == 0 {
+                            continue;
+                        }
+                        let mut sum = 0.0f32;
+                        let mut s = l;
+                        while s + TEMPLATE_LEN <= y.len() {
+                            sum += dot_norm_sqr(
+                                &re[s..s + TEMPLATE_LEN],
+                                &im[s..s + TEMPLATE_LEN],
+                                tr,
+                                ti,
+                            );
+                            s += HALF_FRAME;
+                        }
+                        let v = sum / (count[l] as f32 * noise);
+                        if v > stat[root][l] {
+                            stat[root][l] = v;
+                            index[root][l] = g as u16;
+                        }
+                    }
+                }
+            }
+        }
+        (stat, index)
+    }
+}
+
+/// Half-width of a coarse filter's band about its offset, Hz: the PSS's 31 subcarriers plus two of
+/// the 15 kHz-wide main lobes that the 128-sample window gives every subcarrier.
+const FILTER_HALF_WIDTH_HZ: f64 = PSS_HALF_WIDTH_HZ + 30e3;
+
+/// The FFT_BLOCK bins within FILTER_HALF_WIDTH_HZ of `f_hz` (|f_hz| small against the search rate),
+/// as the non-negative and the negative frequencies' ranges.
+fn filter_band(f_hz: f64) -> [std::ops::Range<usize>; 2] {
+    let bin = SEARCH_RATE_HZ / BLOCK as f64;
+    let hi = ((f_hz + FILTER_HALF_WIDTH_HZ) / bin).floor() as i64;
+    let lo = ((f_hz - FILTER_HALF_WIDTH_HZ) / bin).ceil() as i64;
+    let b = BLOCK as i64 / 2 - 1;
+    let (hi, lo) = (hi.clamp(0, b) as usize, lo.clamp(-b, 0));
+    [0..hi + 1, (BLOCK as i64 + lo) as usize..BLOCK]
+}
+
+/// e^(j 2 pi f m / fs) at the search rate.
+fn turn(f_hz: f64, m: usize) -> Complex32 {
+    let ph = 2.0 * std::f64::consts::PI * f_hz * m as f64 / SEARCH_RATE_HZ;
+    Complex32::from_polar(1.0, ph as f32)
+}
+
+/// |sum_m y[m] t[m]|^2 with y and t split into real and imaginary parts (t already conjugated),
+/// as four real dot products: the form the compiler vectorises (a complex accumulator is not).
+fn dot_norm_sqr(yr: &[f32], yi: &[f32], tr: &[f32; TEMPLATE_LEN], ti: &[f32; TEMPLATE_LEN]) -> f32 {
+    let (Ok(yr), Ok(yi)) = (
+        <&[f32; TEMPLATE_LEN]>::try_from(yr),
+        <&[f32; TEMPLATE_LEN]>::try_from(yi),
+    ) else {
+        return 0.0;
+    };
+    let r = dot(yr, tr) - dot(yi, ti);
+    let i = dot(yr, ti) + dot(yi, tr);
+    r * r + i * i
+}
+
+/// sum_m x[m] t[m] in eight independent lanes.
+#[inline(always)]
+fn dot(x: &[f32; TEMPLATE_LEN], t: &[f32; TEMPLATE_LEN]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    for (a, b) in x.chunks_exact(8).zip(t.chunks_exact(8)) {
+        for k in 0..8 {
+            acc[k] += a[k] * b[k];
+        }
+    }
+    acc.iter().sum()
+}
+
+/// The indices of the `n` largest values of `v`, each at least `exclusion` + 1 (circularly) from a
+/// larger one taken before it.
+fn top_lags(v: &[f32], n: usize, exclusion: usize) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..v.len()).collect();
+    // Only the best few hundred can matter: partial selection first.
+    let keep = (n * (2 * exclusion + 1) * 4).min(order.len());
+    if keep > 0 && keep < order.len() {
+        order.select_nth_unstable_by(keep - 1, |&a, &b| v[b].total_cmp(&v[a]));
+        order.truncate(keep);
+    }
+    order.sort_by(|&a, &b| v[b].total_cmp(&v[a]));
+    let mut out: Vec<usize> = Vec::with_capacity(n);
+    for i in order {
+        if out.len() >= n {
+            break;
+        }
+        let near = out.iter().any(|&j| {
+            let d = i.abs_diff(j);
+            d.min(v.len() - d) <= exclusion
+        });
+        if !near {
+            out.push(i);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_template_is_its_own_image_at_zero_offset() {
+        for root in 0..3 {
+            let im = pss_images(root, &[0.0])[0];
+            assert_eq!(im.shift, 0);
+            assert!((im.amplitude - 1.0).abs() < 1e-3, "{im:?}");
+        }
+    }
+
+    /// The coarse offsets reach every grid offset through an image no weaker than the
+    /// COARSE_SPAN_HZ documentation says (0.68 in amplitude, 3.4 dB).
+    #[test]
+    fn images_cover_the_grid() {
+        let s = PssSearcher::new(&PssSearchConfig::default()).expect("default config");
+        let r = s
+            .rescorer
+            .as_ref()
+            .expect("the default grid is searched in two stages");
+        let images = image_table(5e3, 2 * (s.cfos.len() / 2));
+        let n = s.cfos.len();
+        let mut worst = 1.0f32;
+        for (root, table) in images.iter().enumerate() {
+            for g in 0..n {
+                let best = s
+                    .coarse
+                    .iter()
+                    .map(|&h| table[g + n - 1 - h].amplitude)
+                    .fold(0.0, f32::max);
+                worst = worst.min(best);
+                // Every grid offset is rescored from the coarse offset that sees it best.
+                assert!(
+                    r.plan[root].iter().flatten().any(|&(gg, _)| gg == g),
+                    "root {root} offset {} never rescored",
+                    s.cfos[g]
+                );
+            }
+        }
+        assert!(worst >= 0.67, "worst image amplitude {worst}");
+        let sizes: Vec<usize> = r.plan.iter().flatten().map(Vec::len).collect();
+        println!("rescored offsets per coarse offset: {sizes:?}");
+    }
+
+    #[test]
+    fn two_stage_search_finds_a_pss_far_off_the_coarse_span() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(3);
+        let s = PssSearcher::new(&PssSearchConfig::default()).expect("default config");
+        for (root, f) in [(0u8, 95e3), (1, -95e3), (2, 61e3), (0, -37e3)] {
+            let t = pss_template(root);
+            let mut y: Vec<Complex32> = (0..4 * HALF_FRAME)
+                .map(|_| Complex32::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)))
+                .collect();
+            let body = 1234;
+            for j in 0..4 {
+                for (m, &v) in t.iter().enumerate() {
+                    let n = body + j * HALF_FRAME + m;
+                    y[n] += v * 0.5 * turn(f, n);
+                }
+            }
+            let surf = s.search(&y);
+            let (lag, v) = surf.stat[usize::from(root)]
+                .iter()
+                .enumerate()
+                .fold((0, 0.0f32), |b, (l, &v)| if v > b.1 { (l, v) } else { b });
+            let g = usize::from(surf.cfo_index[usize::from(root)][lag]);
+            assert_eq!(lag, body, "root {root} at {f} Hz: stat {v}");
+            assert!(
+                (surf.cfos[g] - f).abs() <= 2.5e3,
+                "found {} Hz for {f}",
+                surf.cfos[g]
+            );
         }
     }
 }

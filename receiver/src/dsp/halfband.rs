@@ -58,11 +58,17 @@ fn bessel_i0(x: f64) -> f64 {
 fn decimate_once(x: &[Complex32], taps: &[f32]) -> Vec<Complex32> {
     let n_out = x.len().div_ceil(2);
     let t = taps.len();
-    let mut out: Vec<Complex32> = x.iter().step_by(2).map(|v| v * 0.5).collect();
     // padded[i + t] = x[2i + 1]: x[2m - n_j] = padded[m - j - 1 + t], x[2m + n_j] = padded[m + j + t].
+    // Even and odd inputs are split in one pass over pairs (a strided iterator does not vectorise).
+    let mut out = vec![Complex32::default(); n_out];
     let mut padded = vec![Complex32::default(); n_out + 2 * t];
-    for (p, &v) in padded[t..].iter_mut().zip(x.iter().skip(1).step_by(2)) {
-        *p = v;
+    let (pairs, rest) = x.as_chunks::<2>();
+    for ((o, p), pair) in out.iter_mut().zip(&mut padded[t..]).zip(pairs) {
+        *o = pair[0] * 0.5;
+        *p = pair[1];
+    }
+    if let (Some(&v), Some(o)) = (rest.first(), out.get_mut(pairs.len())) {
+        *o = v * 0.5;
     }
     for (j, &h) in taps.iter().enumerate() {
         let before = &padded[t - j - 1..t - j - 1 + n_out];
