@@ -1,7 +1,8 @@
 //! The multipath error envelope of the receiver (the paper's Fig. 3): pseudorange bias against the
 //! reflection's excess delay for amplitudes 0.5 and 0.8 and phases 0 and pi, at 3 MHz (15 PRB) and
 //! 20 MHz (100 PRB), for the tracker's first-path estimator and a plain early-late DLL.
-//! Run: `cargo bench --bench multipath_envelope` (prints a table; writes target/multipath_envelope.svg).
+//! Run: `cargo bench --bench multipath_envelope` (prints a table; writes
+//! docs/figures/multipath_envelope.svg).
 
 use receiver::track::bias::{multipath_bias_m, Discriminator, Tap};
 use std::fmt::Write as _;
@@ -109,9 +110,10 @@ fn main() {
         );
     }
     let _ = write!(svg, "<text x='70' y='690'>blue a=0.5 phase 0, orange a=0.5 phase pi, green a=0.8 phase 0, red a=0.8 phase pi</text></svg>");
-    let out =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/multipath_envelope.svg");
-    if std::fs::write(&out, svg).is_ok() {
-        println!("\nwrote {}", out.display());
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/figures");
+    let out = dir.join("multipath_envelope.svg");
+    match std::fs::create_dir_all(&dir).and_then(|_| std::fs::write(&out, svg)) {
+        Ok(()) => println!("\nwrote {}", out.display()),
+        Err(e) => println!("\ncould not write {}: {e}", out.display()),
     }
 }

@@ -1,6 +1,9 @@
 //! Tracking speed (issue 4, item 4): 4 cells at 20 MHz (30.72 Msps) on one core and on two threads,
 //! and 1 cell at 3 MHz (3.84 Msps), as multiples of real time. Targets: >= 5x and >= 100x.
 //! Run: `cargo bench --bench track_speed` (prints the real-time factors, then criterion's timings).
+//! Profile: `TRACK_SPEED_PROFILE=1 valgrind --tool=callgrind --toggle-collect='*CellTracker::process_frame*'
+//! <bench binary>` runs each configuration once on one core and prints the cell-frames processed (the
+//! instruction count per cell-frame is callgrind's total over that).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use num_complex::Complex32;
@@ -66,16 +69,22 @@ fn starts(truth: &Truth) -> Vec<TrackCell> {
 
 /// Tracks `cells` through `x`; the number of epochs.
 fn track(x: &[Complex32], fs: f64, cells: &[TrackCell]) -> usize {
+    track_counting(x, fs, cells).0
+}
+
+/// Tracks `cells` through `x`; the number of epochs and of cell-frames processed.
+fn track_counting(x: &[Complex32], fs: f64, cells: &[TrackCell]) -> (usize, usize) {
     let cfg = TrackConfig::default();
-    let mut n = 0;
+    let (mut n, mut frames) = (0, 0);
     for c in cells {
         let mut t = CellTracker::new(&cfg, c, fs, Some(1.8e9), Timestamp::default())
             .expect("valid tracker");
         while usize::try_from(t.needs().1).unwrap_or(usize::MAX) <= x.len() {
             n += usize::from(t.process_frame(x, 0).0.is_some());
+            frames += 1;
         }
     }
-    n
+    (n, frames)
 }
 
 /// The same on two threads, cells split between them.
@@ -88,17 +97,40 @@ fn track_two_threads(x: &[Complex32], fs: f64, cells: &[TrackCell]) -> usize {
     })
 }
 
-fn realtime(label: &str, x: &[Complex32], fs: f64, f: impl Fn() -> usize) -> f64 {
+/// CPU time the calling thread has used, s (Linux: /proc/thread-self/schedstat's run time, ns; NaN
+/// elsewhere). On a loaded machine it is what one core's speed is judged by: wall time counts the
+/// waiting for the others' work.
+fn thread_cpu_s() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .map_or(f64::NAN, |ns| ns as f64 * 1e-9)
+}
+
+/// Runs `f` 3 times; prints the wall-clock real-time factor and, for work on the calling thread only
+/// (`one_thread`), the factor by its CPU time.
+fn realtime(label: &str, x: &[Complex32], fs: f64, one_thread: bool, f: impl Fn() -> usize) {
     let runs = 3;
+    let cpu0 = thread_cpu_s();
     let t = Instant::now();
     let mut epochs = 0;
     for _ in 0..runs {
         epochs = f();
     }
     let per_run = t.elapsed().as_secs_f64() / runs as f64;
-    let factor = x.len() as f64 / fs / per_run;
-    println!("{label}: {epochs} epochs, {per_run:.3} s per run, {factor:.1}x real time");
-    factor
+    let capture_s = x.len() as f64 / fs;
+    let mut line = format!(
+        "{label}: {epochs} epochs, {per_run:.3} s wall per run, {:.1}x real time",
+        capture_s / per_run
+    );
+    if one_thread {
+        let cpu = (thread_cpu_s() - cpu0) / runs as f64;
+        line += &format!(
+            "; {cpu:.3} s CPU per run, {:.1}x real time by CPU time",
+            capture_s / cpu
+        );
+    }
+    println!("{line}");
 }
 
 fn bench(c: &mut Criterion) {
@@ -108,18 +140,34 @@ fn bench(c: &mut Criterion) {
     let (x3, t3) = capture(15, &[88]);
     let cells3 = starts(&t3);
     let fs3 = t3.sample_rate;
-    realtime("4 cells, 20 MHz (30.72 Msps), one core", &x20, fs20, || {
-        track(&x20, fs20, &cells20)
-    });
+    if std::env::var_os("TRACK_SPEED_PROFILE").is_some() {
+        let (e20, f20) = track_counting(&x20, fs20, &cells20);
+        println!("profile: 4 cells, 20 MHz: {e20} epochs, {f20} cell-frames");
+        let (e3, f3) = track_counting(&x3, fs3, &cells3);
+        println!("profile: 1 cell, 3 MHz: {e3} epochs, {f3} cell-frames");
+        return;
+    }
+    realtime(
+        "4 cells, 20 MHz (30.72 Msps), one core",
+        &x20,
+        fs20,
+        true,
+        || track(&x20, fs20, &cells20),
+    );
     realtime(
         "4 cells, 20 MHz (30.72 Msps), two threads",
         &x20,
         fs20,
+        false,
         || track_two_threads(&x20, fs20, &cells20),
     );
-    realtime("1 cell, 3 MHz (3.84 Msps), one core", &x3, fs3, || {
-        track(&x3, fs3, &cells3)
-    });
+    realtime(
+        "1 cell, 3 MHz (3.84 Msps), one core",
+        &x3,
+        fs3,
+        true,
+        || track(&x3, fs3, &cells3),
+    );
     let mut g = c.benchmark_group("track_speed");
     g.sample_size(10);
     g.bench_function("4 cells 100 PRB 200 ms, one core", |b| {

@@ -1,14 +1,17 @@
 //! Loss of lock and re-acquisition (issue 4, 3e and 4.1): a cell faded out for 2 s and restored is
 //! declared lost within 200 ms, gives no pseudorange while gone, and is locked again within 500 ms of
 //! its return, both when it returns at its old timing (the widened window finds it) and when it
-//! returns far outside that window (the PSS search finds it).
+//! returns far outside that window (the PSS search finds it). After the return the SFN is read again
+//! from the MIB: a frame count gone wrong is reported and corrected (issue 4, re-acquisition).
 
 mod track_common;
 
 use num_complex::Complex64;
 use receiver::synth::{Channel, Path};
-use receiver::track::{LockEvent, TrackConfig};
-use track_common::{cell, config, engine_with_channel, start_from_truth, track_stream};
+use receiver::track::{LockEvent, TrackConfig, TrackEvent};
+use track_common::{
+    cell, config, engine_with_channel, start_from_truth, track_stream, track_stream_events,
+};
 
 const C: f64 = 299_792_458.0;
 const FS: f64 = 1.92e6;
@@ -128,4 +131,56 @@ fn fade_of_two_seconds_lost_within_200_ms_relocked_within_500_ms() {
 #[test]
 fn cell_returning_outside_the_window_is_reacquired_by_pss_search() {
     fade_and_return(150.0);
+}
+
+/// A tracker whose frame count is 5 frames off (as a cell lost for longer than the count could
+/// follow would leave it): the MIB read at the first measured frame after the return reports the
+/// mismatch as an event and its SFN is used from then on; before the loss the count is trusted.
+#[test]
+fn sfn_is_read_again_from_the_mib_after_reacquisition() {
+    let c = cell(3, 6, DELAY);
+    let cfg = config(vec![c], 4_000.0, Some(3.0), None);
+    let (mut synth, truth) = engine_with_channel(&cfg, 0, Box::new(Fade { jump: 150.0 }));
+    let mut start = start_from_truth(&truth, 0, 0.3, 0.0);
+    let true_sfn0 = start.sfn;
+    start.sfn = (true_sfn0 + 5) % 1024;
+    let (frames, events) =
+        track_stream_events(&mut synth, FS, None, &[start], &TrackConfig::default());
+    let (frames, events) = (&frames[0], &events[0]);
+    println!("events: {events:?}");
+    // Frame i of the tracker is frame i of the capture (it started at the first frame).
+    let true_sfn = |i: usize| ((usize::from(true_sfn0) + i) % 1024) as u16;
+    let mismatches: Vec<&(usize, TrackEvent)> = events
+        .iter()
+        .filter(|e| matches!(e.1, TrackEvent::SfnMismatch { .. }))
+        .collect();
+    assert_eq!(mismatches.len(), 1, "{events:?}");
+    let (
+        i,
+        TrackEvent::SfnMismatch {
+            counted, decoded, ..
+        },
+    ) = *mismatches[0]
+    else {
+        unreachable!("filtered above")
+    };
+    assert_eq!(decoded, true_sfn(i), "decoded at frame {i}");
+    assert_eq!(counted, (true_sfn(i) + 5) % 1024);
+    let t = i as f64 * 0.01;
+    assert!(
+        t >= FADE_UNTIL_S && t - FADE_UNTIL_S <= 0.5,
+        "re-read at {t:.2} s"
+    );
+    // Before the loss the (wrong) count is what the epochs carry; after the re-read, the truth.
+    for (k, f) in frames.iter().enumerate() {
+        if let Some(e) = &f.0 {
+            let want = if k < i {
+                (true_sfn(k) + 5) % 1024
+            } else {
+                true_sfn(k)
+            };
+            assert_eq!(e.sfn, want, "frame {k}");
+        }
+    }
+    assert!(frames[i..].iter().filter(|f| f.0.is_some()).count() >= 30);
 }

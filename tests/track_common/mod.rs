@@ -9,7 +9,7 @@ use receiver::synth::{
     build, lte_source, Awgn, CellSpec, Channel, SynthCell, SynthConfig, Synthesizer, Truth,
 };
 use receiver::time::Timestamp;
-use receiver::track::{CellTracker, Epoch, LockEvent, TrackCell, TrackConfig};
+use receiver::track::{CellTracker, Epoch, LockEvent, TrackCell, TrackConfig, TrackEvent};
 
 /// A config of one or more cells, cf32, no carrier phase.
 pub fn config(
@@ -97,6 +97,8 @@ pub fn engine_with_channel(
 
 /// One frame of one tracker: its epoch (None: no measurement) and lock event.
 pub type Frame = (Option<Epoch>, Option<LockEvent>);
+/// A tracker's other event, with the index of the frame it came with.
+pub type FrameEvent = (usize, TrackEvent);
 
 /// Streams `synth` block by block through one tracker per cell in `cells` (constant memory, as the
 /// CLI does): every frame's outcome per tracker, in order.
@@ -107,6 +109,18 @@ pub fn track_stream(
     cells: &[TrackCell],
     cfg: &TrackConfig,
 ) -> Vec<Vec<Frame>> {
+    track_stream_events(synth, fs, fc, cells, cfg).0
+}
+
+/// [`track_stream`], and each tracker's other events with the index of the frame they came with.
+pub fn track_stream_events(
+    synth: &mut Synthesizer,
+    fs: f64,
+    fc: Option<f64>,
+    cells: &[TrackCell],
+    cfg: &TrackConfig,
+) -> (Vec<Vec<Frame>>, Vec<Vec<FrameEvent>>) {
+    let mut events: Vec<Vec<FrameEvent>> = vec![Vec::new(); cells.len()];
     let mut trackers: Vec<CellTracker> = cells
         .iter()
         .map(|c| CellTracker::new(cfg, c, fs, fc, Timestamp::default()).expect("valid tracker"))
@@ -119,11 +133,17 @@ pub fn track_stream(
         more = synth.next_block(&mut block).expect("synthesises");
         data.extend_from_slice(&block);
         let end = start + data.len() as u64;
-        for (t, o) in trackers.iter_mut().zip(out.iter_mut()) {
+        for ((t, o), ev) in trackers
+            .iter_mut()
+            .zip(out.iter_mut())
+            .zip(events.iter_mut())
+        {
             while t.needs().1 <= end {
                 let a = t.needs().0.max(start);
                 let off = usize::try_from(a - start).expect("in the buffer");
                 o.push(t.process_frame(&data[off..], a));
+                let i = o.len() - 1;
+                ev.extend(t.take_events().into_iter().map(|e| (i, e)));
             }
         }
         if let Some(lo) = trackers.iter().map(|t| t.needs().0).min() {
@@ -134,7 +154,7 @@ pub fn track_stream(
             start += n as u64;
         }
     }
-    out
+    (out, events)
 }
 
 /// The tracker's start for truth cell `i` of `truth`, with the given timing and carrier errors.

@@ -4,17 +4,16 @@
 
 pub mod bias;
 pub mod buffer;
+mod front;
 pub mod paths;
 pub mod pseudorange;
 pub mod reacquire;
 
-use crate::acquire::demod::demod_symbol_at;
 use crate::lte::crs::{crs_symbols_in_slot, CrsTable};
 use crate::lte::numerology::{CyclicPrefix, Numerology, STANDARD_N_RB, SUBCARRIER_SPACING_HZ};
-use crate::lte::ofdm::OfdmDemodulator;
 use crate::time::Timestamp;
 use crate::{Complex32, Error, Result};
-use paths::{estimate_paths, Cfr};
+use front::Front;
 use pseudorange::{pseudorange_m, time_of_sample, SPEED_OF_LIGHT};
 use serde::{Deserialize, Serialize};
 
@@ -140,6 +139,31 @@ pub struct Epoch {
     pub strongest_minus_first_m: f64,
 }
 
+/// Frames after a re-acquisition over which the MIB is tried before the counted SFN is kept
+/// (two BCH periods: each frame's PBCH is decoded alone, so a frame lost to noise has 7 more chances).
+pub const MIB_REREAD_FRAMES: u32 = 8;
+/// The MIB decoder's sample rate (the central 6 RB, TS 36.211 6.6).
+const MIB_RATE_HZ: f64 = 1.92e6;
+
+/// Tracker events besides lock changes, polled with [`CellTracker::take_events`] (kept apart from
+/// [`LockEvent`] so that its matches elsewhere stay exhaustive).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum TrackEvent {
+    /// The MIB read after a re-acquisition gives another SFN than the tracker's frame count; the
+    /// MIB's is used from this frame on (a wrong SFN shifts the pseudorange by multiples of 10 ms
+    /// and pairs the wrong base epoch).
+    SfnMismatch {
+        pci: u16,
+        frame_start_sample: u64,
+        counted: u16,
+        decoded: u16,
+    },
+    /// No MIB decoded within [`MIB_REREAD_FRAMES`] measured frames after a re-acquisition: the
+    /// counted SFN is kept, unconfirmed.
+    SfnUnconfirmed { pci: u16, frame_start_sample: u64 },
+}
+
 /// Lock state changes, carried with the data.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LockEvent {
@@ -175,35 +199,6 @@ pub fn capture_numerology(n_rb: u16, cp: CyclicPrefix, fs: f64) -> Result<Numero
     })
 }
 
-/// Coherently averages the CRS symbols that share a pilot pattern (same subcarriers), each turned to
-/// the running sum's phase first: a frame's 20-40 symbols become 2-4, with the same total SNR, so the
-/// path fit costs a tenth. The carrier phase between symbols does not matter; the channel's shape
-/// over 10 ms does (a UAV's path Doppler spread averages the reflections down, which only helps).
-/// Symbols of different ports never mix: each antenna has its own channel.
-fn combine_same_pilots(symbols: &[Cfr], ports: &[usize]) -> Vec<Cfr> {
-    let mut groups: Vec<(usize, Cfr)> = Vec::new();
-    for (s, &port) in symbols.iter().zip(ports) {
-        let slot = groups.iter_mut().find(|(p, g)| {
-            *p == port && g.len() == s.len() && g.first().map(|p| p.0) == s.first().map(|p| p.0)
-        });
-        match slot {
-            Some((_, g)) => {
-                let c: Complex32 = g.iter().zip(s).map(|(a, b)| b.1 * a.1.conj()).sum();
-                let rot = if c.norm() > 0.0 {
-                    c.conj() / c.norm()
-                } else {
-                    Complex32::new(1.0, 0.0)
-                };
-                for (a, b) in g.iter_mut().zip(s) {
-                    a.1 += b.1 * rot;
-                }
-            }
-            None => groups.push((port, s.clone())),
-        }
-    }
-    groups.into_iter().map(|g| g.1).collect()
-}
-
 /// Tracks one cell frame by frame.
 #[derive(Debug)]
 pub struct CellTracker {
@@ -211,7 +206,7 @@ pub struct CellTracker {
     cell: TrackCell,
     num: Numerology,
     crs: CrsTable,
-    demod: OfdmDemodulator,
+    front: Front,
     fs: f64,
     fc: Option<f64>,
     t0: Timestamp,
@@ -230,6 +225,9 @@ pub struct CellTracker {
     /// The PSS correlator of the cell's N_ID_2, planned at the first search.
     searcher: Option<reacquire::PssSearcher>,
     reacquisitions: u32,
+    /// After a loss of lock: the measured frames that have tried to re-read the SFN from the MIB.
+    sfn_reread: Option<u32>,
+    events: Vec<TrackEvent>,
 }
 
 impl CellTracker {
@@ -248,7 +246,7 @@ impl CellTracker {
         Ok(CellTracker {
             cfg: cfg.clone(),
             crs: CrsTable::new(cell.pci, &num),
-            demod: OfdmDemodulator::new(&num),
+            front: Front::new(&num),
             num,
             fs,
             fc: fc.filter(|f| f.is_finite() && *f > 0.0),
@@ -264,6 +262,8 @@ impl CellTracker {
             ever_locked: false,
             searcher: None,
             reacquisitions: 0,
+            sfn_reread: None,
+            events: Vec::new(),
             cell: cell.clone(),
         })
     }
@@ -280,6 +280,72 @@ impl CellTracker {
     /// How many times a PSS search moved the tracker to a new timing.
     pub fn reacquisitions(&self) -> u32 {
         self.reacquisitions
+    }
+
+    /// The events since the last call (SFN re-reads after re-acquisition).
+    pub fn take_events(&mut self) -> Vec<TrackEvent> {
+        std::mem::take(&mut self.events)
+    }
+
+    /// The SFN of the frame whose first sample is `start` (capture samples), from its MIB: the
+    /// first subframe and a half cut from `buf`, the carrier removed, resampled to 1.92 Msps and
+    /// given to the acquisition's decoder. None if the PBCH does not decode.
+    fn read_sfn(&self, buf: &[Complex32], buf_start: u64, start: f64) -> Option<u16> {
+        let ratio = self.fs / MIB_RATE_HZ;
+        let rel = start - buf_start as f64;
+        // Some samples ahead of the frame where the buffer has them: the resampler's circular
+        // edges then fall before the PBCH, which sits 0.5 ms into the subframe.
+        let i0 = (rel.floor() - 16.0 * ratio).max(0.0) as usize;
+        let i1 =
+            ((rel + 1.5 * self.num.samples_per_subframe() as f64).ceil() as usize).min(buf.len());
+        let mut seg = buf.get(i0..i1)?.to_vec();
+        crate::dsp::rotate::rotate_in_place(&mut seg, -self.cfo_hz, self.fs, 0.0);
+        let y = crate::dsp::resample::resample_fft(&seg, self.fs, MIB_RATE_HZ).ok()?;
+        let at = (rel - i0 as f64) / ratio;
+        crate::acquire::mib::decode_mib(&y, self.cell.pci, self.cell.cp, at).map(|m| m.sfn_first)
+    }
+
+    /// After a loss of lock, at a measured frame starting at `start`: re-reads the SFN, replacing
+    /// the count on a mismatch. False while the SFN is still unconfirmed (the frame's epoch is held
+    /// back: its pseudorange could be off by whole frames).
+    fn check_sfn(&mut self, buf: &[Complex32], buf_start: u64, start: f64) -> bool {
+        let Some(tries) = self.sfn_reread else {
+            return true;
+        };
+        let at = start.max(0.0) as u64;
+        match self.read_sfn(buf, buf_start, start) {
+            Some(sfn) => {
+                if sfn != self.sfn {
+                    tracing::warn!(
+                        pci = self.cell.pci,
+                        counted = self.sfn,
+                        decoded = sfn,
+                        "SFN after re-acquisition differs from the frame count"
+                    );
+                    self.events.push(TrackEvent::SfnMismatch {
+                        pci: self.cell.pci,
+                        frame_start_sample: at,
+                        counted: self.sfn,
+                        decoded: sfn,
+                    });
+                    self.sfn = sfn;
+                }
+                self.sfn_reread = None;
+                true
+            }
+            None if tries + 1 >= MIB_REREAD_FRAMES => {
+                self.events.push(TrackEvent::SfnUnconfirmed {
+                    pci: self.cell.pci,
+                    frame_start_sample: at,
+                });
+                self.sfn_reread = None;
+                true
+            }
+            None => {
+                self.sfn_reread = Some(tries + 1);
+                false
+            }
+        }
     }
 
     /// Whether this frame, if it has no measurement, is followed by a PSS search.
@@ -366,6 +432,7 @@ impl CellTracker {
                 self.nco_phase0 += self.cfg.pll_phase_gain * phase_err
                     - 2.0 * std::f64::consts::PI * df * s / self.fs;
                 let start = s + d;
+                let sfn_known = self.check_sfn(buf, buf_start, start);
                 let t = time_of_sample(self.t0, start, self.fs);
                 let n = self.num.fft_size as f64;
                 let var_samples = n * n
@@ -378,7 +445,7 @@ impl CellTracker {
                 if self.fc.is_none() {
                     self.rate_samples += 0.1 * self.cfg.dll_gain * d;
                 }
-                Some(Epoch {
+                sfn_known.then(|| Epoch {
                     t,
                     pci: self.cell.pci,
                     sfn: self.sfn,
@@ -398,6 +465,7 @@ impl CellTracker {
                 self.misses += 1;
                 if self.locked && self.misses >= self.cfg.loss_frames {
                     self.locked = false;
+                    self.sfn_reread = Some(0);
                     event = Some(LockEvent::Lost {
                         pci: self.cell.pci,
                         frame_start_sample: s.max(0.0) as u64,
@@ -462,16 +530,14 @@ impl CellTracker {
         buf_start: u64,
         s: f64,
     ) -> Option<(f64, paths::DelayEstimate, f64, f64)> {
-        let num = self.num.clone();
+        let num = &self.num;
         let per_slot = num.cp.symbols_per_slot();
         let sub_len = num.samples_per_subframe() as f64;
         let n_ports: u8 = if self.cell.ports >= 2 { 2 } else { 1 };
-        let mut res = vec![Complex32::default(); num.n_sc()];
-        let mut symbols: Vec<Cfr> = Vec::new();
-        let mut times: Vec<(f64, usize)> = Vec::new();
-        let w_nco = 2.0 * std::f64::consts::PI * self.cfo_hz / self.fs;
-        let mut tmp = vec![Complex32::default(); num.fft_size + 2];
+        let n = num.fft_size;
+        let w_nco = std::f64::consts::TAU * self.cfo_hz / self.fs;
         let stretch = 1.0 + self.rate() / self.frame_len();
+        self.front.start_frame(w_nco);
         for sf in 0..10usize {
             for l_sf in 0..num.symbols_per_subframe() {
                 let l = l_sf % per_slot;
@@ -486,63 +552,28 @@ impl CellTracker {
                     return None;
                 }
                 let off = (bi - buf_start as f64) as usize;
-                if off + num.fft_size > buf.len() {
-                    return None;
-                }
-                // Remove the carrier with the NCO (phase continuous over the capture), then demodulate.
-                // The NCO's phasor steps by one complex multiply per sample (f64: the drift over
-                // one symbol's 2048 steps is ~1e-13), its start computed exactly per symbol.
-                tmp.truncate(0);
+                let x = buf.get(off..off + n)?;
+                // The carrier removed by the NCO (phase continuous over the capture): its phasors
+                // over the window from the frame's table, the symbol's start phase on the pilots.
+                self.front.demod(x);
                 let ph0 = -(self.nco_phase0 + w_nco * bi).rem_euclid(std::f64::consts::TAU);
-                let step = num_complex::Complex64::from_polar(1.0, -w_nco);
-                let mut ph = num_complex::Complex64::from_polar(1.0, ph0);
-                for v in &buf[off..off + num.fft_size] {
-                    tmp.push(v * Complex32::new(ph.re as f32, ph.im as f32));
-                    ph *= step;
-                }
+                let c = num_complex::Complex64::from_polar(1.0, ph0);
                 // Demodulated at the whole-sample window; the fraction `frac` (the symbol sits
                 // that late in the window) is undone on the pilots only, as a phase per subcarrier.
-                let frac = body - bi;
-                if !demod_symbol_at(&mut self.demod, &num, &tmp, 0.0, &mut res) {
-                    return None;
-                }
+                let wf = std::f64::consts::TAU * (body - bi) / n as f64;
                 for port in 0..n_ports {
-                    let Some(c) = self.crs.in_subframe(port, sf, l_sf) else {
-                        continue;
-                    };
-                    let wf = 2.0 * std::f64::consts::PI * frac / num.fft_size as f64;
-                    let cfr: Cfr = c
-                        .iter()
-                        .map(|(k, v)| {
-                            let f = num.subcarrier_freq_index(k) as f64;
-                            let undo = Complex32::from_polar(1.0, (wf * f) as f32);
-                            (f, res[k] * v.conj() * undo)
-                        })
-                        .collect();
-                    symbols.push(cfr);
-                    times.push((body, usize::from(port)));
+                    if let Some(crs) = self.crs.in_subframe(port, sf, l_sf) {
+                        self.front
+                            .add_pilots(port, crs.offset, crs.values, c, wf, body);
+                    }
                 }
             }
         }
         let w = self.window();
-        let ports: Vec<usize> = times.iter().map(|t| t.1).collect();
-        let groups = combine_same_pilots(&symbols, &ports);
-        let est = estimate_paths(&groups, num.fft_size as f64, -w, w, self.cfg.min_total_snr)?;
+        let est = self.front.estimate(-w, w, self.cfg.min_total_snr)?;
         // Carrier: the first path's complex amplitude per symbol (port 0 only: port 1 has its own
         // channel phase).
-        let wd = 2.0 * std::f64::consts::PI * est.first_path / num.fft_size as f64;
-        let amps: Vec<(f64, Complex32)> = symbols
-            .iter()
-            .zip(&times)
-            .filter(|(_, t)| t.1 == 0)
-            .map(|(sym, t)| {
-                let a: Complex32 = sym
-                    .iter()
-                    .map(|&(f, z)| z * Complex32::from_polar(1.0, (wd * f) as f32))
-                    .sum();
-                (t.0, a)
-            })
-            .collect();
+        let amps = self.front.port0_amplitudes(est.first_path);
         let mut r = Complex32::default();
         let mut dt_sum = 0.0;
         for p in amps.windows(2) {

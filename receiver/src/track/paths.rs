@@ -4,6 +4,9 @@
 
 use crate::Complex32;
 use num_complex::Complex64;
+use rustfft::FftPlanner;
+use std::cell::RefCell;
+use std::f64::consts::TAU;
 
 /// At most this many paths are fitted: the LOS and the two strongest echoes capture the bias that
 /// matters at LTE bandwidths (the paper's Section III.B reasons with the first reflection only).
@@ -23,12 +26,35 @@ const MIN_RESOLVED: f64 = 1.0;
 /// Joint refinement stops once no delay moved by more than this fraction of the resolution in a
 /// sweep (1e-4 of a resolution cell: under 1 cm at 20 MHz, 10 cm at 1.4 MHz).
 const REFINE_TOL: f64 = 1e-4;
-/// Golden-section iterations of each one-dimensional delay refinement (window / 1.6^n).
-const GOLDEN_ITERS: usize = 24;
+/// Each one-dimensional delay search ends once the minimum is bracketed to this fraction of its
+/// starting interval (about what the 24 golden-section steps of earlier versions reached, 1e-5:
+/// under 0.1 mm at 20 MHz, 2 mm at 1.4 MHz).
+const BRENT_TOL: f64 = 2.5e-6;
+/// Evaluations after which a delay search stops regardless (Brent needs ~10 on these costs; this
+/// bounds the rare non-smooth case).
+const BRENT_MAX_EVALS: usize = 60;
+
+/// Two pilots belong to one uniform run if their spacing equals the run's within this (subcarrier
+/// spacings; pilot frequencies are whole subcarrier indices, so any real change of spacing is >= 1).
+const RUN_TOL: f64 = 1e-9;
+/// Phasor lanes stepped side by side in the pilot loops: four independent recurrences let the CPU
+/// overlap their multiplies instead of waiting on one chain.
+const LANES: usize = 4;
+/// |sin x| under which sin(M x) / sin(x) is taken by its limit M cos(M x) / cos(x) (x within 1e-9
+/// of a multiple of pi: the limit's error, O((M dx)^2), is below 1e-12 for M < 1000).
+const DIRICHLET_LIMIT: f64 = 1e-9;
 
 /// The CRS least-squares estimates of one OFDM symbol: (frequency index in subcarrier spacings,
 /// received * conj(pilot)).
 pub type Cfr = Vec<(f64, Complex32)>;
+
+/// The pilots of one symbol as slices side by side: frequency indices (subcarrier spacings) and
+/// received * conj(pilot). The tracker's form (no per-symbol allocation); [`Cfr`] is the other.
+#[derive(Debug, Clone, Copy)]
+pub struct Pilots<'a> {
+    pub freqs: &'a [f64],
+    pub values: &'a [Complex32],
+}
 
 /// One fitted path.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,44 +82,65 @@ pub struct DelayEstimate {
     pub rms_freq: f64,
 }
 
-/// exp(-j 2 pi f d / N) over the pilot frequencies f of a symbol, in order: a recurrence across
-/// uniformly spaced pilots (one complex multiply each instead of a sin/cos, the path fit's hot loop),
-/// restarted exactly wherever the spacing changes (the DC gap). f64 keeps the drift over a symbol's
-/// few hundred pilots under 1e-12.
-struct Steer {
-    w: f64,
-    last: f64,
-    df: f64,
-    step: Complex64,
-    ph: Complex64,
+/// sum z_m exp(j theta (f0 + df m)) over pilots given in f32 (the carrier's per-symbol amplitude).
+pub(crate) fn run_steer_f32(values: &[Complex32], f0: f64, df: f64, theta: f64) -> Complex64 {
+    let (mut pr, mut pi) = lanes_start(Complex64::new(1.0, 0.0), theta * f0, theta * df);
+    let s4 = Complex64::from_polar(1.0, theta * df * LANES as f64);
+    let (mut ar, mut ai) = ([0.0f64; LANES], [0.0f64; LANES]);
+    let n = values.len() / LANES * LANES;
+    for z in values[..n].chunks_exact(LANES) {
+        for l in 0..LANES {
+            let (zr, zi) = (f64::from(z[l].re), f64::from(z[l].im));
+            ar[l] += zr * pr[l] - zi * pi[l];
+            ai[l] += zr * pi[l] + zi * pr[l];
+        }
+        lanes_step(&mut pr, &mut pi, s4);
+    }
+    for (l, z) in values[n..].iter().enumerate() {
+        let (zr, zi) = (f64::from(z.re), f64::from(z.im));
+        ar[l] += zr * pr[l] - zi * pi[l];
+        ai[l] += zr * pi[l] + zi * pr[l];
+    }
+    Complex64::new(ar.iter().sum(), ai.iter().sum())
 }
 
-impl Steer {
-    fn new(n_fft: f64, delay: f64) -> Self {
-        Steer {
-            w: -2.0 * std::f64::consts::PI * delay / n_fft,
-            last: f64::NAN,
-            df: f64::NAN,
-            step: Complex64::new(1.0, 0.0),
-            ph: Complex64::new(1.0, 0.0),
+/// out[m] = a exp(j (phi0 + m dphi)), in f32 (the tracker's per-symbol phase ramps).
+pub(crate) fn phasors_into(out: &mut [Complex32], a: Complex64, phi0: f64, dphi: f64) {
+    let (mut pr, mut pi) = lanes_start(a, phi0, dphi);
+    let s4 = Complex64::from_polar(1.0, dphi * LANES as f64);
+    let n = out.len() / LANES * LANES;
+    for o in out[..n].chunks_exact_mut(LANES) {
+        for l in 0..LANES {
+            o[l] = Complex32::new(pr[l] as f32, pi[l] as f32);
         }
+        lanes_step(&mut pr, &mut pi, s4);
     }
+    for (l, o) in out[n..].iter_mut().enumerate() {
+        *o = Complex32::new(pr[l] as f32, pi[l] as f32);
+    }
+}
 
-    /// The phasor at pilot frequency `f` (called with the symbol's pilots in order).
-    #[inline]
-    fn at(&mut self, f: f64) -> Complex64 {
-        let df = f - self.last;
-        if (df - self.df).abs() < 1e-9 {
-            self.ph *= self.step;
-        } else {
-            if df.is_finite() {
-                self.df = df;
-                self.step = Complex64::from_polar(1.0, self.w * df);
-            }
-            self.ph = Complex64::from_polar(1.0, self.w * f);
-        }
-        self.last = f;
-        self.ph
+/// The phasors a exp(j (phi0 + l dphi)) of lanes l < LANES, real and imaginary parts apart.
+#[inline]
+fn lanes_start(a: Complex64, phi0: f64, dphi: f64) -> ([f64; LANES], [f64; LANES]) {
+    let s = Complex64::from_polar(1.0, dphi);
+    let mut p = a * Complex64::from_polar(1.0, phi0);
+    let (mut pr, mut pi) = ([0.0f64; LANES], [0.0f64; LANES]);
+    for l in 0..LANES {
+        pr[l] = p.re;
+        pi[l] = p.im;
+        p *= s;
+    }
+    (pr, pi)
+}
+
+/// Every lane's phasor times `s`.
+#[inline]
+fn lanes_step(pr: &mut [f64; LANES], pi: &mut [f64; LANES], s: Complex64) {
+    for l in 0..LANES {
+        let t = pr[l] * s.re - pi[l] * s.im;
+        pi[l] = pr[l] * s.im + pi[l] * s.re;
+        pr[l] = t;
     }
 }
 
@@ -102,50 +149,202 @@ fn c64(z: Complex32) -> Complex64 {
     Complex64::new(f64::from(z.re), f64::from(z.im))
 }
 
-/// The Gram matrix A^H A (p x p, row-major) of the steering vectors of `delays` over the pilots of
-/// `cfr`: it depends on the pilot frequencies only, so symbols sharing a pilot pattern share it.
-fn gram(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> Vec<Complex64> {
-    let p = delays.len();
-    let mut g = vec![Complex64::new(0.0, 0.0); p * p];
-    let mut col = vec![Complex64::new(0.0, 0.0); p];
-    let mut steer: Vec<Steer> = delays.iter().map(|&d| Steer::new(n_fft, d)).collect();
-    for &(f, _) in cfr {
-        for (c, st) in col.iter_mut().zip(steer.iter_mut()) {
-            *c = st.at(f);
+/// Pilots `start..start + len` at frequencies `f0 + df * m`, m < len: an LTE symbol's pilots are two
+/// such runs (either side of the unused DC subcarrier). Over a run the steering phasors step by
+/// recurrence and the Gram entries have a closed form (a Dirichlet kernel).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Run {
+    f0: f64,
+    /// 0 for a lone pilot.
+    df: f64,
+    start: usize,
+    len: usize,
+}
+
+fn runs_of(freqs: &[f64]) -> Vec<Run> {
+    let mut runs = Vec::new();
+    let mut i = 0;
+    while i < freqs.len() {
+        let df = freqs.get(i + 1).map_or(0.0, |f| f - freqs[i]);
+        let mut len = 1;
+        while i + len < freqs.len() && ((freqs[i + len] - freqs[i + len - 1]) - df).abs() < RUN_TOL
+        {
+            len += 1;
         }
-        for r in 0..p {
-            for c in r..p {
-                g[r * p + c] += col[r].conj() * col[c];
-            }
+        runs.push(Run {
+            f0: freqs[i],
+            df: if len > 1 { df } else { 0.0 },
+            start: i,
+            len,
+        });
+        i += len;
+    }
+    runs
+}
+
+/// A pilot layout shared by symbols (same frequencies): they share its Gram matrices.
+#[derive(Debug, Clone, PartialEq)]
+struct Pattern {
+    runs: Vec<Run>,
+    count: usize,
+}
+
+impl Pattern {
+    /// sum exp(j phi f) over the pattern's frequencies, in closed form per run: the Gram entry
+    /// A^H A (r, c) of steering vectors at delays d_r, d_c is this at phi = 2 pi (d_r - d_c) / N.
+    fn kernel(&self, phi: f64) -> Complex64 {
+        self.runs
+            .iter()
+            .map(|r| {
+                if r.len == 1 {
+                    return Complex64::from_polar(1.0, phi * r.f0);
+                }
+                let m = r.len as f64;
+                let x = 0.5 * phi * r.df;
+                let s = x.sin();
+                let ratio = if s.abs() < DIRICHLET_LIMIT {
+                    m * (m * x).cos() / x.cos()
+                } else {
+                    (m * x).sin() / s
+                };
+                Complex64::from_polar(1.0, phi * (r.f0 + 0.5 * r.df * (m - 1.0))) * ratio
+            })
+            .sum()
+    }
+
+    /// The frequencies, in order.
+    fn freqs(&self) -> impl Iterator<Item = f64> + '_ {
+        self.runs
+            .iter()
+            .flat_map(|r| (0..r.len).map(move |m| r.f0 + r.df * m as f64))
+    }
+}
+
+/// One symbol's pilots in f64, real and imaginary parts apart (the loops' layout).
+#[derive(Debug, Clone)]
+struct Sym {
+    re: Vec<f64>,
+    im: Vec<f64>,
+    pattern: usize,
+}
+
+/// sum z_m exp(j theta (f0 + df m)) over one run.
+fn run_dtft(re: &[f64], im: &[f64], f0: f64, df: f64, theta: f64) -> Complex64 {
+    let s = Complex64::from_polar(1.0, theta * df);
+    let mut p = Complex64::from_polar(1.0, theta * f0);
+    let (mut pr, mut pi) = ([0.0f64; LANES], [0.0f64; LANES]);
+    for l in 0..LANES {
+        pr[l] = p.re;
+        pi[l] = p.im;
+        p *= s;
+    }
+    let s4 = Complex64::from_polar(1.0, theta * df * LANES as f64);
+    let (cr, ci) = (s4.re, s4.im);
+    let (mut ar, mut ai) = ([0.0f64; LANES], [0.0f64; LANES]);
+    let n = re.len() / LANES * LANES;
+    for (zr, zi) in re[..n].chunks_exact(LANES).zip(im[..n].chunks_exact(LANES)) {
+        for l in 0..LANES {
+            ar[l] += zr[l] * pr[l] - zi[l] * pi[l];
+            ai[l] += zr[l] * pi[l] + zi[l] * pr[l];
+            let t = pr[l] * cr - pi[l] * ci;
+            pi[l] = pr[l] * ci + pi[l] * cr;
+            pr[l] = t;
         }
     }
+    for (l, j) in (n..re.len()).enumerate() {
+        ar[l] += re[j] * pr[l] - im[j] * pi[l];
+        ai[l] += re[j] * pi[l] + im[j] * pr[l];
+    }
+    Complex64::new(ar.iter().sum(), ai.iter().sum())
+}
+
+/// z_m += a exp(j theta (f0 + df m)) over one run.
+fn run_axpy(re: &mut [f64], im: &mut [f64], f0: f64, df: f64, theta: f64, a: Complex64) {
+    let s = Complex64::from_polar(1.0, theta * df);
+    let mut p = a * Complex64::from_polar(1.0, theta * f0);
+    let (mut pr, mut pi) = ([0.0f64; LANES], [0.0f64; LANES]);
+    for l in 0..LANES {
+        pr[l] = p.re;
+        pi[l] = p.im;
+        p *= s;
+    }
+    let s4 = Complex64::from_polar(1.0, theta * df * LANES as f64);
+    let (cr, ci) = (s4.re, s4.im);
+    let n = re.len() / LANES * LANES;
+    for (zr, zi) in re[..n]
+        .chunks_exact_mut(LANES)
+        .zip(im[..n].chunks_exact_mut(LANES))
+    {
+        for l in 0..LANES {
+            zr[l] += pr[l];
+            zi[l] += pi[l];
+            let t = pr[l] * cr - pi[l] * ci;
+            pi[l] = pr[l] * ci + pi[l] * cr;
+            pr[l] = t;
+        }
+    }
+    let len = re.len();
+    for (l, j) in (n..len).enumerate() {
+        re[j] += pr[l];
+        im[j] += pi[l];
+    }
+}
+
+impl Sym {
+    /// A^H y for a steering vector at delay d: sum z exp(j theta f), theta = 2 pi d / N.
+    fn dtft(&self, pat: &Pattern, theta: f64) -> Complex64 {
+        pat.runs
+            .iter()
+            .map(|r| {
+                let e = r.start + r.len;
+                run_dtft(
+                    &self.re[r.start..e],
+                    &self.im[r.start..e],
+                    r.f0,
+                    r.df,
+                    theta,
+                )
+            })
+            .sum()
+    }
+
+    /// Adds the path a exp(-j theta f) (a path at delay d: theta = 2 pi d / N).
+    fn add_path(&mut self, pat: &Pattern, theta: f64, a: Complex64) {
+        for r in &pat.runs {
+            let e = r.start + r.len;
+            run_axpy(
+                &mut self.re[r.start..e],
+                &mut self.im[r.start..e],
+                r.f0,
+                r.df,
+                -theta,
+                a,
+            );
+        }
+    }
+
+    fn energy(&self) -> f64 {
+        self.re
+            .iter()
+            .zip(&self.im)
+            .map(|(a, b)| a * a + b * b)
+            .sum()
+    }
+}
+
+/// Solves (G + reg I) x = b (p <= MAX_PATHS, G row-major p x p) by Gaussian elimination with partial
+/// pivoting; the light regularisation keeps coinciding delays from making G singular.
+fn solve(g_in: &[Complex64], b_in: &[Complex64], n_pilots: usize) -> [Complex64; MAX_PATHS] {
+    let p = b_in.len().min(MAX_PATHS);
+    let zero = Complex64::new(0.0, 0.0);
+    let mut g = [zero; MAX_PATHS * MAX_PATHS];
+    let mut b = [zero; MAX_PATHS];
     for r in 0..p {
-        for c in 0..r {
-            g[r * p + c] = g[c * p + r].conj();
+        b[r] = b_in[r];
+        for c in 0..p {
+            g[r * p + c] = g_in[r * p + c];
         }
     }
-    g
-}
-
-/// A^H y for the steering vectors of `delays`, and ||y||^2.
-fn rhs(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> (Vec<Complex64>, f64) {
-    let mut b = vec![Complex64::new(0.0, 0.0); delays.len()];
-    let mut steer: Vec<Steer> = delays.iter().map(|&d| Steer::new(n_fft, d)).collect();
-    let mut yy = 0.0;
-    for &(f, z) in cfr {
-        let z = c64(z);
-        yy += z.norm_sqr();
-        for (br, st) in b.iter_mut().zip(steer.iter_mut()) {
-            *br += st.at(f).conj() * z;
-        }
-    }
-    (b, yy)
-}
-
-/// Solves (G + reg I) x = b by Gaussian elimination with partial pivoting; the light regularisation
-/// keeps coinciding delays from making G singular.
-fn solve(mut g: Vec<Complex64>, mut b: Vec<Complex64>, n_pilots: usize) -> Vec<Complex64> {
-    let p = b.len();
     let reg = 1e-9 * n_pilots as f64;
     for r in 0..p {
         g[r * p + r] += reg;
@@ -171,7 +370,7 @@ fn solve(mut g: Vec<Complex64>, mut b: Vec<Complex64>, n_pilots: usize) -> Vec<C
             b[r] -= m * v;
         }
     }
-    let mut x = vec![Complex64::new(0.0, 0.0); p];
+    let mut x = [zero; MAX_PATHS];
     for r in (0..p).rev() {
         let mut acc = b[r];
         for k in r + 1..p {
@@ -182,192 +381,120 @@ fn solve(mut g: Vec<Complex64>, mut b: Vec<Complex64>, n_pilots: usize) -> Vec<C
     x
 }
 
-/// Least-squares complex amplitudes of paths at `delays` in one symbol, and the residual energy
-/// ||y||^2 - Re(b^H x) of the fit (the normal equations (A^H A) x = A^H y).
-fn ls_fit(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> (Vec<Complex64>, f64) {
-    let g = gram(cfr, n_fft, delays);
-    let (b, yy) = rhs(cfr, n_fft, delays);
-    let x = solve(g, b.clone(), cfr.len());
-    let explained: f64 = b.iter().zip(&x).map(|(b, x)| (b.conj() * x).re).sum();
-    (x, (yy - explained).max(0.0))
+/// The Gram matrix A^H A (p x p, row-major) of the steering vectors of `delays` over `pat`.
+fn gram(pat: &Pattern, n_fft: f64, delays: &[f64]) -> Vec<Complex64> {
+    let p = delays.len();
+    let mut g = vec![Complex64::new(pat.count as f64, 0.0); p * p];
+    for r in 0..p {
+        for c in r + 1..p {
+            let v = pat.kernel(TAU * (delays[r] - delays[c]) / n_fft);
+            g[r * p + c] = v;
+            g[c * p + r] = v.conj();
+        }
+    }
+    g
 }
 
-/// Least-squares complex amplitudes of paths at `delays` in one symbol.
-fn ls_amplitudes(cfr: &Cfr, n_fft: f64, delays: &[f64]) -> Vec<Complex32> {
-    ls_fit(cfr, n_fft, delays)
-        .0
-        .iter()
-        .map(|v| Complex32::new(v.re as f32, v.im as f32))
-        .collect()
-}
-
-/// Residual energy after the least-squares fit of paths at `delays` in every symbol.
-fn projection_cost(symbols: &[Cfr], n_fft: f64, delays: &[f64]) -> f64 {
-    // Symbols of the same pilot pattern (first frequency and count) share one Gram matrix.
-    let mut grams: Vec<(Option<f64>, usize, Vec<Complex64>)> = Vec::new();
-    let mut cost = 0.0;
-    for s in symbols {
-        let key = (s.first().map(|p| p.0), s.len());
-        let g = match grams.iter().find(|g| (g.0, g.1) == key) {
-            Some(g) => g.2.clone(),
-            None => {
-                let g = gram(s, n_fft, delays);
-                grams.push((key.0, key.1, g.clone()));
-                g
+/// Minimises `f` on [a, b] by Brent's method: parabolic steps through the three best points while
+/// they behave, golden-section steps otherwise. The costs here are smooth near their minima, so it
+/// needs ~10 evaluations where golden section needs 26 for the same final interval.
+fn brent_min(mut a: f64, mut b: f64, mut f: impl FnMut(f64) -> f64) -> f64 {
+    const CGOLD: f64 = 0.381_966_011_250_105_1;
+    let tol = BRENT_TOL * (b - a);
+    let mut x = a + CGOLD * (b - a);
+    let (mut w, mut v) = (x, x);
+    let mut fx = f(x);
+    let (mut fw, mut fv) = (fx, fx);
+    // d: the last step; e: the step before it (a parabolic step must beat half of it).
+    let (mut d, mut e) = (0.0f64, 0.0f64);
+    for _ in 0..BRENT_MAX_EVALS {
+        let xm = 0.5 * (a + b);
+        if (x - xm).abs() <= 2.0 * tol - 0.5 * (b - a) {
+            break;
+        }
+        let mut parabolic = false;
+        if e.abs() > tol {
+            let r = (x - w) * (fx - fv);
+            let mut q = (x - v) * (fx - fw);
+            let mut p = (x - v) * q - (x - w) * r;
+            q = 2.0 * (q - r);
+            if q > 0.0 {
+                p = -p;
             }
-        };
-        let (b, yy) = rhs(s, n_fft, delays);
-        let x = solve(g, b.clone(), s.len());
-        let explained: f64 = b.iter().zip(&x).map(|(b, x)| (b.conj() * x).re).sum();
-        cost += (yy - explained).max(0.0);
-    }
-    cost
-}
-
-/// Minimises `f` on [a, b] by golden-section search.
-fn golden_min(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
-    let (mut fc, mut fd) = (f(c), f(d));
-    for _ in 0..GOLDEN_ITERS {
-        if fc < fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - g * (b - a);
-            fc = f(c);
-        } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + g * (b - a);
-            fd = f(d);
-        }
-    }
-    0.5 * (a + b)
-}
-
-/// Per-symbol complex amplitude of a path at `delay` (samples, N-point FFT), from residual `cfr`.
-fn amplitude(cfr: &Cfr, n_fft: f64, delay: f64) -> Complex32 {
-    let mut st = Steer::new(n_fft, delay);
-    let s: Complex64 = cfr.iter().map(|&(f, z)| c64(z) * st.at(f).conj()).sum();
-    let a = s / cfr.len().max(1) as f64;
-    Complex32::new(a.re as f32, a.im as f32)
-}
-
-fn energy(symbols: &[Cfr], n_fft: f64, delay: f64) -> f64 {
-    symbols
-        .iter()
-        .map(|s| f64::from(amplitude(s, n_fft, delay).norm_sqr()))
-        .sum()
-}
-
-fn subtract(symbols: &mut [Cfr], n_fft: f64, delay: f64, amps: &[Complex32], sign: f32) {
-    for (s, &a) in symbols.iter_mut().zip(amps) {
-        let mut st = Steer::new(n_fft, delay);
-        let a = c64(a) * f64::from(sign);
-        for (f, z) in s.iter_mut() {
-            let m = a * st.at(*f);
-            *z -= Complex32::new(m.re as f32, m.im as f32);
-        }
-    }
-}
-
-/// The best delay of the energy on a grid at least as fine as `grid` points over [lo, hi], and the
-/// grid's step: the whole delay profile of each symbol by one inverse FFT over its (integer) pilot
-/// frequencies, zero-padded so that the FFT's delay spacing N / P is that fine, instead of a
-/// correlation per grid point (the fit's costliest loop at 20 MHz: ~700 points x 800 pilots).
-/// None if the pilot frequencies are not whole subcarrier indices.
-fn grid_argmax_fft(
-    symbols: &[Cfr],
-    n_fft: f64,
-    lo: f64,
-    hi: f64,
-    grid: usize,
-) -> Option<(f64, f64)> {
-    let fmin = symbols
-        .iter()
-        .flatten()
-        .map(|p| p.0)
-        .fold(f64::INFINITY, f64::min);
-    let fmax = symbols
-        .iter()
-        .flatten()
-        .map(|p| p.0)
-        .fold(f64::NEG_INFINITY, f64::max);
-    if !(fmin.is_finite() && fmax.is_finite())
-        || symbols.iter().flatten().any(|p| p.0.fract() != 0.0)
-        || hi - lo >= n_fft
-    {
-        return None;
-    }
-    let want = (grid.max(1) as f64 * n_fft / (hi - lo)).ceil() as usize;
-    let p = want.max((fmax - fmin) as usize + 1).next_power_of_two();
-    let fft = rustfft::FftPlanner::<f32>::new().plan_fft_inverse(p);
-    let mut buf = vec![Complex32::default(); p];
-    let mut scratch = vec![Complex32::default(); fft.get_inplace_scratch_len()];
-    let step = n_fft / p as f64;
-    let i_lo = (lo / step).ceil() as i64;
-    let i_hi = (hi / step).floor() as i64;
-    let mut power = vec![0.0f64; usize::try_from(i_hi - i_lo + 1).ok()?];
-    for s in symbols {
-        buf.fill(Complex32::default());
-        for &(f, z) in s {
-            buf[(f - fmin) as usize] += z;
-        }
-        fft.process_with_scratch(&mut buf, &mut scratch);
-        for (j, pw) in power.iter_mut().enumerate() {
-            let i = (i_lo + j as i64).rem_euclid(p as i64) as usize;
-            *pw += f64::from(buf[i].norm_sqr());
-        }
-    }
-    let j = power
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.total_cmp(b.1))
-        .map(|(j, _)| j)?;
-    Some(((i_lo + j as i64) as f64 * step, step))
-}
-
-/// Maximises the energy over [lo, hi] by a grid of `grid` points and golden-section refinement.
-fn argmax(symbols: &[Cfr], n_fft: f64, lo: f64, hi: f64, grid: usize) -> f64 {
-    let (best, step) = match grid_argmax_fft(symbols, n_fft, lo, hi, grid) {
-        Some(b) => b,
-        None => {
-            let step = (hi - lo) / grid.max(1) as f64;
-            let mut best = lo;
-            let mut best_e = f64::MIN;
-            for i in 0..=grid {
-                let t = lo + i as f64 * step;
-                let e = energy(symbols, n_fft, t);
-                if e > best_e {
-                    best_e = e;
-                    best = t;
+            q = q.abs();
+            let e_prev = e;
+            e = d;
+            if p.abs() < (0.5 * q * e_prev).abs() && p > q * (a - x) && p < q * (b - x) {
+                d = p / q;
+                let u = x + d;
+                if u - a < 2.0 * tol || b - u < 2.0 * tol {
+                    d = tol.copysign(xm - x);
                 }
+                parabolic = true;
             }
-            (best, step)
         }
-    };
-    let (mut a, mut b) = ((best - step).max(lo), (best + step).min(hi));
-    let g = 0.5 * (5f64.sqrt() - 1.0);
-    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
-    let (mut ec, mut ed) = (energy(symbols, n_fft, c), energy(symbols, n_fft, d));
-    for _ in 0..GOLDEN_ITERS {
-        if ec > ed {
-            b = d;
-            d = c;
-            ed = ec;
-            c = b - g * (b - a);
-            ec = energy(symbols, n_fft, c);
+        if !parabolic {
+            e = if x >= xm { a - x } else { b - x };
+            d = CGOLD * e;
+        }
+        let u = if d.abs() >= tol {
+            x + d
         } else {
-            a = c;
-            c = d;
-            ec = ed;
-            d = a + g * (b - a);
-            ed = energy(symbols, n_fft, d);
+            x + tol.copysign(d)
+        };
+        let fu = f(u);
+        if fu <= fx {
+            if u >= x {
+                a = x;
+            } else {
+                b = x;
+            }
+            (v, fv) = (w, fw);
+            (w, fw) = (x, fx);
+            (x, fx) = (u, fu);
+        } else {
+            if u < x {
+                a = u;
+            } else {
+                b = u;
+            }
+            if fu <= fw || w == x {
+                (v, fv) = (w, fw);
+                (w, fw) = (u, fu);
+            } else if fu <= fv || v == x || v == w {
+                (v, fv) = (u, fu);
+            }
         }
     }
-    0.5 * (a + b)
+    x
+}
+
+/// The path estimator with its FFT plans and buffers, kept between calls (a tracker owns one; the
+/// free [`estimate_paths`] uses one per thread).
+pub struct PathFitter {
+    planner: FftPlanner<f32>,
+    buf: Vec<Complex32>,
+    scratch: Vec<Complex32>,
+}
+
+impl std::fmt::Debug for PathFitter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PathFitter").finish_non_exhaustive()
+    }
+}
+
+impl Default for PathFitter {
+    fn default() -> Self {
+        PathFitter {
+            planner: FftPlanner::new(),
+            buf: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+}
+
+thread_local! {
+    static FITTER: RefCell<PathFitter> = RefCell::new(PathFitter::default());
 }
 
 /// Estimates the paths in `symbols` (the CFRs of several OFDM symbols of one cell, all with the same
@@ -381,160 +508,409 @@ pub fn estimate_paths(
     hi: f64,
     min_snr: f64,
 ) -> Option<DelayEstimate> {
-    let n_pilots: usize = symbols.iter().map(Vec::len).sum();
-    if n_pilots == 0 || hi <= lo {
-        return None;
-    }
-    let rms_freq = {
-        let all: Vec<f64> = symbols.iter().flatten().map(|p| p.0).collect();
-        let mean = all.iter().sum::<f64>() / all.len() as f64;
-        (all.iter().map(|f| (f - mean).powi(2)).sum::<f64>() / all.len() as f64).sqrt()
-    };
-    // The delay resolution is about N / (pilot span); a grid 4x finer than that is dense enough for
-    // the golden-section step to land on the right lobe.
-    let span = 2.0 * rms_freq * 3f64.sqrt();
-    let grid = (((hi - lo) * span / n_fft) * 4.0).ceil().max(8.0) as usize;
-    let mut resid: Vec<Cfr> = symbols.to_vec();
-    let mut delays: Vec<f64> = Vec::new();
-    let mut amps: Vec<Vec<Complex32>> = Vec::new();
-    let total_e: f64 = symbols
+    let split: Vec<(Vec<f64>, Vec<Complex32>)> =
+        symbols.iter().map(|s| s.iter().copied().unzip()).collect();
+    let pilots: Vec<Pilots<'_>> = split
         .iter()
-        .flatten()
-        .map(|p| f64::from(p.1.norm_sqr()))
-        .sum::<f64>();
-    let mut peak = None;
-    for _ in 0..MAX_PATHS {
-        let t = argmax(&resid, n_fft, lo, hi, grid);
-        // The single-path peak of the whole profile: the answer when the fit cannot resolve paths.
-        peak.get_or_insert(t);
-        let a: Vec<Complex32> = resid.iter().map(|s| amplitude(s, n_fft, t)).collect();
-        let p_energy: f64 = a.iter().map(|v| f64::from(v.norm_sqr())).sum::<f64>()
-            * (n_pilots as f64 / symbols.len() as f64);
-        // Stop once a new "path" holds under 1% of the energy (noise or sidelobe residue), or sits
-        // unresolvably close to one already found.
-        let res = n_fft / span;
-        if !delays.is_empty()
-            && (p_energy < 0.01 * total_e
-                || delays
-                    .iter()
-                    .any(|d: &f64| (d - t).abs() < MIN_SEPARATION * res))
-        {
-            break;
+        .map(|(f, v)| Pilots {
+            freqs: f,
+            values: v,
+        })
+        .collect();
+    FITTER.with(|f| f.borrow_mut().estimate(&pilots, n_fft, lo, hi, min_snr))
+}
+
+impl PathFitter {
+    /// [`estimate_paths`] on pilots given as slices.
+    pub fn estimate(
+        &mut self,
+        symbols: &[Pilots<'_>],
+        n_fft: f64,
+        lo: f64,
+        hi: f64,
+        min_snr: f64,
+    ) -> Option<DelayEstimate> {
+        let mut patterns: Vec<Pattern> = Vec::new();
+        let syms: Vec<Sym> = symbols
+            .iter()
+            .map(|s| {
+                let n = s.freqs.len().min(s.values.len());
+                let runs = runs_of(&s.freqs[..n]);
+                let pattern = match patterns.iter().position(|p| p.runs == runs) {
+                    Some(i) => i,
+                    None => {
+                        patterns.push(Pattern { runs, count: n });
+                        patterns.len() - 1
+                    }
+                };
+                Sym {
+                    re: s.values[..n].iter().map(|z| f64::from(z.re)).collect(),
+                    im: s.values[..n].iter().map(|z| f64::from(z.im)).collect(),
+                    pattern,
+                }
+            })
+            .collect();
+        let n_pilots: usize = syms.iter().map(|s| s.re.len()).sum();
+        if n_pilots == 0 || hi <= lo {
+            return None;
         }
-        subtract(&mut resid, n_fft, t, &a, 1.0);
-        delays.push(t);
-        amps.push(a);
-    }
-    // Joint refinement by variable projection: each delay in turn is searched while the amplitudes of
-    // all paths are re-solved by least squares at every trial, which converges even for paths closer
-    // than the resolution (where fitting one path with the others frozen crawls).
-    let w = (n_fft / span).max(0.25);
-    for _ in 0..REFINE_SWEEPS {
-        let before = delays.clone();
-        for i in 0..delays.len() {
-            let (mut a, mut b) = ((delays[i] - w).max(lo), (delays[i] + w).min(hi));
-            // Keep the separation from the neighbours on each side.
-            let sep = MIN_SEPARATION * n_fft / span;
-            for (j, &dj) in delays.iter().enumerate() {
-                if j == i {
+        let rms_freq = {
+            let all = || syms.iter().flat_map(|s| patterns[s.pattern].freqs());
+            let mean = all().sum::<f64>() / n_pilots as f64;
+            (all().map(|f| (f - mean).powi(2)).sum::<f64>() / n_pilots as f64).sqrt()
+        };
+        // The delay resolution is about N / (pilot span); a grid 4x finer than that is dense enough
+        // for the golden-section step to land on the right lobe.
+        let span = 2.0 * rms_freq * 3f64.sqrt();
+        let grid = (((hi - lo) * span / n_fft) * 4.0).ceil().max(8.0) as usize;
+        let total_e: f64 = syms.iter().map(Sym::energy).sum();
+        let mut resid = syms.clone();
+        let mut delays: Vec<f64> = Vec::new();
+        let mut peak = None;
+        let res = n_fft / span;
+        for _ in 0..MAX_PATHS {
+            let t = self.argmax(&resid, &patterns, n_fft, lo, hi, grid);
+            // The single-path peak of the whole profile: the answer when the fit cannot resolve paths.
+            peak.get_or_insert(t);
+            let theta = TAU * t / n_fft;
+            let a: Vec<Complex64> = resid
+                .iter()
+                .map(|s| s.dtft(&patterns[s.pattern], theta) / s.re.len().max(1) as f64)
+                .collect();
+            let p_energy: f64 = a.iter().map(Complex64::norm_sqr).sum::<f64>()
+                * (n_pilots as f64 / syms.len() as f64);
+            // Stop once a new "path" holds under 1% of the energy (noise or sidelobe residue), or
+            // sits unresolvably close to one already found.
+            if !delays.is_empty()
+                && (p_energy < 0.01 * total_e
+                    || delays
+                        .iter()
+                        .any(|d: &f64| (d - t).abs() < MIN_SEPARATION * res))
+            {
+                break;
+            }
+            for (s, a) in resid.iter_mut().zip(&a) {
+                s.add_path(&patterns[s.pattern], theta, -a);
+            }
+            delays.push(t);
+        }
+        // Joint refinement by variable projection: each delay in turn is searched while the
+        // amplitudes of all paths are re-solved by least squares at every trial, which converges
+        // even for paths closer than the resolution (where fitting one path with the others frozen
+        // crawls).
+        let w = (n_fft / span).max(0.25);
+        let sep = MIN_SEPARATION * n_fft / span;
+        for _ in 0..REFINE_SWEEPS {
+            let before = delays.clone();
+            for i in 0..delays.len() {
+                let (mut a, mut b) = ((delays[i] - w).max(lo), (delays[i] + w).min(hi));
+                // Keep the separation from the neighbours on each side.
+                for (j, &dj) in delays.iter().enumerate() {
+                    if j == i {
+                        continue;
+                    }
+                    if dj < delays[i] {
+                        a = a.max(dj + sep);
+                    } else {
+                        b = b.min(dj - sep);
+                    }
+                }
+                if a >= b {
                     continue;
                 }
-                if dj < delays[i] {
-                    a = a.max(dj + sep);
-                } else {
-                    b = b.min(dj - sep);
+                delays[i] = refine_one(&syms, &patterns, n_fft, &delays, i, a, b);
+            }
+            // Converged (or a lone path, which one sweep places): further sweeps would not move it.
+            let moved = before
+                .iter()
+                .zip(&delays)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f64, f64::max);
+            if delays.len() == 1 || moved < REFINE_TOL * w {
+                break;
+            }
+        }
+        // Least-squares amplitudes at the final delays, and the residual they leave.
+        let grams: Vec<Vec<Complex64>> = patterns.iter().map(|p| gram(p, n_fft, &delays)).collect();
+        let thetas: Vec<f64> = delays.iter().map(|d| TAU * d / n_fft).collect();
+        let mut noise_e = 0.0;
+        let mut power = vec![0.0f64; delays.len()];
+        for s in &syms {
+            let pat = &patterns[s.pattern];
+            let b: Vec<Complex64> = thetas.iter().map(|&th| s.dtft(pat, th)).collect();
+            let x = solve(&grams[s.pattern], &b, pat.count);
+            let mut r = s.clone();
+            for (p, &th) in thetas.iter().enumerate() {
+                r.add_path(pat, th, -x[p]);
+                power[p] += x[p].norm_sqr();
+            }
+            noise_e += r.energy();
+        }
+        let noise_var =
+            noise_e / (n_pilots.saturating_sub(delays.len() * syms.len())).max(1) as f64;
+        let mut paths: Vec<PathEstimate> = delays
+            .iter()
+            .zip(&power)
+            .map(|(&d, &pw)| PathEstimate {
+                delay: d,
+                power: pw / syms.len().max(1) as f64,
+            })
+            .collect();
+        paths.sort_by(|a, b| a.delay.total_cmp(&b.delay));
+        let strongest = paths
+            .iter()
+            .max_by(|a, b| a.power.total_cmp(&b.power))
+            .copied()?;
+        let total_snr = strongest.power * n_pilots as f64 / noise_var.max(1e-30);
+        if total_snr < min_snr {
+            return None;
+        }
+        // The earliest path that is strong against both the strongest one and the noise.
+        let first = paths
+            .iter()
+            .find(|p| {
+                p.power >= FIRST_PATH_MIN_REL * strongest.power
+                    && p.power * n_pilots as f64 / noise_var.max(1e-30) >= min_snr
+            })
+            .copied()
+            .unwrap_or(strongest);
+        // An earlier component closer to the strongest than the resolution is one lobe split in two
+        // by the fit (narrow bands: 110 m at 3 MHz), as likely early as late: not a path to trust.
+        // Then the lobe's single-path peak is the estimate, the strongest-path rule of a plain DLL.
+        let unresolved = paths
+            .iter()
+            .any(|p| p.delay != first.delay && (p.delay - first.delay).abs() < MIN_RESOLVED * res);
+        let first_delay = if first.delay < strongest.delay && unresolved {
+            peak.unwrap_or(strongest.delay)
+        } else {
+            first.delay
+        };
+        Some(DelayEstimate {
+            first_path: first_delay,
+            strongest: strongest.delay,
+            paths,
+            noise_var,
+            total_snr,
+            rms_freq,
+        })
+    }
+
+    /// Maximises the energy of `syms` over [lo, hi] by a grid of at least `grid` points and
+    /// a one-dimensional search about the grid's best point.
+    fn argmax(
+        &mut self,
+        syms: &[Sym],
+        patterns: &[Pattern],
+        n_fft: f64,
+        lo: f64,
+        hi: f64,
+        grid: usize,
+    ) -> f64 {
+        let energy = |t: f64| -> f64 {
+            let theta = TAU * t / n_fft;
+            syms.iter()
+                .map(|s| {
+                    let n = s.re.len().max(1) as f64;
+                    (s.dtft(&patterns[s.pattern], theta) / n).norm_sqr()
+                })
+                .sum()
+        };
+        let found = match self.grid_comb(syms, patterns, n_fft, lo, hi, grid) {
+            Some(b) => Some(b),
+            None => self.grid_fft(syms, patterns, n_fft, lo, hi, grid),
+        };
+        let (best, step) = match found {
+            Some(b) => b,
+            None => {
+                let step = (hi - lo) / grid.max(1) as f64;
+                let mut best = lo;
+                let mut best_e = f64::MIN;
+                for i in 0..=grid {
+                    let t = lo + i as f64 * step;
+                    let e = energy(t);
+                    if e > best_e {
+                        best_e = e;
+                        best = t;
+                    }
+                }
+                (best, step)
+            }
+        };
+        let (a, b) = ((best - step).max(lo), (best + step).min(hi));
+        brent_min(a, b, |t| -energy(t))
+    }
+
+    /// The grid maximum of the summed power delay profile over [lo, hi], and the grid step, when every
+    /// run of pilots is a comb of one whole spacing df (an LTE symbol: 3 or 6 subcarriers) and
+    /// [lo, hi] is shorter than the profile's period N / df: per run, one inverse FFT over the comb
+    /// index (zero-padded so that its delay step N / (df P) is at least as fine as `grid` points),
+    /// the runs' profiles summed with their exact offsets exp(j 2 pi f0 t / N). At 20 MHz that is a
+    /// 1024-point FFT per run instead of 8192 points over the whole band.
+    fn grid_comb(
+        &mut self,
+        syms: &[Sym],
+        patterns: &[Pattern],
+        n_fft: f64,
+        lo: f64,
+        hi: f64,
+        grid: usize,
+    ) -> Option<(f64, f64)> {
+        let runs = || patterns.iter().flat_map(|p| p.runs.iter());
+        let df = runs().find(|r| r.len > 1)?.df;
+        let whole = |v: f64| (v - v.round()).abs() < RUN_TOL;
+        if !(df >= 1.0 && whole(df))
+            || runs().any(|r| (r.len > 1 && (r.df - df).abs() > RUN_TOL) || !whole(r.f0))
+            || (hi - lo) * df >= n_fft
+        {
+            return None;
+        }
+        let max_len = runs().map(|r| r.len).max()?;
+        let want = (grid.max(1) as f64 * n_fft / ((hi - lo) * df)).ceil() as usize;
+        let p = want.max(max_len).next_power_of_two();
+        let step = n_fft / (df * p as f64);
+        let i_lo = (lo / step).ceil() as i64;
+        let i_hi = (hi / step).floor() as i64;
+        let cnt = usize::try_from(i_hi - i_lo + 1).ok().filter(|&c| c > 0)?;
+        let fft = self.planner.plan_fft_inverse(p);
+        self.buf.resize(p, Complex32::default());
+        self.scratch
+            .resize(fft.get_inplace_scratch_len(), Complex32::default());
+        let mut power = vec![0.0f64; cnt];
+        let mut acc = vec![Complex64::new(0.0, 0.0); cnt];
+        for s in syms {
+            acc.fill(Complex64::new(0.0, 0.0));
+            for r in &patterns[s.pattern].runs {
+                let buf = &mut self.buf[..p];
+                buf.fill(Complex32::default());
+                let (re, im) = (&s.re[r.start..], &s.im[r.start..]);
+                for ((b, &x), &y) in buf[..r.len].iter_mut().zip(re).zip(im) {
+                    *b = Complex32::new(x as f32, y as f32);
+                }
+                fft.process_with_scratch(buf, &mut self.scratch);
+                // The run's offset f0 at t = k * step: exp(j 2 pi k f0 / (df P)), by recurrence.
+                let w = TAU * r.f0 / (df * p as f64);
+                let mut ph = Complex64::from_polar(1.0, w * i_lo as f64);
+                let st = Complex64::from_polar(1.0, w);
+                for (j, a) in acc.iter_mut().enumerate() {
+                    let k = (i_lo + j as i64).rem_euclid(p as i64) as usize;
+                    *a += ph * c64(buf[k]);
+                    ph *= st;
                 }
             }
-            if a >= b {
-                continue;
+            for (pw, a) in power.iter_mut().zip(&acc) {
+                *pw += a.norm_sqr();
             }
-            delays[i] = golden_min(a, b, |t| {
-                let mut d = delays.clone();
-                d[i] = t;
-                projection_cost(symbols, n_fft, &d)
-            });
         }
-        // Converged (or a lone path, which one sweep places): further sweeps would not move it.
-        let moved = before
+        let j = power
             .iter()
-            .zip(&delays)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0f64, f64::max);
-        if delays.len() == 1 || moved < REFINE_TOL * w {
-            break;
-        }
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(j, _)| j)?;
+        Some(((i_lo + j as i64) as f64 * step, step))
     }
-    resid = symbols.to_vec();
-    for s in resid.iter_mut() {
-        let a = ls_amplitudes(s, n_fft, &delays);
-        for (p, &d) in delays.iter().enumerate() {
-            let mut st = Steer::new(n_fft, d);
-            for (f, z) in s.iter_mut() {
-                let m = c64(a[p]) * st.at(*f);
-                *z -= Complex32::new(m.re as f32, m.im as f32);
+
+    /// The same for pilots at any whole subcarrier indices: the whole delay profile of each symbol by
+    /// one inverse FFT over its frequencies, zero-padded so that the delay spacing N / P is that
+    /// fine. None if the pilot frequencies are not whole subcarrier indices.
+    fn grid_fft(
+        &mut self,
+        syms: &[Sym],
+        patterns: &[Pattern],
+        n_fft: f64,
+        lo: f64,
+        hi: f64,
+        grid: usize,
+    ) -> Option<(f64, f64)> {
+        let all = || patterns.iter().flat_map(Pattern::freqs);
+        let fmin = all().fold(f64::INFINITY, f64::min);
+        let fmax = all().fold(f64::NEG_INFINITY, f64::max);
+        if !(fmin.is_finite() && fmax.is_finite())
+            || all().any(|f| f.fract() != 0.0)
+            || hi - lo >= n_fft
+        {
+            return None;
+        }
+        let want = (grid.max(1) as f64 * n_fft / (hi - lo)).ceil() as usize;
+        let p = want.max((fmax - fmin) as usize + 1).next_power_of_two();
+        let fft = self.planner.plan_fft_inverse(p);
+        self.buf.resize(p, Complex32::default());
+        self.scratch
+            .resize(fft.get_inplace_scratch_len(), Complex32::default());
+        let step = n_fft / p as f64;
+        let i_lo = (lo / step).ceil() as i64;
+        let i_hi = (hi / step).floor() as i64;
+        let mut power = vec![0.0f64; usize::try_from(i_hi - i_lo + 1).ok()?];
+        for s in syms {
+            let buf = &mut self.buf[..p];
+            buf.fill(Complex32::default());
+            for (m, f) in patterns[s.pattern].freqs().enumerate() {
+                buf[(f - fmin) as usize] += Complex32::new(s.re[m] as f32, s.im[m] as f32);
+            }
+            fft.process_with_scratch(buf, &mut self.scratch);
+            for (j, pw) in power.iter_mut().enumerate() {
+                let i = (i_lo + j as i64).rem_euclid(p as i64) as usize;
+                *pw += f64::from(buf[i].norm_sqr());
             }
         }
+        let j = power
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map(|(j, _)| j)?;
+        Some(((i_lo + j as i64) as f64 * step, step))
     }
-    amps = symbols
+}
+
+/// The delay of path `i` in [a, b] that leaves the least residual energy after the least-squares fit
+/// of all paths (the others at `delays`) in every symbol: a search on the explained
+/// energy sum b^H G^-1 b (Brent's method). Only path i's column changes between trials, so the others' A^H y and
+/// Gram entries are computed once, and the Gram entries are closed forms (no pass over the pilots).
+fn refine_one(
+    syms: &[Sym],
+    patterns: &[Pattern],
+    n_fft: f64,
+    delays: &[f64],
+    i: usize,
+    a: f64,
+    b: f64,
+) -> f64 {
+    let p = delays.len();
+    let mut grams: Vec<Vec<Complex64>> =
+        patterns.iter().map(|pt| gram(pt, n_fft, delays)).collect();
+    let mut rhs: Vec<Vec<Complex64>> = syms
         .iter()
-        .map(|s| ls_amplitudes(s, n_fft, &delays))
-        .collect::<Vec<_>>();
-    // amps is per symbol; turn it into per path for the power figures below.
-    let amps: Vec<Vec<Complex32>> = (0..delays.len())
-        .map(|p| amps.iter().map(|a| a[p]).collect())
-        .collect();
-    let noise_var = resid
-        .iter()
-        .flatten()
-        .map(|p| f64::from(p.1.norm_sqr()))
-        .sum::<f64>()
-        / (n_pilots.saturating_sub(delays.len() * symbols.len())).max(1) as f64;
-    let mut paths: Vec<PathEstimate> = delays
-        .iter()
-        .zip(&amps)
-        .map(|(&d, a)| PathEstimate {
-            delay: d,
-            power: a.iter().map(|v| f64::from(v.norm_sqr())).sum::<f64>() / a.len().max(1) as f64,
+        .map(|s| {
+            delays
+                .iter()
+                .map(|d| s.dtft(&patterns[s.pattern], TAU * d / n_fft))
+                .collect()
         })
         .collect();
-    paths.sort_by(|a, b| a.delay.total_cmp(&b.delay));
-    let strongest = paths
-        .iter()
-        .max_by(|a, b| a.power.total_cmp(&b.power))
-        .copied()?;
-    let total_snr = strongest.power * n_pilots as f64 / noise_var.max(1e-30);
-    if total_snr < min_snr {
-        return None;
-    }
-    // The earliest path that is strong against both the strongest one and the noise.
-    let first = paths
-        .iter()
-        .find(|p| {
-            p.power >= FIRST_PATH_MIN_REL * strongest.power
-                && p.power * n_pilots as f64 / noise_var.max(1e-30) >= min_snr
-        })
-        .copied()
-        .unwrap_or(strongest);
-    // An earlier component closer to the strongest than the resolution is one lobe split in two by
-    // the fit (narrow bands: 110 m at 3 MHz), as likely early as late: not a path to trust. Then the
-    // lobe's single-path peak is the estimate, the strongest-path rule of a plain DLL.
-    let res = n_fft / span;
-    let unresolved = paths
-        .iter()
-        .any(|p| p.delay != first.delay && (p.delay - first.delay).abs() < MIN_RESOLVED * res);
-    let first_delay = if first.delay < strongest.delay && unresolved {
-        peak.unwrap_or(strongest.delay)
-    } else {
-        first.delay
+    let cost = |t: f64| -> f64 {
+        for (pt, g) in patterns.iter().zip(grams.iter_mut()) {
+            for (j, &dj) in delays.iter().enumerate() {
+                if j != i {
+                    let v = pt.kernel(TAU * (t - dj) / n_fft);
+                    g[i * p + j] = v;
+                    g[j * p + i] = v.conj();
+                }
+            }
+        }
+        let theta = TAU * t / n_fft;
+        let mut explained = 0.0;
+        for (s, bv) in syms.iter().zip(rhs.iter_mut()) {
+            let pt = &patterns[s.pattern];
+            bv[i] = s.dtft(pt, theta);
+            let x = solve(&grams[s.pattern], bv, pt.count);
+            explained += bv
+                .iter()
+                .zip(&x)
+                .map(|(b, x)| (b.conj() * x).re)
+                .sum::<f64>();
+        }
+        -explained
     };
-    Some(DelayEstimate {
-        first_path: first_delay,
-        strongest: strongest.delay,
-        paths,
-        noise_var,
-        total_snr,
-        rms_freq,
-    })
+    brent_min(a, b, cost)
 }
 
 #[cfg(test)]
@@ -557,6 +933,33 @@ mod tests {
                 (f as f64, z)
             })
             .collect()
+    }
+
+    /// The closed-form Gram entries (Dirichlet kernel per run) equal the sum over the pilots, also
+    /// where sin(x) vanishes (the limit branch), and runs split at the DC gap.
+    #[test]
+    fn closed_form_kernel_matches_the_direct_sum() {
+        let freqs: Vec<f64> = (-300..300)
+            .step_by(6)
+            .map(|f| if f >= 0 { f as f64 + 1.0 } else { f as f64 })
+            .collect();
+        let runs = runs_of(&freqs);
+        assert_eq!(runs.len(), 2, "{runs:?}");
+        let pat = Pattern {
+            runs,
+            count: freqs.len(),
+        };
+        for phi in [0.0, 1e-7, 0.013, -0.4, TAU / 6.0, TAU / 3.0 + 1e-12, 2.9] {
+            let direct: Complex64 = freqs
+                .iter()
+                .map(|&f| Complex64::from_polar(1.0, phi * f))
+                .sum();
+            let closed = pat.kernel(phi);
+            assert!(
+                (closed - direct).norm() < 1e-8,
+                "phi {phi}: {closed} vs {direct}"
+            );
+        }
     }
 
     #[test]
