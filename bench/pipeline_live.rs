@@ -2,8 +2,9 @@
 //! synthetic capture is played in a loop at real-time pace by a server thread, and the pipeline
 //! (TCP source -> acquisition -> 4 trackers -> sink) runs on it with drops enabled. Prints, per rate,
 //! the samples dropped after acquisition, the tracking throughput and the sample-in to row-out
-//! latency (p50/p99/max), then the highest rate sustained with no drop (target: 30.72 Msps; latency
-//! target p99 <= 50 ms). Run: `cargo bench --bench pipeline_live` (PIPELINE_LIVE_S: seconds per rate,
+//! latency (p50/p99/max; and over the steady state, after every tracker caught up with the backlog
+//! queued while the first window was searched), then the highest rate sustained with no drop
+//! (target: 30.72 Msps; latency target p99 <= 50 ms). Run: `cargo bench --bench pipeline_live` (PIPELINE_LIVE_S: seconds per rate,
 //! default 6; PIPELINE_LIVE_RATES: comma-separated Msps to try, default all four).
 
 use cellnav::pipeline::sink::Sink;
@@ -92,6 +93,10 @@ struct Figures {
     p50: Option<f64>,
     p99: Option<f64>,
     max: Option<f64>,
+    steady_p50: Option<f64>,
+    steady_p99: Option<f64>,
+    steady_max: Option<f64>,
+    transient: Option<f64>,
     cells_locked: u64,
 }
 
@@ -159,6 +164,10 @@ fn run_rate(dir: &std::path::Path, fs: f64, secs: f64) -> Figures {
         p50: s.latency_p50_s,
         p99: s.latency_p99_s,
         max: s.latency_max_s,
+        steady_p50: s.steady_latency_p50_s,
+        steady_p99: s.steady_latency_p99_s,
+        steady_max: s.steady_latency_max_s,
+        transient: s.start_transient_s,
         cells_locked: s.cells,
     }
 }
@@ -226,6 +235,13 @@ fn main() {
             ms(f.p50),
             ms(f.p99),
             ms(f.max)
+        );
+        println!(
+            "          steady state (after a start transient of {} ms): latency p50 {} ms p99 {} ms max {} ms",
+            ms(f.transient),
+            ms(f.steady_p50),
+            ms(f.steady_p99),
+            ms(f.steady_max)
         );
         if f.dropped == 0 && f.cells_locked == 4 {
             best = Some(fs);

@@ -286,3 +286,121 @@ fn stream_over_tcp_with_a_base_link_equals_offline_navigate() {
     );
     assert_same(&off, &read_nav(&d.join("nav.csv")), "stream over TCP");
 }
+
+/// A `pr` line of the base link from a `track` CSV row.
+fn pr_json(csv_row: &str) -> String {
+    let v: Vec<&str> = csv_row.split(',').collect();
+    format!(
+        "{{\"type\":\"pr\",\"t_s\":{},\"pci\":{},\"sfn\":{},\"frame_start_sample\":{},\"pseudorange_m\":{},\
+         \"doppler_hz\":{},\"cn0_dbhz\":{},\"locked\":{},\"sigma_m\":{}}}\n",
+        v[0],
+        v[1],
+        v[2],
+        v[3],
+        v[4],
+        v[5],
+        v[6],
+        v[7] == "1",
+        v[8]
+    )
+}
+
+#[test]
+fn a_base_link_that_drops_is_redialled_and_the_navigation_equals_offline_navigate() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    synth(d, "uav", UAV, 5, 300);
+    synth(d, "base", BASE, 6, 300);
+    let common = fixtures(d);
+    let base_csv = d.join("base.csv");
+    let out = Command::new(exe())
+        .args(["track", &d.join("base.sigmf-meta").display().to_string()])
+        .args(["--out", &base_csv.display().to_string()])
+        .output()
+        .expect("runs");
+    assert!(
+        out.status.success(),
+        "track: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&base_csv).expect("base csv");
+    let rows: Vec<String> = text.lines().skip(1).map(str::to_string).collect();
+    let t_of = |r: &String| {
+        r.split(',')
+            .next()
+            .and_then(|t| t.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    let t_mid = t_of(&rows[rows.len() / 2]);
+    let t_end = rows.iter().map(t_of).fold(0.0, f64::max) + 1.0;
+    // A base that sends the first half of its rows, drops the connection, and on the re-dial sends
+    // its backlog (every row: the first half again) and ends.
+    let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = l.local_addr().expect("addr");
+    let hello = "{\"type\":\"hello\",\"version\":1,\"position\":[0,0,10],\"clock_m\":0}\n";
+    let server = std::thread::spawn(move || {
+        let (mut s, _) = l.accept().expect("accept");
+        let mut first = hello.to_string();
+        for r in rows.iter().filter(|r| t_of(r) < t_mid) {
+            first += &pr_json(r);
+        }
+        first += &format!("{{\"type\":\"progress\",\"t_s\":{t_mid}}}\n");
+        s.write_all(first.as_bytes()).expect("writes");
+        drop(s);
+        let (mut s, _) = l.accept().expect("accept the re-dial");
+        let mut all = hello.to_string();
+        for r in &rows {
+            all += &pr_json(r);
+        }
+        all += &format!("{{\"type\":\"progress\",\"t_s\":{t_end}}}\n{{\"type\":\"end\"}}\n");
+        s.write_all(all.as_bytes()).expect("writes");
+        // Keep the connection open until the subscriber has read the end.
+        let mut buf = [0u8; 16];
+        let _ = std::io::Read::read(&mut s, &mut buf);
+    });
+    let off_out = Command::new(exe())
+        .arg("navigate")
+        .args(&common)
+        .args(["--uav", &d.join("uav.sigmf-meta").display().to_string()])
+        .args(["--base", &base_csv.display().to_string()])
+        .args(["--base-position", "0,0,10"])
+        .args(["--out", &d.join("nav_off.csv").display().to_string()])
+        .output()
+        .expect("runs");
+    assert!(
+        off_out.status.success(),
+        "navigate: {}",
+        String::from_utf8_lossy(&off_out.stderr)
+    );
+    let off = read_nav(&d.join("nav_off.csv"));
+    let out = Command::new(exe())
+        .args([
+            "stream",
+            "--source",
+            &d.join("uav.sigmf-meta").display().to_string(),
+        ])
+        .args(&common)
+        .args(["--base", &format!("tcp://{addr}")])
+        .args(["--out", &d.join("nav.csv").display().to_string()])
+        .output()
+        .expect("runs");
+    server.join().expect("base server");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "stream: {err}");
+    assert!(
+        err.contains("re-dialling") && err.contains("re-connected"),
+        "{err}"
+    );
+    let summary = std::fs::read_to_string(d.join("nav.summary.json")).expect("summary");
+    assert!(summary.contains("\"base_redials\": 1"), "{summary}");
+    assert!(
+        summary.contains("\"duplicate_base\": 0"),
+        "duplicates reached the navigator: {summary}"
+    );
+    assert_same(
+        &off,
+        &read_nav(&d.join("nav.csv")),
+        "stream with a re-dialled base link",
+    );
+}

@@ -8,23 +8,16 @@
 
 use super::stream::{config, ctrl_c_flag, open_source, SourceArgs};
 use anyhow::Context;
-use cellnav::pipeline::base_link::{BaseLine, BACKLOG_S, VERSION};
+use cellnav::pipeline::base_link::{self, BaseLine, VERSION};
 use cellnav::pipeline::sink::Sink;
 use cellnav::pipeline::{self, navigation::track_row};
-use crossbeam_channel::{bounded, Receiver, Sender};
+use crossbeam_channel::{bounded, Sender};
 use navigator::navigate::NavEpoch;
 use receiver::track::Epoch;
-use std::collections::VecDeque;
 use std::io::Write;
-use std::net::{TcpListener, TcpStream};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::net::TcpListener;
+use std::time::Duration;
 
-/// A subscriber that cannot take a line within this long is dropped (it would hold every other
-/// subscriber back): 2 s is 200 frames of rows.
-const WRITE_TIMEOUT: Duration = Duration::from_secs(2);
-/// A line at least this often, so that subscribers can tell a busy base from a dead link.
-const ALIVE_EVERY: Duration = Duration::from_secs(1);
 /// Lines queued from the pipeline to the publisher (about 10 s of 4 cells at 100 Hz).
 const QUEUE_LINES: usize = 4096;
 
@@ -78,82 +71,6 @@ impl Sink for LinkSink {
     }
 }
 
-/// Sends lines to every subscriber, keeps the backlog, accepts newcomers; ends `linger` after End.
-fn publisher(
-    listener: TcpListener,
-    hello: String,
-    rx: Receiver<String>,
-    linger: Duration,
-    stop: &AtomicBool,
-) {
-    let mut clients: Vec<(TcpStream, String)> = Vec::new();
-    let mut backlog: VecDeque<(f64, String)> = VecDeque::new();
-    let mut ended_at: Option<Instant> = None;
-    let mut last_sent = Instant::now();
-    let _ = listener.set_nonblocking(true);
-    let send = |c: &mut TcpStream, l: &str| -> bool {
-        c.write_all(l.as_bytes()).is_ok() && c.write_all(b"\n").is_ok()
-    };
-    loop {
-        while let Ok((mut c, peer)) = listener.accept() {
-            let _ = c.set_nonblocking(false);
-            let _ = c.set_write_timeout(Some(WRITE_TIMEOUT));
-            let _ = c.set_nodelay(true);
-            let mut ok = send(&mut c, &hello);
-            for (_, l) in &backlog {
-                ok = ok && send(&mut c, l);
-            }
-            if ok {
-                tracing::info!("base: subscriber {peer}");
-                clients.push((c, peer.to_string()));
-            }
-        }
-        if ended_at.is_some_and(|t| t.elapsed() >= linger) || stop.load(Ordering::Relaxed) {
-            break;
-        }
-        match rx.recv_timeout(Duration::from_millis(50)) {
-            Ok(line) => {
-                let t = serde_json::from_str::<serde_json::Value>(&line)
-                    .ok()
-                    .and_then(|v| v.get("t_s").and_then(|t| t.as_f64()));
-                if line.contains("\"end\"") {
-                    ended_at = Some(Instant::now());
-                }
-                last_sent = Instant::now();
-                clients.retain_mut(|(c, peer)| {
-                    let ok = send(c, &line);
-                    if !ok {
-                        tracing::warn!("base: subscriber {peer} dropped (gone, or too slow)");
-                    }
-                    ok
-                });
-                let t = t.unwrap_or(f64::NEG_INFINITY);
-                backlog.push_back((t, line));
-                let newest = backlog
-                    .iter()
-                    .map(|b| b.0)
-                    .fold(f64::NEG_INFINITY, f64::max);
-                while backlog.front().is_some_and(|b| b.0 < newest - BACKLOG_S) {
-                    backlog.pop_front();
-                }
-            }
-            Err(crossbeam_channel::RecvTimeoutError::Timeout) => {
-                if last_sent.elapsed() >= ALIVE_EVERY {
-                    let alive = BaseLine::Alive.to_line();
-                    clients.retain_mut(|(c, _)| send(c, &alive));
-                    last_sent = Instant::now();
-                }
-            }
-            Err(crossbeam_channel::RecvTimeoutError::Disconnected) => {
-                ended_at.get_or_insert_with(Instant::now);
-            }
-        }
-    }
-    for (c, _) in &mut clients {
-        let _ = c.flush();
-    }
-}
-
 pub fn run(a: Args) -> anyhow::Result<()> {
     let spec = match (&a.capture, &a.source) {
         (Some(c), None) => c.clone(),
@@ -196,7 +113,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let stop = ctrl_c_flag();
     let pub_stop = stop.clone();
     let publisher = std::thread::spawn(move || {
-        publisher(listener, hello, rx, linger, &pub_stop);
+        base_link::publish(listener, &hello, &rx, linger, &pub_stop);
     });
     let rep = pipeline::run(src, &cfg, None, Box::new(LinkSink { tx }), stop);
     if publisher.join().is_err() {

@@ -6,15 +6,40 @@
 //! "t_s":T}` meaning "no row before T follows", `{"type":"alive"}` after a second without any other
 //! line, and `{"type":"end"}` when the base's source ended.
 //! A subscriber that connects late gets the hello and the last [`BACKLOG_S`] of rows first.
+//! [`publish`] is the base's listener: it serves every subscriber without ever waiting for one.
 
+use crossbeam_channel::{Receiver, RecvTimeoutError};
 use navigator::track::TrackRow;
 use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::io::{ErrorKind, Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 /// Protocol version in the hello line.
 pub const VERSION: u32 = 1;
 /// History kept for late subscribers, s: one SFN period (10.24 s), the longest a UAV row can be
 /// behind a base row and still pair with it (navigator::track::SFN_PERIOD_S).
 pub const BACKLOG_S: f64 = navigator::track::SFN_PERIOD_S;
+/// A subscriber that has lines waiting and takes no byte of them for this long is dropped: 2 s is
+/// 200 frames of rows, and a subscriber that far behind cannot navigate in real time anyway.
+pub const WRITE_TIMEOUT: Duration = Duration::from_secs(2);
+/// A line at least this often, so that subscribers can tell a busy base from a dead link.
+pub const ALIVE_EVERY: Duration = Duration::from_secs(1);
+/// Subscribers served at once; more are refused (each costs a socket and its kernel buffers).
+pub const MAX_SUBSCRIBERS: usize = 64;
+/// Kernel send buffer of a subscriber's socket, bytes (Linux doubles it for its bookkeeping). With
+/// the subscriber's own receive buffer (~150 kB on loopback, measured) this is what a subscriber
+/// that stopped reading absorbs before [`WRITE_TIMEOUT`] can see it: at the default (up to 4 MiB)
+/// that would be minutes of lines, and as many MiB of kernel memory per silent subscriber.
+const SUBSCRIBER_SNDBUF: usize = 32 * 1024;
+/// How often the publisher retries the subscribers whose kernel buffers were full, ms: well under a
+/// frame (10 ms), so that a subscriber that reads again gets its lines without delay.
+const POLL_MS: u64 = 5;
+/// Bytes of a subscriber's first misbehaviour quoted in the log line.
+const QUOTE_BYTES: usize = 40;
 
 /// One line of the base link.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -109,6 +134,263 @@ impl BaseLine {
             return Err("non-finite number".into());
         }
         Ok(b)
+    }
+}
+
+/// One subscriber: its socket (non-blocking), the lines of its own (the hello, alive lines) not yet
+/// written, and where it is in the shared line log.
+struct Subscriber {
+    sock: TcpStream,
+    peer: String,
+    own: Vec<u8>,
+    /// Sequence number of the next log line to write, and the bytes of it already written.
+    next: u64,
+    partial: usize,
+    /// The last time the subscriber took a byte, or had nothing waiting.
+    progress: Instant,
+}
+
+/// Why a subscriber is dropped (the log line says it).
+enum Fault {
+    Closed,
+    Sent(Vec<u8>),
+    TooSlow { waiting: usize },
+    Behind,
+    Io(std::io::Error),
+}
+
+impl std::fmt::Display for Fault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Fault::Closed => write!(f, "closed the link"),
+            Fault::Sent(b) => write!(
+                f,
+                "sent {}{} bytes ({:?}); a subscriber sends nothing",
+                b.len(),
+                if b.len() >= QUOTE_BYTES { "+" } else { "" },
+                String::from_utf8_lossy(&b[..b.len().min(QUOTE_BYTES)])
+            ),
+            Fault::TooSlow { waiting } => write!(
+                f,
+                "took no byte for {:.1} s with {waiting} lines waiting (too slow, or not reading)",
+                WRITE_TIMEOUT.as_secs_f64()
+            ),
+            Fault::Behind => write!(f, "fell more than {BACKLOG_S} s behind"),
+            Fault::Io(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+/// The lines published so far, back to [`BACKLOG_S`] before the newest: each subscriber reads them
+/// at its own pace, so memory does not grow with the number of subscribers or their slowness.
+struct Log {
+    lines: VecDeque<(f64, Arc<[u8]>)>,
+    first: u64,
+    newest_t: f64,
+}
+
+impl Log {
+    fn end(&self) -> u64 {
+        self.first + self.lines.len() as u64
+    }
+
+    fn push(&mut self, line: String) {
+        let t = serde_json::from_str::<serde_json::Value>(&line)
+            .ok()
+            .and_then(|v| v.get("t_s").and_then(serde_json::Value::as_f64))
+            .filter(|t| t.is_finite());
+        // A line without a time (the end) stays as long as the lines around it.
+        let t = t.unwrap_or(self.newest_t);
+        self.newest_t = self.newest_t.max(t);
+        let mut bytes = line.into_bytes();
+        bytes.push(b'\n');
+        self.lines.push_back((t, bytes.into()));
+        while self
+            .lines
+            .front()
+            .is_some_and(|l| l.0 < self.newest_t - BACKLOG_S)
+        {
+            self.lines.pop_front();
+            self.first += 1;
+        }
+    }
+
+    fn get(&self, seq: u64) -> Option<&[u8]> {
+        let i = usize::try_from(seq.checked_sub(self.first)?).ok()?;
+        self.lines.get(i).map(|l| &l.1[..])
+    }
+}
+
+impl Subscriber {
+    /// Writes what the kernel takes without waiting; Err: drop it.
+    fn write(&mut self, log: &Log, now: Instant) -> Result<(), Fault> {
+        if self.next < log.first {
+            return Err(Fault::Behind);
+        }
+        loop {
+            let pending: &[u8] = if !self.own.is_empty() {
+                &self.own
+            } else if let Some(l) = log.get(self.next) {
+                &l[self.partial..]
+            } else {
+                self.progress = now;
+                return Ok(());
+            };
+            match self.sock.write(pending) {
+                Ok(0) => return Err(Fault::Closed),
+                Ok(n) => {
+                    self.progress = now;
+                    if !self.own.is_empty() {
+                        self.own.drain(..n);
+                    } else if n == pending.len() {
+                        self.next += 1;
+                        self.partial = 0;
+                    } else {
+                        self.partial += n;
+                    }
+                }
+                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(e) => return Err(Fault::Io(e)),
+            }
+        }
+        if now.duration_since(self.progress) >= WRITE_TIMEOUT {
+            let waiting = usize::try_from(log.end() - self.next).unwrap_or(usize::MAX);
+            return Err(Fault::TooSlow { waiting });
+        }
+        Ok(())
+    }
+
+    /// A subscriber sends nothing: any byte from it is a fault, and so is its end of the link.
+    fn check_input(&mut self) -> Result<(), Fault> {
+        let mut buf = [0u8; QUOTE_BYTES];
+        match self.sock.read(&mut buf) {
+            Ok(0) => Err(Fault::Closed),
+            Ok(n) => Err(Fault::Sent(buf[..n].to_vec())),
+            Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::Interrupted) => Ok(()),
+            Err(e) => Err(Fault::Io(e)),
+        }
+    }
+
+    fn caught_up(&self, log: &Log) -> bool {
+        self.own.is_empty() && self.next == log.end()
+    }
+}
+
+/// The base's listener: sends the lines from `rx` to every subscriber, keeps the backlog for late
+/// ones, accepts newcomers; returns `linger` after the end line, or when `stop` is set.
+///
+/// Nothing a subscriber does holds the others back: sockets are non-blocking, every subscriber
+/// reads the one shared log at its own pace, and one that sends anything, takes no byte for
+/// [`WRITE_TIMEOUT`] or falls out of the backlog is dropped with a log line.
+pub fn publish(
+    listener: TcpListener,
+    hello: &str,
+    rx: &Receiver<String>,
+    linger: Duration,
+    stop: &AtomicBool,
+) {
+    let mut subs: Vec<Subscriber> = Vec::new();
+    let mut log = Log {
+        lines: VecDeque::new(),
+        first: 0,
+        newest_t: f64::NEG_INFINITY,
+    };
+    let mut ended_at: Option<Instant> = None;
+    let mut last_line = Instant::now();
+    if let Err(e) = listener.set_nonblocking(true) {
+        tracing::error!("base: listener: {e}");
+        return;
+    }
+    let hello = format!("{hello}\n").into_bytes();
+    loop {
+        let now = Instant::now();
+        loop {
+            match listener.accept() {
+                Ok((sock, peer)) => {
+                    if subs.len() >= MAX_SUBSCRIBERS {
+                        tracing::warn!(
+                            "base: subscriber {peer} refused: {MAX_SUBSCRIBERS} already served"
+                        );
+                        continue;
+                    }
+                    if let Err(e) = sock.set_nonblocking(true) {
+                        tracing::warn!("base: subscriber {peer} dropped: {e}");
+                        continue;
+                    }
+                    let _ = sock.set_nodelay(true);
+                    #[cfg(unix)]
+                    let _ =
+                        rustix::net::sockopt::set_socket_send_buffer_size(&sock, SUBSCRIBER_SNDBUF);
+                    tracing::info!("base: subscriber {peer}");
+                    subs.push(Subscriber {
+                        sock,
+                        peer: peer.to_string(),
+                        own: hello.clone(),
+                        next: log.first,
+                        partial: 0,
+                        progress: now,
+                    });
+                }
+                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+                Err(e) => {
+                    // Per-connection failures (reset before accept, out of descriptors): go on.
+                    tracing::warn!("base: accept: {e}");
+                    break;
+                }
+            }
+        }
+        if ended_at.is_some_and(|t| t.elapsed() >= linger) || stop.load(Ordering::Relaxed) {
+            break;
+        }
+        match rx.recv_timeout(Duration::from_millis(POLL_MS)) {
+            Ok(line) => {
+                if line.contains("\"end\"") {
+                    ended_at = Some(Instant::now());
+                }
+                log.push(line);
+                last_line = Instant::now();
+                for line in rx.try_iter() {
+                    if line.contains("\"end\"") {
+                        ended_at = Some(Instant::now());
+                    }
+                    log.push(line);
+                }
+            }
+            Err(RecvTimeoutError::Timeout) => {
+                if last_line.elapsed() >= ALIVE_EVERY {
+                    let alive = format!("{}\n", BaseLine::Alive.to_line());
+                    for s in subs.iter_mut().filter(|s| s.caught_up(&log)) {
+                        s.own.extend_from_slice(alive.as_bytes());
+                    }
+                    last_line = Instant::now();
+                }
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                ended_at.get_or_insert_with(Instant::now);
+                std::thread::sleep(Duration::from_millis(POLL_MS));
+            }
+        }
+        let now = Instant::now();
+        subs.retain_mut(
+            |s| match s.check_input().and_then(|()| s.write(&log, now)) {
+                Ok(()) => true,
+                Err(Fault::Closed) => {
+                    tracing::info!("base: subscriber {} left", s.peer);
+                    false
+                }
+                Err(why) => {
+                    tracing::warn!("base: subscriber {} dropped: {why}", s.peer);
+                    false
+                }
+            },
+        );
+    }
+    // Give every subscriber what it can still take without waiting.
+    let now = Instant::now();
+    for s in &mut subs {
+        let _ = s.write(&log, now);
+        let _ = s.sock.flush();
     }
 }
 

@@ -14,6 +14,7 @@ pub mod base_link;
 pub mod navigation;
 pub mod sink;
 pub mod stats;
+pub mod test_hooks;
 pub mod tracking;
 
 use crate::{Error, Result};
@@ -133,6 +134,7 @@ enum NavMsg {
     Epochs {
         cell: usize,
         epochs: Vec<Epoch>,
+        events: Vec<LockEvent>,
         at: Instant,
         watermark_s: f64,
     },
@@ -145,6 +147,7 @@ enum NavMsg {
 
 enum SinkMsg {
     Pr(Epoch),
+    Lock(LockEvent),
     Nav(Box<NavEpoch>),
     Progress(f64),
 }
@@ -162,6 +165,7 @@ pub fn run(
     sink: Box<dyn Sink>,
     stop: Arc<AtomicBool>,
 ) -> Result<RunReport> {
+    let sink = test_hooks::wrap_sink(sink);
     let info = source.info().clone();
     let fs = info.sample_rate;
     if !(fs.is_finite() && fs > 0.0) {
@@ -221,7 +225,8 @@ pub fn run(
             Some(BaseInput::Tcp { hostport, policy }) => {
                 let tx = nav_tx.clone();
                 let d = done.clone();
-                h_base = Some(s.spawn(move || base_thread(&hostport, &policy, tx, &d)));
+                let st = stats.clone();
+                h_base = Some(s.spawn(move || base_thread(&hostport, &policy, tx, &d, &st)));
             }
             None => {}
         }
@@ -359,6 +364,7 @@ fn source_thread(
             chunk: c,
             at: Instant::now(),
         });
+        stats.started(msg.at);
         if drop_when_behind {
             match tx.try_send(msg) {
                 Ok(()) => pending_gap = 0,
@@ -437,6 +443,7 @@ fn acquisition_thread<'scope, 'env>(
     let _ = nav_tx.send(NavMsg::Cells(cells.len()));
     let mut txs = Vec::new();
     let mut handles = Vec::new();
+    let n_cells = cells.len() as u64;
     for (i, cell) in cells.iter().enumerate() {
         let stage = TrackingStage::new(&cfg.track, cell, fs, info.center_frequency, t0)
             .map_err(|e| Error::Invalid(format!("{}: PCI {}: {e}", info.name, cell.pci)))?;
@@ -446,17 +453,19 @@ fn acquisition_thread<'scope, 'env>(
         let name = info.name.clone();
         handles.push((
             cell.pci,
-            s.spawn(move || cell_thread(i, stage, crx, ntx, stats, &name)),
+            s.spawn(move || cell_thread(i, n_cells, stage, crx, ntx, stats, &name)),
         ));
     }
     drop(nav_tx);
     let fan_out = |a: Arc<Arrived>| -> bool {
         // Blocking: inside the pipeline, a slow tracker holds the fan-out back; only the source drops.
-        let mut any = false;
+        // A tracker gone (it panicked, or navigation ended) ends the run: the stages flush and the
+        // error is reported, rather than the others running on without it.
+        let mut all = true;
         for tx in &txs {
-            any |= tx.send(a.clone()).is_ok();
+            all &= tx.send(a.clone()).is_ok();
         }
-        any
+        all
     };
     let mut alive = true;
     for a in collected {
@@ -481,13 +490,16 @@ fn acquisition_thread<'scope, 'env>(
 
 fn cell_thread(
     i: usize,
+    n_cells: u64,
     mut stage: TrackingStage,
     rx: Receiver<Arc<Arrived>>,
     tx: Sender<NavMsg>,
     stats: &Stats,
     name: &str,
 ) {
-    for a in rx.iter() {
+    let mut caught_up = false;
+    for (taken, a) in rx.iter().enumerate() {
+        test_hooks::tracking_chunk(i, taken as u64);
         if let Some(g) = a.chunk.gap_before {
             tracing::warn!(
                 "{name}: PCI {}: {} samples missing before sample {}",
@@ -504,6 +516,7 @@ fn cell_thread(
                     frame_start_sample,
                 } => {
                     Stats::add(&stats.cells_locked, 1);
+                    Stats::add(&stats.locks, 1);
                     tracing::info!(pci, frame_start_sample, "locked");
                 }
                 LockEvent::Lost {
@@ -511,6 +524,7 @@ fn cell_thread(
                     frame_start_sample,
                 } => {
                     stats.cells_locked.fetch_sub(1, Ordering::Relaxed);
+                    Stats::add(&stats.losses_of_lock, 1);
                     tracing::warn!(pci, frame_start_sample, "loss of lock");
                 }
             }
@@ -519,11 +533,17 @@ fn cell_thread(
         let msg = NavMsg::Epochs {
             cell: i,
             epochs: out.epochs,
+            events: out.events,
             at: a.at,
             watermark_s: stage.watermark_s(),
         };
         if tx.send(msg).is_err() {
             return;
+        }
+        if !caught_up && rx.is_empty() {
+            // The backlog queued while the first window was searched is worked off: steady state.
+            caught_up = true;
+            stats.caught_up(n_cells);
         }
     }
     if !stage.ever_locked() {
@@ -535,14 +555,66 @@ fn cell_thread(
     let _ = tx.send(NavMsg::CellDone(i));
 }
 
+/// First pause before re-dialling a base link that dropped, then doubled per failed attempt up to
+/// [`BASE_REDIAL_MAX`]: a base restarting is back within a second or two, one that is down for long
+/// is tried every 5 s without flooding it.
+pub const BASE_REDIAL_FIRST: Duration = Duration::from_millis(100);
+/// Longest pause between two re-dial attempts.
+pub const BASE_REDIAL_MAX: Duration = Duration::from_secs(5);
+
+/// How one connection of the base link ended.
+enum LinkEnd {
+    /// The base sent its end, or the pipeline is done with the link.
+    Finished,
+    /// The connection was lost (closed, idle, I/O error): re-dial.
+    Lost(String),
+}
+
+/// Lines already received, so that a re-dial's backlog (the base's last 10.24 s) adds no duplicate:
+/// every row before the last progress line, and the rows since it.
+#[derive(Default)]
+struct BaseSeen {
+    progress: f64,
+    since: Vec<(u16, u16, u64)>,
+}
+
+impl BaseSeen {
+    /// Whether `b` is new (and notes it).
+    fn fresh(&mut self, b: &BaseLine) -> bool {
+        match *b {
+            BaseLine::Pr { t_s, pci, sfn, .. } => {
+                let key = (pci, sfn, t_s.to_bits());
+                if t_s < self.progress || self.since.contains(&key) {
+                    return false;
+                }
+                self.since.push(key);
+                true
+            }
+            BaseLine::Progress { t_s } => {
+                if t_s > self.progress {
+                    self.progress = t_s;
+                    self.since.retain(|k| f64::from_bits(k.2) >= t_s);
+                }
+                true
+            }
+            _ => true,
+        }
+    }
+}
+
+/// The base-link subscriber. Base lines carry their times, so a dropped link is re-dialled with
+/// backoff ([`BASE_REDIAL_FIRST`] doubling to [`BASE_REDIAL_MAX`]) until the pipeline ends; the
+/// backlog the base sends a new subscriber fills the outage (duplicates skipped). Meanwhile the UAV
+/// rows wait for their base rows as for a slow link (navigator::online: `BASE_WAIT_S`).
 fn base_thread(
     hostport: &str,
     policy: &TcpPolicy,
     tx: Sender<NavMsg>,
     done: &AtomicBool,
+    stats: &Stats,
 ) -> Result<()> {
     let name = format!("tcp://{hostport}");
-    let stream = match connect_base(hostport, policy) {
+    let mut stream = match connect_base(hostport, policy) {
         Ok(s) => s,
         Err(e) => {
             tracing::error!("base link {name}: {e}");
@@ -550,6 +622,49 @@ fn base_thread(
             return Err(e);
         }
     };
+    let mut seen = BaseSeen::default();
+    loop {
+        let why = match base_link(stream, &name, policy, &tx, done, &mut seen) {
+            LinkEnd::Finished => return Ok(()),
+            LinkEnd::Lost(why) => why,
+        };
+        let mut wait = BASE_REDIAL_FIRST;
+        let mut attempt = 0u32;
+        tracing::warn!("base link {name}: {why}: re-dialling");
+        stream = loop {
+            let until = Instant::now() + wait;
+            while Instant::now() < until {
+                if done.load(Ordering::Relaxed) {
+                    return Ok(());
+                }
+                thread::sleep(Duration::from_millis(POLL_MS.min(50)));
+            }
+            attempt += 1;
+            match dial_once(hostport) {
+                Ok(s) => break s,
+                Err(e) => {
+                    tracing::warn!(
+                        "base link {name}: re-dial attempt {attempt} failed ({e}); next in {:.1} s",
+                        (wait * 2).min(BASE_REDIAL_MAX).as_secs_f64()
+                    );
+                    wait = (wait * 2).min(BASE_REDIAL_MAX);
+                }
+            }
+        };
+        Stats::add(&stats.base_redials, 1);
+        tracing::warn!("base link {name}: re-connected (attempt {attempt})");
+    }
+}
+
+/// Reads one connection of the base link until it ends.
+fn base_link(
+    stream: std::net::TcpStream,
+    name: &str,
+    policy: &TcpPolicy,
+    tx: &Sender<NavMsg>,
+    done: &AtomicBool,
+    seen: &mut BaseSeen,
+) -> LinkEnd {
     let _ = stream.set_read_timeout(Some(Duration::from_millis(POLL_MS)));
     let mut r = std::io::BufReader::new(stream);
     let mut line = Vec::new();
@@ -557,14 +672,10 @@ fn base_thread(
     let mut bad = 0usize;
     loop {
         if done.load(Ordering::Relaxed) {
-            return Ok(());
+            return LinkEnd::Finished;
         }
         match r.read_until(b'\n', &mut line) {
-            Ok(0) => {
-                tracing::warn!("base link {name}: closed by the base");
-                let _ = tx.send(NavMsg::BaseGone);
-                return Ok(());
-            }
+            Ok(0) => return LinkEnd::Lost("closed by the base".into()),
             Ok(_) if line.last() != Some(&b'\n') => continue,
             Ok(_) => {
                 idle_since = Instant::now();
@@ -573,8 +684,8 @@ fn base_thread(
                 match BaseLine::parse(&text) {
                     Ok(b) => {
                         let end = b == BaseLine::End;
-                        if tx.send(NavMsg::Base(b)).is_err() || end {
-                            return Ok(());
+                        if (seen.fresh(&b) && tx.send(NavMsg::Base(b)).is_err()) || end {
+                            return LinkEnd::Finished;
                         }
                     }
                     Err(e) => {
@@ -592,22 +703,29 @@ fn base_thread(
                 ) =>
             {
                 if idle_since.elapsed() >= policy.idle {
-                    tracing::warn!(
-                        "base link {name}: no data for {:.1} s: taken as gone",
+                    return LinkEnd::Lost(format!(
+                        "no data for {:.1} s: taken as gone",
                         policy.idle.as_secs_f64()
-                    );
-                    let _ = tx.send(NavMsg::BaseGone);
-                    return Ok(());
+                    ));
                 }
             }
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => {
-                tracing::warn!("base link {name}: {e}");
-                let _ = tx.send(NavMsg::BaseGone);
-                return Ok(());
-            }
+            Err(e) => return LinkEnd::Lost(e.to_string()),
         }
     }
+}
+
+/// One connection attempt to every address of `hostport`.
+fn dial_once(hostport: &str) -> std::io::Result<std::net::TcpStream> {
+    use std::net::ToSocketAddrs;
+    let mut last = None;
+    for a in hostport.to_socket_addrs()? {
+        match std::net::TcpStream::connect_timeout(&a, Duration::from_millis(500)) {
+            Ok(s) => return Ok(s),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| std::io::Error::other("no address")))
 }
 
 /// Connects to a base under the TCP policy (retries until `connect_within`).
@@ -672,9 +790,15 @@ fn nav_thread(
             Some(NavMsg::Epochs {
                 cell,
                 epochs,
+                events,
                 at,
                 watermark_s,
             }) => {
+                for ev in events {
+                    if sink.send(SinkMsg::Lock(ev)).is_err() {
+                        return Ok(());
+                    }
+                }
                 for e in epochs {
                     last_uav_t = last_uav_t.max(e.t.as_f64());
                     stage.uav(e, at);
@@ -784,6 +908,7 @@ fn sink_thread(mut sink: Box<dyn Sink>, rx: Receiver<SinkMsg>, _stats: &Stats) -
         }
         let r = match &m {
             SinkMsg::Pr(e) => sink.pseudorange(e),
+            SinkMsg::Lock(ev) => sink.lock_event(ev),
             SinkMsg::Nav(e) => sink.nav(e),
             SinkMsg::Progress(t) => sink.progress(*t),
         };

@@ -3,7 +3,7 @@
 
 use crate::{Error, Result};
 use navigator::navigate::NavEpoch;
-use receiver::track::Epoch;
+use receiver::track::{Epoch, LockEvent};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -13,6 +13,11 @@ pub trait Sink: Send {
     fn pseudorange(&mut self, e: &Epoch) -> Result<()>;
     /// A navigation epoch.
     fn nav(&mut self, e: &NavEpoch) -> Result<()>;
+    /// A cell locked or lost lock. Sent as it happens: not ordered in time with the rows (the rows
+    /// wait for every cell's watermark, the events do not).
+    fn lock_event(&mut self, _ev: &LockEvent) -> Result<()> {
+        Ok(())
+    }
     /// No pseudorange before `t_s` (UNIX s) will follow.
     fn progress(&mut self, _t_s: f64) -> Result<()> {
         Ok(())

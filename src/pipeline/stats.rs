@@ -3,6 +3,7 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
+use std::time::Instant;
 
 /// Counters shared by the stages.
 #[derive(Debug, Default)]
@@ -17,9 +18,19 @@ pub struct Stats {
     pub non_finite: AtomicU64,
     pub cells: AtomicU64,
     pub cells_locked: AtomicU64,
+    /// Lock events of all cells: locks gained (first locks and re-locks) and losses of lock.
+    pub locks: AtomicU64,
+    pub losses_of_lock: AtomicU64,
     pub pseudoranges: AtomicU64,
+    /// Times the base link was re-connected after it dropped.
+    pub base_redials: AtomicU64,
     pub nav_epochs: AtomicU64,
-    latencies_s: Mutex<Vec<f64>>,
+    /// Latencies, s, with the arrival of the samples they measure from.
+    latencies_s: Mutex<Vec<(f64, Instant)>>,
+    /// Trackers that have caught up once (their queue empty after a chunk), and when the last did.
+    caught_up: AtomicU64,
+    steady_from: Mutex<Option<Instant>>,
+    started: Mutex<Option<Instant>>,
 }
 
 /// Latencies kept for the percentiles: the most recent this many (bounded memory; ~3 min at 100 Hz).
@@ -36,11 +47,21 @@ pub struct StatsSnapshot {
     pub non_finite: u64,
     pub cells: u64,
     pub cells_locked: u64,
+    pub locks: u64,
+    pub losses_of_lock: u64,
     pub pseudoranges: u64,
+    pub base_redials: u64,
     pub nav_epochs: u64,
     pub latency_p50_s: Option<f64>,
     pub latency_p99_s: Option<f64>,
     pub latency_max_s: Option<f64>,
+    /// The same over the steady state only: the epochs whose samples arrived after every tracker had
+    /// caught up with the backlog queued while the first window was searched.
+    pub steady_latency_p50_s: Option<f64>,
+    pub steady_latency_p99_s: Option<f64>,
+    pub steady_latency_max_s: Option<f64>,
+    /// Start transient: from the first chunk's arrival to the moment every tracker had caught up, s.
+    pub start_transient_s: Option<f64>,
 }
 
 impl Stats {
@@ -48,31 +69,61 @@ impl Stats {
         c.fetch_add(n, Ordering::Relaxed);
     }
 
-    /// Records one sample-in to position-out latency, s.
+    /// Records one sample-in to position-out latency, s (measured now).
     pub fn latency(&self, s: f64) {
+        let arrived = Instant::now()
+            .checked_sub(std::time::Duration::from_secs_f64(s.max(0.0)))
+            .unwrap_or_else(Instant::now);
         if let Ok(mut v) = self.latencies_s.lock() {
             if v.len() >= LATENCIES_KEPT {
                 v.remove(0);
             }
-            v.push(s);
+            v.push((s, arrived));
+        }
+    }
+
+    /// The first chunk arrived at `at` (the start of the transient).
+    pub fn started(&self, at: Instant) {
+        if let Ok(mut v) = self.started.lock() {
+            v.get_or_insert(at);
+        }
+    }
+
+    /// One tracker of `cells` caught up with its queue for the first time.
+    pub fn caught_up(&self, cells: u64) {
+        let n = self.caught_up.fetch_add(1, Ordering::Relaxed) + 1;
+        if n == cells {
+            if let Ok(mut v) = self.steady_from.lock() {
+                v.get_or_insert_with(Instant::now);
+            }
         }
     }
 
     pub fn snapshot(&self) -> StatsSnapshot {
         let g = |c: &AtomicU64| c.load(Ordering::Relaxed);
-        let mut lat: Vec<f64> = self
+        let all: Vec<(f64, Instant)> = self
             .latencies_s
             .lock()
             .map(|v| v.clone())
             .unwrap_or_default();
+        let steady_from = self.steady_from.lock().ok().and_then(|v| *v);
+        let started = self.started.lock().ok().and_then(|v| *v);
+        let mut lat: Vec<f64> = all.iter().map(|v| v.0).collect();
+        let mut steady: Vec<f64> = all
+            .iter()
+            .filter(|v| steady_from.is_some_and(|s| v.1 >= s))
+            .map(|v| v.0)
+            .collect();
         lat.sort_by(f64::total_cmp);
-        let pct = |p: f64| -> Option<f64> {
+        steady.sort_by(f64::total_cmp);
+        let pct_of = |lat: &[f64], p: f64| -> Option<f64> {
             if lat.is_empty() {
                 return None;
             }
             let i = ((lat.len() - 1) as f64 * p).round() as usize;
             lat.get(i).copied()
         };
+        let pct = |p: f64| pct_of(&lat, p);
         StatsSnapshot {
             samples_in: g(&self.samples_in),
             chunks_in: g(&self.chunks_in),
@@ -82,11 +133,21 @@ impl Stats {
             non_finite: g(&self.non_finite),
             cells: g(&self.cells),
             cells_locked: g(&self.cells_locked),
+            locks: g(&self.locks),
+            losses_of_lock: g(&self.losses_of_lock),
             pseudoranges: g(&self.pseudoranges),
+            base_redials: g(&self.base_redials),
             nav_epochs: g(&self.nav_epochs),
             latency_p50_s: pct(0.5),
             latency_p99_s: pct(0.99),
             latency_max_s: lat.last().copied(),
+            steady_latency_p50_s: pct_of(&steady, 0.5),
+            steady_latency_p99_s: pct_of(&steady, 0.99),
+            steady_latency_max_s: steady.last().copied(),
+            start_transient_s: match (started, steady_from) {
+                (Some(a), Some(b)) => Some(b.saturating_duration_since(a).as_secs_f64()),
+                _ => None,
+            },
         }
     }
 }
