@@ -4,6 +4,7 @@
 //! reads. Each must be dropped with a log line, memory must stay bounded, and a well-behaved peer
 //! served meanwhile must get every line on time.
 
+mod common;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::path::Path;
@@ -67,15 +68,7 @@ impl Listener {
             .stderr(Stdio::piped())
             .spawn()
             .expect("spawns");
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().expect("stdout"))
-            .read_line(&mut line)
-            .expect("reads");
-        let addr = line
-            .trim()
-            .strip_prefix("listening on ")
-            .unwrap_or_else(|| panic!("no listening line: {line:?}"))
-            .to_string();
+        let addr = common::listening_addr(&mut child);
         let err = Arc::new(Mutex::new(String::new()));
         let mut stderr = BufReader::new(child.stderr.take().expect("stderr"));
         let e = err.clone();

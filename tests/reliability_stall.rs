@@ -4,6 +4,7 @@
 //! stays within the queues that `--buffer-ms` sets, and the pipeline recovers; a tracker that panics
 //! ends the process with a message, exit 2, and the CSV written so far complete.
 
+mod common;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -93,15 +94,7 @@ fn serve(cap: &str) -> (Child, String) {
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawns");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().expect("stdout"))
-        .read_line(&mut line)
-        .expect("reads");
-    let addr = line
-        .trim()
-        .strip_prefix("listening on ")
-        .unwrap_or_else(|| panic!("no listening line: {line:?}"))
-        .to_string();
+    let addr = common::listening_addr(&mut child);
     (child, addr)
 }
 

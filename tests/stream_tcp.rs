@@ -3,7 +3,7 @@
 //! --realtime` as the radio and `base` publishing the base's pseudoranges. The navigation must agree
 //! within 1 cm at every epoch, and the stream must end on its own (end of stream) with exit 0.
 
-use std::io::{BufRead, BufReader};
+mod common;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
@@ -155,15 +155,7 @@ fn spawn_listener(args: &[String]) -> (Child, String) {
         .stderr(Stdio::inherit())
         .spawn()
         .expect("spawns");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().expect("stdout"))
-        .read_line(&mut line)
-        .expect("reads");
-    let addr = line
-        .trim()
-        .strip_prefix("listening on ")
-        .unwrap_or_else(|| panic!("no listening line: {line:?}"))
-        .to_string();
+    let addr = common::listening_addr(&mut child);
     (child, addr)
 }
 

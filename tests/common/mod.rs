@@ -4,7 +4,9 @@
 
 pub mod sim_flight;
 
+use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
+use std::process::Child;
 
 /// The workspace root (the directory whose Cargo.toml has `[workspace]`).
 pub fn workspace_root() -> PathBuf {
@@ -15,6 +17,19 @@ pub fn workspace_root() -> PathBuf {
             return dir;
         }
     }
+}
+
+/// The address a listener child (`serve`, `base`, a fake server) prints first on its stdout as
+/// `listening on ADDR`; its stdout is taken.
+pub fn listening_addr(child: &mut Child) -> String {
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut line)
+        .expect("reads");
+    line.trim()
+        .strip_prefix("listening on ")
+        .unwrap_or_else(|| panic!("no listening line: {line:?}"))
+        .to_string()
 }
 
 /// `../shared` beside the workspace, or None after printing "skipped: ../shared not found".
