@@ -1,6 +1,7 @@
 //! The replay over a real map with several towers (issue 8 item 6): `scenarios/brussels.toml`, OpenStreetMap
 //! buildings of Place Saint-Jean (../shared/maps), five towers, a street-level crossing, the GNSS sky from
-//! the map. The planned route must beat the shortest one, and the sky model must see the streets.
+//! the map. The planned route must beat the shortest one, and the sky model must see the streets: fewer
+//! satellites and wall-reflected (NLOS) ones in them.
 #![allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 
 mod common;
@@ -56,4 +57,10 @@ fn brussels_planned_route_beats_the_street_level_shortest_route() {
     println!("gnss shortest {gs}\ngnss planned {gp}");
     assert_eq!(gs["sky"], "map");
     assert!(gs["outages"].as_u64().unwrap() > gp["outages"].as_u64().unwrap());
+    // In the street the walls send blocked satellites by reflection (NLOS): tracked, they bias the fix by
+    // metres (tens at worst); above the roofs the planned route sees none.
+    let num = |x: &serde_json::Value, k: &str| x[k].as_f64().unwrap();
+    assert!(num(&gs, "mean_nlos_satellites") > 0.1, "{gs}");
+    assert!(num(&gs, "reflection_error_h_max_m") > 10.0, "{gs}");
+    assert!(num(&gp, "reflection_error_h_max_m") < 1.0, "{gp}");
 }

@@ -5,15 +5,20 @@
 //! fix's UTC time seen from the map's latitude; a satellite counts when its ray from the UAV clears every
 //! building (the ray tracer's own line-of-sight test). The fix covariance is the weighted least-squares one,
 //! `(H^T W H)^-1` with elevation weights, scaled per axis so that the open sky gives exactly the configured
-//! `sigma_h_m`/`sigma_v_m`: where the sky is open both models draw the same fixes. Reflected (NLOS) satellite
-//! signals are not modelled: a blocked satellite is simply lost.
+//! `sigma_h_m`/`sigma_v_m`: where the sky is open both models draw the same fixes. With `reflections` (the
+//! default) the walls also reflect the satellites' signals (the ray tracer's image method, a far source in the
+//! satellite's direction): a blocked satellite seen by reflection is tracked on it (NLOS, its excess path a
+//! pseudorange bias), a direct one gets the code multipath error of its strongest echo ([`super::gnss_code`]);
+//! the fix is offset by the least-squares image of those biases. Without it a blocked satellite is lost.
 
 use super::flight::Trajectory;
+use super::gnss_code::{code_error_m, Echo};
 use navigator::ekf::GnssFix;
 use navigator::geodesy::{geodetic_to_ecef, Geodetic};
+use planner::building::FaceKind;
 use planner::building::V3;
 use planner::map::{Frame, Map};
-use planner::raytrace::RayTracer;
+use planner::raytrace::{fresnel_coefficient, PathKind, Polarisation, RayPath, RayTracer};
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -31,6 +36,13 @@ const SKY_RAY_M: f64 = 5000.0;
 /// Latitude and longitude used when the map has no geodetic frame (synthetic maps): the University of
 /// California, Riverside, where the paper's experiment flew (Section V).
 pub const DEFAULT_SITE: (f64, f64) = (33.9737, -117.3281);
+/// Rejection of left-hand circular polarisation by the receiver's right-hand patch antenna, dB: a single
+/// wall reflection turns most of a satellite's RHCP into LHCP. 10 dB is a typical patch antenna's figure away
+/// from zenith (Groves, "Principles of GNSS, inertial and multisensor integrated navigation", 2nd ed., 10.1).
+pub const LHCP_REJECTION_DB: f64 = 10.0;
+/// Weakest reflection a receiver keeps tracking without the direct signal, relative amplitude: 20 dB under
+/// an open-sky 45 dB-Hz signal is the 25 dB-Hz tracking threshold of a consumer receiver.
+pub const NLOS_MIN_AMPLITUDE: f64 = 0.1;
 /// Earth's rotation rate, rad/s (WGS-84).
 const OMEGA_EARTH: f64 = 7.292_115_146_7e-5;
 /// Earth's gravitational parameter, m^3/s^2 (WGS-84).
@@ -104,6 +116,11 @@ pub struct GnssTrack {
     pub min_sats: usize,
     /// Mean of the fixes' horizontal sigma over the open-sky one (1 in open sky).
     pub mean_sigma_h_ratio: f64,
+    /// Mean number of satellites per fix tracked on a reflection only (NLOS).
+    pub mean_nlos_sats: f64,
+    /// RMS and maximum horizontal position error of the fixes from reflections alone (before noise), m.
+    pub rms_bias_h_m: f64,
+    pub max_bias_h_m: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -114,6 +131,10 @@ struct FixGeometry {
     chol: Option<[[f64; 3]; 3]>,
     sigma_h_m: f64,
     sigma_v_m: f64,
+    /// Position error of the fix from the satellites' reflections (ENU, m): the same in every run.
+    bias: V3,
+    /// Satellites of the fix tracked on a reflection only.
+    nlos: usize,
 }
 
 /// Everything the sky model needs besides the trajectory.
@@ -126,6 +147,8 @@ pub struct SkyConfig<'a> {
     pub sigma_h_m: f64,
     pub sigma_v_m: f64,
     pub rate_hz: f64,
+    /// Model reflected satellite signals (NLOS tracking and code multipath) with `model = Map`.
+    pub reflections: bool,
 }
 
 impl GnssTrack {
@@ -142,6 +165,9 @@ impl GnssTrack {
         let open = FixGeometry::open(cfg);
         let mut sats = Vec::new();
         let mut used = Vec::new();
+        let mut errors = Vec::new();
+        let mut paths = Vec::new();
+        let (mut sum_nlos, mut sum_b2, mut max_b) = (0usize, 0.0, 0.0f64);
         let (mut outages, mut sum_sats, mut min_sats, mut sum_ratio, mut fixes_out) =
             (0, 0usize, usize::MAX, 0.0, 0usize);
         let fixes = (0..=n)
@@ -175,15 +201,30 @@ impl GnssTrack {
                             })
                             .collect();
                         used.clear();
-                        used.extend(all.iter().copied().filter(|(e, _)| {
+                        errors.clear();
+                        let mut nlos = 0;
+                        for &(e, el) in &all {
                             let far = [
                                 p[0] + SKY_RAY_M * e[0],
                                 p[1] + SKY_RAY_M * e[1],
                                 p[2] + SKY_RAY_M * e[2],
                             ];
-                            !tracer.segment_blocked(p, far)
-                        }));
-                        let g = FixGeometry::from_sky(cfg, &all, &used, t0_s + t, p);
+                            let seen = if cfg.reflections {
+                                observe(tracer, far, p, e, &mut paths)
+                            } else {
+                                (!tracer.segment_blocked(p, far)).then_some((0.0, false))
+                            };
+                            if let Some((err, is_nlos)) = seen {
+                                used.push((e, el));
+                                errors.push(err);
+                                nlos += usize::from(is_nlos);
+                            }
+                        }
+                        let mut g = FixGeometry::from_sky(cfg, &all, &used, t0_s + t, p);
+                        if g.chol.is_some() {
+                            g.bias = fix_offset(&used, &errors);
+                            g.nlos = nlos;
+                        }
                         if g.chol.is_some() {
                             sum_sats += used.len();
                             min_sats = min_sats.min(used.len());
@@ -195,6 +236,10 @@ impl GnssTrack {
                     Some(_) => {
                         fixes_out += 1;
                         sum_ratio += g.sigma_h_m / cfg.sigma_h_m;
+                        sum_nlos += g.nlos;
+                        let bh = g.bias[0].hypot(g.bias[1]);
+                        sum_b2 += bh * bh;
+                        max_b = max_b.max(bh);
                     }
                     None => outages += 1,
                 }
@@ -216,6 +261,17 @@ impl GnssTrack {
             } else {
                 f64::NAN
             },
+            mean_nlos_sats: if fixes_out > 0 {
+                sum_nlos as f64 / fixes_out as f64
+            } else {
+                f64::NAN
+            },
+            rms_bias_h_m: if fixes_out > 0 {
+                (sum_b2 / fixes_out as f64).sqrt()
+            } else {
+                f64::NAN
+            },
+            max_bias_h_m: max_b,
         }
     }
 
@@ -241,7 +297,11 @@ impl GnssTrack {
                     StandardNormal.sample(&mut rng),
                 ];
                 let l = g.chol?;
-                let mut pos = g.truth;
+                let mut pos = [
+                    g.truth[0] + g.bias[0],
+                    g.truth[1] + g.bias[1],
+                    g.truth[2] + g.bias[2],
+                ];
                 for (i, row) in l.iter().enumerate() {
                     pos[i] += row[0] * z[0] + row[1] * z[1] + row[2] * z[2];
                 }
@@ -268,6 +328,8 @@ impl FixGeometry {
             ]),
             sigma_h_m: cfg.sigma_h_m,
             sigma_v_m: cfg.sigma_v_m,
+            bias: [0.0; 3],
+            nlos: 0,
         }
     }
 
@@ -286,6 +348,8 @@ impl FixGeometry {
             chol: None,
             sigma_h_m: f64::NAN,
             sigma_v_m: f64::NAN,
+            bias: [0.0; 3],
+            nlos: 0,
         };
         let (Some(c_open), Some(c)) = (position_covariance(all), position_covariance(used)) else {
             return none;
@@ -311,8 +375,99 @@ impl FixGeometry {
             chol: Some(chol),
             sigma_h_m: (0.5 * (s[0][0] + s[1][1])).sqrt(),
             sigma_v_m: s[2][2].sqrt(),
+            bias: [0.0; 3],
+            nlos: 0,
         }
     }
+}
+
+/// How the receiver at `rx` sees the satellite in direction `e` (ENU unit vector) through the map, `far`
+/// standing in for it: Some((code error m, tracked on a reflection only)), or None when it is lost. Wall
+/// reflections only: a roof or the ground sends the signal up from below the antenna, which rejects it.
+fn observe(
+    tracer: &RayTracer,
+    far: V3,
+    rx: V3,
+    e: V3,
+    paths: &mut Vec<RayPath>,
+) -> Option<(f64, bool)> {
+    tracer.trace(far, rx, paths);
+    let direct_m = {
+        let d = [far[0] - rx[0], far[1] - rx[1], far[2] - rx[2]];
+        dot3(d, d).sqrt()
+    };
+    let lhcp = 10f64.powf(-LHCP_REJECTION_DB / 20.0);
+    let mut direct = false;
+    let mut echoes = Vec::new();
+    for path in paths.iter() {
+        match path.kind {
+            PathKind::Los => direct = true,
+            PathKind::Reflection { building, face } => {
+                let Some(f) = tracer.face(building, face) else {
+                    continue;
+                };
+                if f.kind == FaceKind::Roof {
+                    continue;
+                }
+                let eps = tracer.buildings()[building]
+                    .material
+                    .relative_permittivity();
+                let cos_inc = dot3(f.normal, e).abs();
+                let te = fresnel_coefficient(eps, cos_inc, Polarisation::Te);
+                let tm = fresnel_coefficient(eps, cos_inc, Polarisation::Tm);
+                // Same-sense (RHCP) and opposite-sense parts of the reflected field (this crate's TM sign:
+                // TE = TM at normal incidence, where a reflection reverses the sense entirely).
+                let co = 0.5 * (te - tm);
+                let cross = 0.5 * (te + tm);
+                let amplitude = (co.norm_sqr() + lhcp * lhcp * cross.norm_sqr()).sqrt();
+                echoes.push(Echo {
+                    excess_m: path.length_m - direct_m,
+                    amplitude,
+                });
+            }
+            // Through a building (penetration loss) a GNSS signal is lost; the ground is below the antenna.
+            PathKind::Penetrating { .. } | PathKind::Ground => {}
+        }
+    }
+    if !direct {
+        echoes.retain(|x| x.amplitude >= NLOS_MIN_AMPLITUDE);
+    }
+    code_error_m(direct, &echoes).map(|err| (err, !direct))
+}
+
+/// The position error (ENU, m) of a weighted least-squares fix with a receiver clock whose satellites `sats`
+/// carry pseudorange errors `errors`: the position rows of `(H^T W H)^-1 H^T W b` (a common error goes to the clock).
+fn fix_offset(sats: &[(V3, f64)], errors: &[f64]) -> V3 {
+    if errors.iter().all(|&b| b == 0.0) {
+        return [0.0; 3];
+    }
+    let mut n = [[0.0; 4]; 4];
+    let mut r = [0.0; 4];
+    for ((e, el), b) in sats.iter().zip(errors) {
+        let w = elevation_weight(*el);
+        let h = [-e[0], -e[1], -e[2], 1.0];
+        for i in 0..4 {
+            r[i] += w * h[i] * b;
+            for j in 0..4 {
+                n[i][j] += w * h[i] * h[j];
+            }
+        }
+    }
+    let Some(inv) = invert4(&n) else {
+        return [0.0; 3];
+    };
+    let mut x = [0.0; 3];
+    for (i, xi) in x.iter_mut().enumerate() {
+        *xi = (0..4).map(|j| inv[i][j] * r[j]).sum();
+    }
+    x
+}
+
+/// Least-squares weight of a satellite at elevation `el` (rad): 1 / sigma^2 with sigma^2 = (1 + 1/sin^2 el) / 2
+/// (the elevation model of RTKLIB with a = b: 1 at zenith).
+fn elevation_weight(el: f64) -> f64 {
+    let s = el.sin().max(1e-3);
+    2.0 / (1.0 + 1.0 / (s * s))
 }
 
 /// The geodetic site (latitude, longitude, degrees) of the map's local origin: its ENU origin, the RD New
@@ -339,8 +494,7 @@ fn position_covariance(sats: &[(V3, f64)]) -> Option<[[f64; 3]; 3]> {
     }
     let mut n = [[0.0; 4]; 4];
     for (e, el) in sats {
-        let s = el.sin().max(1e-3);
-        let w = 2.0 / (1.0 + 1.0 / (s * s));
+        let w = elevation_weight(*el);
         let h = [-e[0], -e[1], -e[2], 1.0];
         for i in 0..4 {
             for j in 0..4 {
@@ -450,6 +604,7 @@ mod tests {
             sigma_h_m: 3.0,
             sigma_v_m: 5.0,
             rate_hz: 1.0,
+            reflections: true,
         }
     }
 
@@ -551,5 +706,59 @@ mod tests {
             canyon.outages,
             canyon.mean_sigma_h_ratio
         );
+    }
+
+    #[test]
+    fn a_street_canyon_tracks_blocked_satellites_on_wall_reflections_and_biases_the_fix() {
+        // The canyon of the test above, lower walls (20 m): the UAV at 10 m sees the low satellites across
+        // the street only by reflection off the facing wall, whose excess path 2 w cos(el) |cos(az - normal)|
+        // for a street w wide is tens of metres.
+        let slab = |y0: f64, y1: f64| Building {
+            id: format!("slab {y0}"),
+            footprint: Footprint::new(vec![vec![
+                [-500.0, y0],
+                [500.0, y0],
+                [500.0, y1],
+                [-500.0, y1],
+            ]])
+            .unwrap(),
+            z_min: 0.0,
+            z_max: 20.0,
+            material: Material::Brick,
+        };
+        let t = tracer(vec![slab(8.0, 30.0), slab(-30.0, -8.0)]);
+        let traj = Trajectory::new(&[[0.0, 0.0, 10.0], [50.0, 0.0, 10.0]], 5.0);
+        let gps = [Constellation::Gps, Constellation::Galileo];
+        let mut c = cfg(SkyModel::Map, &gps);
+        let with = GnssTrack::new(&c, &traj, 1.8e9, &t);
+        c.reflections = false;
+        let without = GnssTrack::new(&c, &traj, 1.8e9, &t);
+        eprintln!(
+            "with: sats {} nlos {} bias rms {} max {}; without: sats {}",
+            with.mean_sats,
+            with.mean_nlos_sats,
+            with.rms_bias_h_m,
+            with.max_bias_h_m,
+            without.mean_sats
+        );
+        assert!(with.mean_nlos_sats >= 1.0, "{}", with.mean_nlos_sats);
+        assert!((with.mean_sats - without.mean_sats - with.mean_nlos_sats).abs() < 1e-9);
+        assert!(with.rms_bias_h_m > 2.0, "{}", with.rms_bias_h_m);
+        assert_eq!(without.rms_bias_h_m, 0.0);
+        // The bias is across the street (y): the walls run along x.
+        let f = with.fixes.iter().find(|g| g.chol.is_some()).unwrap();
+        assert!(f.bias[1].abs() > f.bias[0].abs(), "{:?}", f.bias);
+    }
+
+    #[test]
+    fn reflections_change_nothing_under_an_open_sky() {
+        let traj = Trajectory::new(&[[0.0, 0.0, 20.0], [100.0, 0.0, 20.0]], 10.0);
+        let t = tracer(Vec::new());
+        let gps = [Constellation::Gps];
+        let mut c = cfg(SkyModel::Map, &gps);
+        let a = GnssTrack::new(&c, &traj, 1.8e9, &t).fixes(3);
+        c.reflections = false;
+        let b = GnssTrack::new(&c, &traj, 1.8e9, &t).fixes(3);
+        assert_eq!(a, b);
     }
 }

@@ -9,6 +9,7 @@ pub mod calibrate;
 pub mod channel;
 pub mod flight;
 pub mod gnss;
+pub mod gnss_code;
 pub mod measurement;
 pub mod report;
 pub mod scenario;
@@ -149,6 +150,11 @@ pub struct GnssSummary {
     pub min_satellites: Option<usize>,
     /// Mean horizontal sigma of the fixes over the open-sky one.
     pub mean_sigma_h_ratio: f64,
+    /// Satellites per fix tracked on a wall reflection only (sky = "map" with reflections).
+    pub mean_nlos_satellites: Option<f64>,
+    /// Horizontal position error of the fixes from reflections alone, RMS and maximum, m.
+    pub reflection_error_h_rms_m: Option<f64>,
+    pub reflection_error_h_max_m: Option<f64>,
 }
 
 impl GnssSummary {
@@ -161,6 +167,9 @@ impl GnssSummary {
             mean_satellites: map.then_some(g.mean_sats),
             min_satellites: map.then_some(g.min_sats),
             mean_sigma_h_ratio: g.mean_sigma_h_ratio,
+            mean_nlos_satellites: map.then_some(g.mean_nlos_sats),
+            reflection_error_h_rms_m: map.then_some(g.rms_bias_h_m),
+            reflection_error_h_max_m: map.then_some(g.max_bias_h_m),
         }
     }
 }
@@ -500,6 +509,7 @@ pub fn run(s: Scenario, opts: &Options, progress: Progress<'_>) -> Result<Outcom
         sigma_h_m: gn.sigma_h_m,
         sigma_v_m: gn.sigma_v_m,
         rate_hz: gn.rate_hz,
+        reflections: gn.reflections,
     };
     let gnss_tracks: Vec<gnss::GnssTrack> = setups
         .par_iter()

@@ -248,6 +248,10 @@ pub struct GnssSpec {
     pub sky: SkyModel,
     /// The constellations the receiver tracks with `sky = "map"`.
     pub constellations: Vec<Constellation>,
+    /// With `sky = "map"`: the walls reflect the satellites' signals too (a blocked satellite seen by
+    /// reflection is tracked with its excess path as a bias, a direct one gets its echo's code multipath;
+    /// `replay::gnss_code`). false: a blocked satellite is simply lost.
+    pub reflections: bool,
 }
 
 impl Default for GnssSpec {
@@ -258,6 +262,7 @@ impl Default for GnssSpec {
             rate_hz: 1.0,
             sky: SkyModel::Open,
             constellations: vec![Constellation::Gps],
+            reflections: true,
         }
     }
 }
