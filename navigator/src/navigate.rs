@@ -8,7 +8,7 @@ use crate::ekf::{Ekf, GnssFix, TowerMeas};
 use crate::error::Result;
 use crate::model::{Cov, Model, OffTablePolicy, State, MAX_TOWERS, N};
 use crate::pairing::{pair, PairStats, Paired};
-use crate::table::{Lookup, Table};
+use crate::table::Table;
 use crate::track::TrackRow;
 use nalgebra::SMatrix;
 
@@ -218,7 +218,8 @@ pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> R
 }
 
 /// One epoch of the filter, shared by the batch run and the online navigator so both give the same
-/// numbers: predicts to `t0`, drops the towers the table flags at the predicted position (or all of them
+/// numbers: predicts to `t0`, drops the towers the table flags at the predicted position given its
+/// covariance ([`Table::lookup_uncertain`]; or all of them
 /// off the table under `ExcludeAll`), updates, counts into `c` and hands each rejected measurement to
 /// `reject`. None while the filter is not initialised (before the first GNSS fix).
 #[allow(clippy::too_many_arguments)]
@@ -240,13 +241,19 @@ pub(crate) fn filter_epoch(
     let mut off_table = false;
     if was_init {
         let pos = ekf.position();
-        match table.map(|t| t.lookup(pos, model.table_radius_m)) {
-            Some(Lookup::On { flagged, .. }) => {
+        let p = ekf.covariance();
+        let cov = [
+            [p[(0, 0)], p[(0, 1)], p[(0, 2)]],
+            [p[(1, 0)], p[(1, 1)], p[(1, 2)]],
+            [p[(2, 0)], p[(2, 1)], p[(2, 2)]],
+        ];
+        match table.map(|t| t.lookup_uncertain(pos, &cov, model.table_radius_m)) {
+            Some(Some(flagged)) => {
                 let before = towers.len();
                 towers.retain(|m| !flagged.contains(&m.pci));
                 excluded = (before - towers.len()) as u32;
             }
-            Some(Lookup::Off) => {
+            Some(None) => {
                 off_table = true;
                 c.off_table_epochs += 1;
                 if model.off_table == OffTablePolicy::ExcludeAll {

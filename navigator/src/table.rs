@@ -1,11 +1,22 @@
 //! The planner's table as the filter uses it: for a position, the towers to drop (nearest row's NLOS and
-//! multipath flags), or "off the table" when no row lies within the set radius.
+//! multipath flags, or the flags the rows around an uncertain position most likely hold), or "off the table"
+//! when no row lies within the set radius.
 
 use std::collections::HashMap;
 
 /// Edge of the hash-grid cells that index the rows, m. A few planner resolutions: a lookup with the
 /// default 10 m radius visits 27 cells of a handful of rows each, also for grid dumps of millions of rows.
 const INDEX_CELL_M: f64 = 10.0;
+
+/// A tower is dropped when the rows around the estimated position flag it with at least this probability
+/// (weights: the position's Gaussian density at each row). One half is the Bayes decision for equal costs of
+/// using a biased tower and of dropping a clean one; measured on the Delft replay, where a 5 m vertical sigma
+/// made the nearest-row rule drop 11% of clean measurements (docs/replay.md).
+pub const DROP_PROBABILITY: f64 = 0.5;
+/// Variance added to each axis of the position covariance in [`Table::lookup_uncertain`], m^2: a row stands
+/// for its grid cell (a 2 m grid's uniform quantisation variance is 0.33 m^2), and a filter that reports a
+/// near-zero covariance must still see its neighbouring rows.
+const ROW_VARIANCE_M2: f64 = 1.0;
 
 /// One table row: a point and the PCIs it flags (NLOS or multipath).
 #[derive(Debug, Clone, PartialEq)]
@@ -52,40 +63,95 @@ impl Table {
         &self.pcis
     }
 
+    /// Calls `f` with every row index in the index cells within `radius_m` of `p` (a superset of the rows
+    /// within the radius; callers check the distance).
+    fn for_rows_near(&self, p: [f64; 3], radius_m: f64, mut f: impl FnMut(usize)) {
+        let reach = (radius_m / INDEX_CELL_M).ceil() as i64;
+        if (2 * reach + 1).pow(3) as usize > self.index.len() {
+            // A radius spanning more cells than the table has: scanning the rows is cheaper.
+            (0..self.rows.len()).for_each(f);
+            return;
+        }
+        let c = cell(p);
+        for dx in -reach..=reach {
+            for dy in -reach..=reach {
+                for dz in -reach..=reach {
+                    if let Some(ids) = self.index.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) {
+                        ids.iter().for_each(|&i| f(i));
+                    }
+                }
+            }
+        }
+    }
+
+    /// The towers to drop at an estimated position `p` with position covariance `cov` (m^2): those flagged
+    /// with probability >= [`DROP_PROBABILITY`] over the rows within `radius_m` of `p`, each row weighted by the
+    /// Gaussian density of `p`'s error at it. `None` = off the table (no row within the radius), as
+    /// [`Table::lookup`]. Where the covariance is small against the grid this is the nearest row's verdict;
+    /// where it is not (a GNSS altitude 5 m off), it stops one wrong-altitude row from dropping a clean tower.
+    pub fn lookup_uncertain(
+        &self,
+        p: [f64; 3],
+        cov: &[[f64; 3]; 3],
+        radius_m: f64,
+    ) -> Option<Vec<u16>> {
+        let Lookup::On { flagged, .. } = self.lookup(p, radius_m) else {
+            return None;
+        };
+        let mut c = *cov;
+        for (i, row) in c.iter_mut().enumerate() {
+            row[i] += ROW_VARIANCE_M2;
+        }
+        let Some(inv) = invert3(&c) else {
+            return Some(flagged.to_vec());
+        };
+        let r2 = radius_m * radius_m;
+        let mut total = 0.0;
+        let mut per_pci = vec![0.0; self.pcis.len()];
+        self.for_rows_near(p, radius_m, |i| {
+            let q = self.rows[i].pos_m;
+            let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > r2 {
+                return;
+            }
+            let m: f64 = (0..3)
+                .map(|a| (0..3).map(|b| d[a] * inv[a][b] * d[b]).sum::<f64>())
+                .sum();
+            let w = (-0.5 * m).exp();
+            total += w;
+            for pci in &self.rows[i].flagged {
+                if let Some(k) = self.pcis.iter().position(|x| x == pci) {
+                    per_pci[k] += w;
+                }
+            }
+        });
+        // Every row far out in the covariance's own terms (a tiny covariance between rows): the nearest decides.
+        if !(total > 1e-300) {
+            return Some(flagged.to_vec());
+        }
+        Some(
+            self.pcis
+                .iter()
+                .zip(&per_pci)
+                .filter(|(_, &w)| w / total >= DROP_PROBABILITY)
+                .map(|(&pci, _)| pci)
+                .collect(),
+        )
+    }
+
     /// The nearest row within `radius_m` of `p`, else `Off`.
     pub fn lookup(&self, p: [f64; 3], radius_m: f64) -> Lookup<'_> {
         if !(radius_m.is_finite() && p.iter().all(|v| v.is_finite())) {
             return Lookup::Off;
         }
-        let reach = (radius_m / INDEX_CELL_M).ceil() as i64;
-        let c = cell(p);
         let mut best: Option<(usize, f64)> = None;
-        let consider = |best: &mut Option<(usize, f64)>, i: usize| {
+        self.for_rows_near(p, radius_m, |i| {
             let q = self.rows[i].pos_m;
             let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2) + (q[2] - p[2]).powi(2);
             if best.is_none_or(|(_, b)| d2 < b) {
-                *best = Some((i, d2));
+                best = Some((i, d2));
             }
-        };
-        if (2 * reach + 1).pow(3) as usize > self.index.len() {
-            // A radius spanning more cells than the table has: scanning the rows is cheaper.
-            for i in 0..self.rows.len() {
-                consider(&mut best, i);
-            }
-        } else {
-            for dx in -reach..=reach {
-                for dy in -reach..=reach {
-                    for dz in -reach..=reach {
-                        let Some(ids) = self.index.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) else {
-                            continue;
-                        };
-                        for &i in ids {
-                            consider(&mut best, i);
-                        }
-                    }
-                }
-            }
-        }
+        });
         match best {
             Some((i, d2)) if d2.sqrt() <= radius_m => Lookup::On {
                 flagged: &self.rows[i].flagged,
@@ -94,6 +160,30 @@ impl Table {
             _ => Lookup::Off,
         }
     }
+}
+
+/// Inverse of a symmetric 3x3 matrix by cofactors; None when (near) singular or not finite.
+fn invert3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let c =
+        |r0: usize, r1: usize, c0: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
+    let cof = [
+        [c(1, 2, 1, 2), -c(1, 2, 0, 2), c(1, 2, 0, 1)],
+        [-c(0, 2, 1, 2), c(0, 2, 0, 2), -c(0, 2, 0, 1)],
+        [c(0, 1, 1, 2), -c(0, 1, 0, 2), c(0, 1, 0, 1)],
+    ];
+    let det = m[0][0] * cof[0][0] + m[0][1] * cof[0][1] + m[0][2] * cof[0][2];
+    let scale = m[0][0].abs() * m[1][1].abs() * m[2][2].abs();
+    if !det.is_finite() || det.abs() <= 1e-12 * scale || det == 0.0 {
+        return None;
+    }
+    let mut inv = [[0.0; 3]; 3];
+    for (i, row) in inv.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            // The inverse is the transposed cofactor matrix over the determinant.
+            *v = cof[j][i] / det;
+        }
+    }
+    Some(inv)
 }
 
 #[cfg(test)]
@@ -139,5 +229,58 @@ mod tests {
             Lookup::On { flagged: [3], .. }
         ));
         assert_eq!(t.lookup([f64::NAN, 0.0, 0.0], 30.0), Lookup::Off);
+    }
+
+    /// A column of rows 2 m apart in height: flagged for PCI 7 only at and below 4 m.
+    fn column() -> Table {
+        let rows = (0..16)
+            .map(|k| TableRow {
+                pos_m: [0.0, 0.0, 2.0 * k as f64],
+                flagged: if k <= 2 { vec![7] } else { vec![] },
+            })
+            .collect();
+        Table::new(rows, vec![7, 8])
+    }
+
+    #[test]
+    fn a_precise_position_takes_the_nearest_rows_verdict() {
+        let t = column();
+        let tight = [[0.01, 0.0, 0.0], [0.0, 0.01, 0.0], [0.0, 0.0, 0.01]];
+        assert_eq!(
+            t.lookup_uncertain([0.0, 0.0, 2.2], &tight, 10.0),
+            Some(vec![7])
+        );
+        assert_eq!(
+            t.lookup_uncertain([0.0, 0.0, 9.8], &tight, 10.0),
+            Some(vec![])
+        );
+        assert_eq!(t.lookup_uncertain([50.0, 0.0, 9.8], &tight, 10.0), None);
+    }
+
+    #[test]
+    fn a_vertically_uncertain_position_is_not_dropped_on_one_wrong_altitude_row() {
+        // What broke (Delft replay): the filter's altitude, 5 m off with a 5 m sigma, put the nearest row at
+        // 4 m, which flags the tower, while the UAV flew at 10 m, where nothing does.
+        let t = column();
+        let loose = [[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 25.0]];
+        assert!(matches!(
+            t.lookup([0.0, 0.0, 4.9], 10.0),
+            Lookup::On { flagged: [7], .. }
+        ));
+        assert_eq!(
+            t.lookup_uncertain([0.0, 0.0, 4.9], &loose, 10.0),
+            Some(vec![])
+        );
+        // Deep in the flagged rows the flag holds however loose the altitude.
+        assert_eq!(
+            t.lookup_uncertain([0.0, 0.0, 0.5], &loose, 10.0),
+            Some(vec![7])
+        );
+        // A singular or NaN covariance falls back to the nearest row.
+        let nan = [[f64::NAN; 3]; 3];
+        assert_eq!(
+            t.lookup_uncertain([0.0, 0.0, 4.9], &nan, 10.0),
+            Some(vec![7])
+        );
     }
 }
