@@ -596,6 +596,26 @@ mod tests {
         RayTracer::new(&map, RayOptions::new(1.955e9))
     }
 
+    /// Two brick slabs `height` m tall along x, 16 m apart (y in [-30, -8] and [8, 30]): a street canyon.
+    fn canyon_walls(height: f64) -> Vec<Building> {
+        [(8.0, 30.0), (-30.0, -8.0)]
+            .iter()
+            .map(|&(y0, y1)| Building {
+                id: format!("slab {y0}"),
+                footprint: Footprint::new(vec![vec![
+                    [-500.0, y0],
+                    [500.0, y0],
+                    [500.0, y1],
+                    [-500.0, y1],
+                ]])
+                .unwrap(),
+                z_min: 0.0,
+                z_max: height,
+                material: Material::Brick,
+            })
+            .collect()
+    }
+
     fn cfg(model: SkyModel, cons: &[Constellation]) -> SkyConfig<'_> {
         SkyConfig {
             model,
@@ -681,20 +701,7 @@ mod tests {
     #[test]
     fn a_street_canyon_loses_satellites_and_widens_the_fix() {
         // Two 40 m slabs 16 m apart along x: the UAV at 10 m between them sees only a strip of sky.
-        let slab = |y0: f64, y1: f64| Building {
-            id: format!("slab {y0}"),
-            footprint: Footprint::new(vec![vec![
-                [-500.0, y0],
-                [500.0, y0],
-                [500.0, y1],
-                [-500.0, y1],
-            ]])
-            .unwrap(),
-            z_min: 0.0,
-            z_max: 40.0,
-            material: Material::Brick,
-        };
-        let t = tracer(vec![slab(8.0, 30.0), slab(-30.0, -8.0)]);
+        let t = tracer(canyon_walls(40.0));
         let traj = Trajectory::new(&[[0.0, 0.0, 10.0], [50.0, 0.0, 10.0]], 5.0);
         let gps = [Constellation::Gps, Constellation::Galileo];
         let open = GnssTrack::new(&cfg(SkyModel::Map, &gps), &traj, 1.8e9, &tracer(Vec::new()));
@@ -713,20 +720,7 @@ mod tests {
         // The canyon of the test above, lower walls (20 m): the UAV at 10 m sees the low satellites across
         // the street only by reflection off the facing wall, whose excess path 2 w cos(el) |cos(az - normal)|
         // for a street w wide is tens of metres.
-        let slab = |y0: f64, y1: f64| Building {
-            id: format!("slab {y0}"),
-            footprint: Footprint::new(vec![vec![
-                [-500.0, y0],
-                [500.0, y0],
-                [500.0, y1],
-                [-500.0, y1],
-            ]])
-            .unwrap(),
-            z_min: 0.0,
-            z_max: 20.0,
-            material: Material::Brick,
-        };
-        let t = tracer(vec![slab(8.0, 30.0), slab(-30.0, -8.0)]);
+        let t = tracer(canyon_walls(20.0));
         let traj = Trajectory::new(&[[0.0, 0.0, 10.0], [50.0, 0.0, 10.0]], 5.0);
         let gps = [Constellation::Gps, Constellation::Galileo];
         let mut c = cfg(SkyModel::Map, &gps);
