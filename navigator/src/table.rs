@@ -126,7 +126,7 @@ impl Table {
             }
         });
         // Every row far out in the covariance's own terms (a tiny covariance between rows): the nearest decides.
-        if !(total > 1e-300) {
+        if total.is_nan() || total <= 1e-300 {
             return Some(flagged.to_vec());
         }
         Some(
