@@ -4,8 +4,10 @@
 //! the samples dropped after acquisition, the tracking throughput and the sample-in to row-out
 //! latency (p50/p99/max; and over the steady state, after every tracker caught up with the backlog
 //! queued while the first window was searched), then the highest rate sustained with no drop
-//! (target: 30.72 Msps; latency target p99 <= 50 ms). Run: `cargo bench --bench pipeline_live` (PIPELINE_LIVE_S: seconds per rate,
-//! default 6; PIPELINE_LIVE_RATES: comma-separated Msps to try, default all four).
+//! (target: 30.72 Msps; latency target p99 <= 50 ms). Run: `cargo bench --bench pipeline_live`
+//! (PIPELINE_LIVE_S: seconds per rate, default 6; PIPELINE_LIVE_RATES: comma-separated Msps to try,
+//! default all four; PIPELINE_LIVE_START=1: the pipeline's live start, which skips the samples
+//! queued during the first search instead of working them off).
 
 use cellnav::pipeline::sink::Sink;
 use cellnav::pipeline::{self, Config};
@@ -23,6 +25,15 @@ use std::time::{Duration, Instant};
 
 /// Capture length played in a loop, ms: a whole number of 10 ms frames keeps the timing continuous.
 const LOOP_MS: u32 = 400;
+/// The four cells' PCIs: three share N_ID_2 = 2 (PCI mod 3), so the acquisition must tell them apart.
+const PCIS: [u16; 4] = [11, 52, 173, 404];
+/// Delay of the first cell and the step between cells, s (0.39 us and 0.91 us: 3 and 7 samples at
+/// 7.68 Msps). Given in time, not samples, so that every rate plays the same scenario: delays of 3 + 7i
+/// samples at every rate put the three N_ID_2 = 2 cells within 0.9 us of each other at 23.04 Msps (two
+/// samples at the search's 1.92 Msps), where the acquisition finds one phantom cell and no MIB (the
+/// 0 cells at 23.04 Msps, and the 1 and 2 at 15.36 and 30.72, of the earlier runs).
+const DELAY_FIRST_S: f64 = 3.0 / 7.68e6;
+const DELAY_STEP_S: f64 = 7.0 / 7.68e6;
 
 struct Count {
     rows: Arc<AtomicU64>,
@@ -55,13 +66,13 @@ fn capture(dir: &std::path::Path, fs: f64) -> Vec<u8> {
     let name = dir.join(format!("cap{}", fs as u64));
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_cellnav"));
     cmd.args(["synth", "--out", &name.display().to_string()]);
-    for (i, pci) in [11u16, 52, 173, 404].iter().enumerate() {
+    for (i, pci) in PCIS.iter().enumerate() {
         cmd.args([
             "--cell",
             &format!(
                 "pci={pci},n_rb={},delay={},power_db={}",
                 n_rb(fs),
-                3.0 + 7.0 * i as f64,
+                (DELAY_FIRST_S + DELAY_STEP_S * i as f64) * fs,
                 -(i as f64) * 2.0
             ),
         ]);
@@ -89,6 +100,7 @@ fn capture(dir: &std::path::Path, fs: f64) -> Vec<u8> {
 
 struct Figures {
     dropped: u64,
+    skipped: u64,
     rows: u64,
     p50: Option<f64>,
     p99: Option<f64>,
@@ -100,7 +112,7 @@ struct Figures {
     cells_locked: u64,
 }
 
-fn run_rate(dir: &std::path::Path, fs: f64, secs: f64) -> Figures {
+fn run_rate(dir: &std::path::Path, fs: f64, secs: f64, live_start: bool) -> Figures {
     let bytes = Arc::new(capture(dir, fs));
     let l = TcpListener::bind("127.0.0.1:0").expect("bind");
     let addr = l.local_addr().expect("addr");
@@ -145,6 +157,7 @@ fn run_rate(dir: &std::path::Path, fs: f64, secs: f64) -> Figures {
     let cfg = Config {
         drop_when_behind: true,
         stats_every: None,
+        live_start,
         ..Config::default()
     };
     let stop = Arc::new(AtomicBool::new(false));
@@ -160,6 +173,7 @@ fn run_rate(dir: &std::path::Path, fs: f64, secs: f64) -> Figures {
     let s = rep.stats;
     Figures {
         dropped: s.dropped_samples,
+        skipped: s.skipped_samples,
         rows: rows.load(Ordering::Relaxed),
         p50: s.latency_p50_s,
         p99: s.latency_p99_s,
@@ -178,7 +192,7 @@ fn nav_setup(secs: f64) -> pipeline::NavSetup {
     let model = navigator::model::FilterConfig::default()
         .validate()
         .expect("model");
-    let towers = [11u16, 52, 173, 404]
+    let towers = PCIS
         .iter()
         .enumerate()
         .map(|(i, &pci)| navigator::navigate::Tower {
@@ -216,19 +230,24 @@ fn main() {
                 .collect()
         })
         .unwrap_or_else(|| vec![7.68e6, 15.36e6, 23.04e6, 30.72e6]);
+    let live_start = std::env::var("PIPELINE_LIVE_START").is_ok_and(|v| v == "1");
     let dir = tempfile::tempdir().expect("tempdir");
     let mut best = None;
-    println!("pipeline_live: {secs} s per rate, 4 cells, sc16 over loopback TCP, 2-core machine");
+    println!(
+        "pipeline_live: {secs} s per rate, 4 cells, sc16 over loopback TCP, 2-core machine{}",
+        if live_start { ", live start" } else { "" }
+    );
     for fs in rates {
-        let f = run_rate(dir.path(), fs, secs);
+        let f = run_rate(dir.path(), fs, secs, live_start);
         let ms = |v: Option<f64>| v.map_or("-".into(), |s| format!("{:.1}", s * 1e3));
         let expected_rows = (secs * 100.0 * 4.0) as u64;
         println!(
-            "  {:>6.2} Msps: dropped {} samples ({:.2}% of {}), cells {}, rows {} of ~{}, latency p50 {} ms p99 {} ms max {} ms",
+            "  {:>6.2} Msps: dropped {} samples ({:.2}% of {}), skipped {}, cells {}, rows {} of ~{}, latency p50 {} ms p99 {} ms max {} ms",
             fs * 1e-6,
             f.dropped,
             100.0 * f.dropped as f64 / (secs * fs),
             (secs * fs) as u64,
+            f.skipped,
             f.cells_locked,
             f.rows,
             expected_rows,

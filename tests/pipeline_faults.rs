@@ -1,6 +1,7 @@
 //! The pipeline under faults: a sink that stalls for 2 s while a live source keeps delivering in real
 //! time (the source must keep up, drop whole chunks, count them, and the pipeline recover), and a stop
-//! request (what Ctrl-C sets) that must flush the outputs.
+//! request (what Ctrl-C sets) that must flush the outputs; a live source whose reads are short (a
+//! TCP stream) must get the whole queue length in samples; and the live start.
 
 use cellnav::pipeline::sink::Sink;
 use cellnav::pipeline::{self, Config};
@@ -61,6 +62,10 @@ struct Paced {
     info: StreamInfo,
     stop_at: Option<usize>,
     stop: Arc<AtomicBool>,
+    /// Samples per read at most (a TCP read returns what the socket holds, often far under a chunk).
+    read_max: usize,
+    /// Deliver at real-time pace (false: as fast as asked, a backlog arriving at once).
+    paced: bool,
 }
 
 impl SampleSource for Paced {
@@ -72,9 +77,9 @@ impl SampleSource for Paced {
             return Ok(Next::End(StreamEnd::Eof));
         }
         let t0 = *self.start.get_or_insert_with(Instant::now);
-        let n = max.min(self.x.len() - self.pos);
+        let n = max.min(self.read_max).min(self.x.len() - self.pos);
         let due = Duration::from_secs_f64((self.pos + n) as f64 / FS);
-        if let Some(w) = due.checked_sub(t0.elapsed()) {
+        if let Some(w) = due.checked_sub(t0.elapsed()).filter(|_| self.paced) {
             std::thread::sleep(w);
         }
         if self.stop_at.is_some_and(|s| self.pos >= s) {
@@ -133,6 +138,8 @@ fn source(x: Vec<Complex32>, stop_at: Option<usize>, stop: Arc<AtomicBool>) -> B
         },
         stop_at,
         stop,
+        read_max: usize::MAX,
+        paced: true,
     })
 }
 
@@ -235,4 +242,112 @@ fn a_stop_request_flushes_the_outputs_and_ends_cleanly() {
     // Every frame read before the stop came out (nothing held back in the queues).
     assert!(last > 0.9 && last < 1.1, "last row at {last} s");
     assert!(rows.len() > 80, "{} rows", rows.len());
+}
+
+#[test]
+fn short_reads_of_a_live_source_get_the_whole_queue_length_in_samples() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // 1.5 s arriving at once in reads of 1024 samples (the 4 ms chunk is 7680): it fits the 2 s
+    // queue. Counted in messages of a whole chunk, the queue held 0.27 s and dropped the rest.
+    let x = capture(dir.path(), 1500);
+    let rows = Arc::new(Mutex::new(Vec::new()));
+    let sink = Collect {
+        rows: rows.clone(),
+        stall_at: usize::MAX,
+        stall: Duration::ZERO,
+        finished: Arc::new(AtomicBool::new(false)),
+    };
+    let cfg = Config {
+        stats_every: None,
+        drop_when_behind: true,
+        ..Config::default()
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut src = source(x, None, stop.clone());
+    src.read_max = 1024;
+    src.paced = false;
+    let rep = pipeline::run(src, &cfg, None, Box::new(sink), stop).expect("runs");
+    let s = &rep.stats;
+    println!("{s:?}");
+    assert_eq!(s.dropped_samples, 0, "{s:?}");
+    assert_eq!(s.samples_in, (1.5 * FS) as u64);
+    // Every frame of the capture is tracked (the last may lack the samples after it).
+    let n = rows.lock().expect("lock").len();
+    assert!(n >= 148, "{n} rows of 150 frames");
+}
+
+#[test]
+fn a_live_start_skips_the_acquisition_backlog_and_keeps_the_frame_timing_and_sfn() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let x = capture(dir.path(), 2000);
+    let run = |live_start: bool| {
+        let rows = Arc::new(Mutex::new(Vec::new()));
+        let sink = Collect {
+            rows: rows.clone(),
+            stall_at: usize::MAX,
+            stall: Duration::ZERO,
+            finished: Arc::new(AtomicBool::new(false)),
+        };
+        let cfg = Config {
+            stats_every: None,
+            drop_when_behind: true,
+            live_start,
+            ..Config::default()
+        };
+        let stop = Arc::new(AtomicBool::new(false));
+        let rep = pipeline::run(
+            source(x.clone(), None, stop.clone()),
+            &cfg,
+            None,
+            Box::new(sink),
+            stop,
+        )
+        .expect("runs");
+        let rows = rows.lock().expect("lock").clone();
+        (rep, rows)
+    };
+    let (full_rep, full) = run(false);
+    let (live_rep, live) = run(true);
+    println!(
+        "full: {:?}\nlive start: {:?}",
+        full_rep.stats, live_rep.stats
+    );
+    assert_eq!(full_rep.stats.skipped_samples, 0);
+    assert_eq!(live_rep.stats.dropped_samples, 0, "{:?}", live_rep.stats);
+    // The backlog: at least the 200 ms window that was searched, skipped and counted.
+    assert!(
+        live_rep.stats.skipped_samples as f64 >= 0.2 * FS,
+        "{:?}",
+        live_rep.stats
+    );
+    let first = live.first().expect("live-start rows");
+    assert!(
+        first.frame_start_sample >= live_rep.stats.skipped_samples as f64 - FS * 0.01,
+        "the first row (sample {}) is inside the skipped backlog",
+        first.frame_start_sample
+    );
+    // Every locked row after the start matches the full run's row of the same frame: same SFN at
+    // the same frame start (to 0.1 sample once the loops settled, five frames in) and no gaps.
+    let locked: Vec<&Epoch> = live.iter().filter(|e| e.locked).skip(5).collect();
+    assert!(locked.len() > 100, "{} locked rows", locked.len());
+    for e in &locked {
+        let twin = full
+            .iter()
+            .find(|f| (f.frame_start_sample - e.frame_start_sample).abs() < 1000.0)
+            .unwrap_or_else(|| panic!("no full-run row at sample {}", e.frame_start_sample));
+        assert_eq!(twin.sfn, e.sfn, "SFN at sample {}", e.frame_start_sample);
+        assert!(
+            (twin.frame_start_sample - e.frame_start_sample).abs() < 0.1,
+            "frame start {} vs {}",
+            e.frame_start_sample,
+            twin.frame_start_sample
+        );
+    }
+    let last = live.last().expect("rows");
+    let frames = ((last.frame_start_sample - first.frame_start_sample) / (0.01 * FS)).round();
+    assert!(
+        live.len() as f64 >= frames,
+        "{} rows over {frames} frames",
+        live.len()
+    );
 }

@@ -39,6 +39,11 @@ pub struct SourceArgs {
     /// No live statistics line on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Live sources: once the cells are found, track from the newest samples instead of working off
+    /// those queued during the first search (no late rows at start; the first ~0.5 s give no rows, so
+    /// the output no longer equals offline `navigate`).
+    #[arg(long)]
+    pub live_start: bool,
 }
 
 /// Arguments of `cellnav stream`.
@@ -230,6 +235,7 @@ pub fn config(a: &SourceArgs, live: bool, start: Option<Timestamp>) -> Config {
         drop_when_behind: live && !a.no_drop,
         start_time: start,
         stats_every: (!a.quiet).then_some(std::time::Duration::from_secs(1)),
+        live_start: live && a.live_start,
         ..Config::default()
     }
 }

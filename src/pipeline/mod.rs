@@ -4,8 +4,10 @@
 //! The stages themselves are plain structs in the sibling modules (no threads there); this module only
 //! wires them. Flow control: a file source blocks when the first queue is full (backpressure); a live
 //! source never blocks: it drops the whole chunk, counts it, and the next chunk it sends carries the
-//! gap (`gap_before`), which tracking zero-fills or skips. Every queue holds at most `buffer_s` of
-//! samples, so memory is bounded. The end of the source (or Ctrl-C via `stop`, or a stage that failed
+//! gap (`gap_before`); tracking coasts through the frames the gap touches. Every queue holds at most
+//! `buffer_s` of samples, counted in samples whatever the chunk sizes, so memory is bounded. After
+//! acquisition the stream is written once into segments that every cell's tracker reads (no copy
+//! per cell). The end of the source (or Ctrl-C via `stop`, or a stage that failed
 //! or panicked) closes the channels in order, and every stage flushes what it holds downstream before
 //! it exits. See docs/pipeline.md.
 
@@ -30,11 +32,12 @@ use receiver::acquire::{AcquireConfig, CellReport};
 use receiver::iq::{Gap, SampleChunk};
 use receiver::source::{Next, SampleSource, StreamEnd, TcpPolicy};
 use receiver::time::Timestamp;
-use receiver::track::{Epoch, LockEvent, TrackConfig};
+use receiver::track::buffer::{SharedSegment, SharedWindow};
+use receiver::track::{Epoch, LockEvent, TrackConfig, TrackEvent};
 use sink::Sink;
 use stats::{Stats, StatsSnapshot};
 use std::io::BufRead;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
@@ -55,6 +58,38 @@ pub const BASE_CATCH_UP_S: f64 = 5.0;
 pub const SINK_QUEUE: usize = 1024;
 /// Poll period of threads that must notice a stop while waiting, ms.
 const POLL_MS: u64 = 200;
+/// Smallest chunk the source queue is sized for when the source drops, samples: a live source hands
+/// over what each read returns, and TCP reads of a real-time stream are a few thousand samples (8192
+/// from the benchmark's server), far under the 4 ms chunk. The queue counts its samples against
+/// `buffer_s` (the limit that matters); this only bounds its messages. Sizing it by the nominal chunk
+/// made the 2 s queue hold 130-180 ms at 23.04-30.72 Msps: the samples that arrived while the first
+/// window was searched were dropped.
+pub const QUEUE_MIN_CHUNK_SAMPLES: usize = 1024;
+/// Length of a segment of the shared stream the trackers read, 10 ms frames: the segments after
+/// the first repeat [`tracking::MAX_READ_FRAMES`] of the one before, 2/10 of a copy more; a longer
+/// one holds more memory while its slowest reader is in it.
+pub const SEGMENT_FRAMES: u64 = 10;
+/// One LTE frame, s (TS 36.211 4.1).
+const FRAME_S: f64 = 0.01;
+/// SFNs count frames modulo 1024 (TS 36.211 6.6: 10 bits, 6 in the MIB and 4 from the PBCH timing).
+const SFN_PERIOD: u64 = 1024;
+/// A tracker has caught up with the backlog queued while the first window was searched when it
+/// tracks a chunk within this of its arrival, s: one frame (backlog chunks are hundreds of ms old,
+/// steady-state ones about 1 ms). An empty queue alone said so too early: the backlog can still sit
+/// in the source queue while the fan-out is starved of CPU.
+pub const CAUGHT_UP_AGE_S: f64 = FRAME_S;
+
+/// What a cell's tracker is handed per chunk: where the stream is now (in the shared segment), and
+/// the chunk's gap flag and arrival time.
+#[derive(Debug, Clone)]
+struct Feed {
+    seg: Arc<SharedSegment>,
+    /// The stream up to this sample is in `seg`.
+    end: u64,
+    first_sample: u64,
+    gap_before: Option<Gap>,
+    at: Instant,
+}
 
 /// A chunk and when it arrived from the source (for the latency figures).
 #[derive(Debug)]
@@ -81,6 +116,12 @@ pub struct Config {
     /// Results queued for the sink, messages (rows, epochs): a sink stalled longer than this holds
     /// the stages back, and then a live source drops.
     pub sink_queue: usize,
+    /// Live start: once the cells are found, track from the newest samples, skipping those queued
+    /// while the window was searched (counted in `skipped_samples`, not dropped: nothing was lost
+    /// by falling behind), with each cell's timing moved on by whole frames. The rows of the first
+    /// ~0.5 s are not produced, and there is no start transient of late rows. Off by default: the
+    /// output then equals offline `navigate` on the same capture.
+    pub live_start: bool,
 }
 
 impl Default for Config {
@@ -94,6 +135,7 @@ impl Default for Config {
             start_time: None,
             stats_every: Some(Duration::from_secs(1)),
             sink_queue: SINK_QUEUE,
+            live_start: false,
         }
     }
 }
@@ -135,6 +177,7 @@ enum NavMsg {
         cell: usize,
         epochs: Vec<Epoch>,
         events: Vec<LockEvent>,
+        track_events: Vec<TrackEvent>,
         at: Instant,
         watermark_s: f64,
     },
@@ -148,6 +191,7 @@ enum NavMsg {
 enum SinkMsg {
     Pr(Epoch),
     Lock(LockEvent),
+    Track(TrackEvent),
     Nav(Box<NavEpoch>),
     Progress(f64),
 }
@@ -177,10 +221,20 @@ pub fn run(
         ((CHUNK_S * fs) as usize).max(MIN_CHUNK_SAMPLES)
     };
     let cap = ((cfg.buffer_s * fs / chunk as f64).ceil() as usize).max(2);
+    let budget = ((cfg.buffer_s * fs).ceil() as u64).max(2 * chunk as u64);
+    // Blocking sources hand over whole chunks; dropping ones what each read returns (see the
+    // constant): their queue is bounded by `budget` samples, and by messages only loosely.
+    let src_cap = if cfg.drop_when_behind {
+        (budget as usize / QUEUE_MIN_CHUNK_SAMPLES).max(cap)
+    } else {
+        cap
+    };
+    let queued = AtomicU64::new(0);
+    let queued_ref = &queued;
     let stats = Arc::new(Stats::default());
     let done = Arc::new(AtomicBool::new(false));
     let t_start = Instant::now();
-    let (src_tx, src_rx) = bounded::<Arc<Arrived>>(cap);
+    let (src_tx, src_rx) = bounded::<Arc<Arrived>>(src_cap);
     let (nav_tx, nav_rx) = bounded::<NavMsg>(cap.max(64));
     let (sink_tx, sink_rx) = bounded::<SinkMsg>(cfg.sink_queue.max(1));
     let mut report = RunReport::default();
@@ -201,7 +255,11 @@ pub fn run(
                 source,
                 chunk,
                 src_tx,
-                drop_when_behind,
+                SourceQueue {
+                    drop_when_behind,
+                    queued: queued_ref,
+                    budget,
+                },
                 &src_stats,
                 &src_stop,
             )
@@ -212,8 +270,11 @@ pub fn run(
         let cells_ref = &cells_found;
         let h_acq = s.spawn(move || {
             let end_tx = acq_nav_tx.clone();
-            let r =
-                acquisition_thread(s, cfg, &info, src_rx, acq_nav_tx, cap, acq_stats, cells_ref);
+            let src = Queue {
+                rx: src_rx,
+                queued: queued_ref,
+            };
+            let r = acquisition_thread(s, cfg, &info, src, acq_nav_tx, cap, acq_stats, cells_ref);
             let _ = end_tx.send(NavMsg::UavEnd);
             r
         });
@@ -322,11 +383,39 @@ pub fn run(
 
 type SourceResult = Result<(Option<StreamEnd>, bool)>;
 
+/// How the source fills its queue: samples queued now (the consumer subtracts what it takes) and
+/// the most a dropping source lets queue up.
+struct SourceQueue<'a> {
+    drop_when_behind: bool,
+    queued: &'a AtomicU64,
+    budget: u64,
+}
+
+/// The consumer's end of the source queue.
+struct Queue<'a> {
+    rx: Receiver<Arc<Arrived>>,
+    queued: &'a AtomicU64,
+}
+
+impl Queue<'_> {
+    fn took(&self, a: &Arc<Arrived>) {
+        self.queued
+            .fetch_sub(a.chunk.samples.len() as u64, Ordering::Relaxed);
+    }
+    fn iter(&self) -> impl Iterator<Item = Arc<Arrived>> + '_ {
+        self.rx.iter().inspect(|a| self.took(a))
+    }
+    /// What is queued now, without waiting.
+    fn try_iter(&self) -> impl Iterator<Item = Arc<Arrived>> + '_ {
+        self.rx.try_iter().inspect(|a| self.took(a))
+    }
+}
+
 fn source_thread(
     mut source: Box<dyn SampleSource>,
     chunk: usize,
     tx: Sender<Arc<Arrived>>,
-    drop_when_behind: bool,
+    q: SourceQueue<'_>,
     stats: &Stats,
     stop: &AtomicBool,
 ) -> SourceResult {
@@ -365,8 +454,18 @@ fn source_thread(
             at: Instant::now(),
         });
         stats.started(msg.at);
-        if drop_when_behind {
-            match tx.try_send(msg) {
+        if q.drop_when_behind {
+            // Counted before the send, so that the consumer's subtraction never runs ahead of it.
+            let before = q.queued.fetch_add(n, Ordering::Relaxed);
+            let sent = if before + n > q.budget {
+                Err(TrySendError::Full(msg))
+            } else {
+                tx.try_send(msg)
+            };
+            if sent.is_err() {
+                q.queued.fetch_sub(n, Ordering::Relaxed);
+            }
+            match sent {
                 Ok(()) => pending_gap = 0,
                 Err(TrySendError::Full(_)) => {
                     pending_gap += n;
@@ -375,8 +474,11 @@ fn source_thread(
                 }
                 Err(TrySendError::Disconnected(_)) => return Ok((None, false)),
             }
-        } else if tx.send(msg).is_err() {
-            return Ok((None, false));
+        } else {
+            q.queued.fetch_add(n, Ordering::Relaxed);
+            if tx.send(msg).is_err() {
+                return Ok((None, false));
+            }
         }
     }
 }
@@ -386,7 +488,7 @@ fn acquisition_thread<'scope, 'env>(
     s: &'scope thread::Scope<'scope, 'env>,
     cfg: &'env Config,
     info: &receiver::source::StreamInfo,
-    rx: Receiver<Arc<Arrived>>,
+    rx: Queue<'_>,
     nav_tx: Sender<NavMsg>,
     cap: usize,
     stats: &'env Stats,
@@ -428,13 +530,22 @@ fn acquisition_thread<'scope, 'env>(
         }
     }
     let Some(AcqOutput::Cells {
-        cells,
+        mut cells,
         reports,
-        collected,
+        mut collected,
     }) = out
     else {
         return Ok(());
     };
+    if cfg.live_start {
+        let skipped = start_live(&mut cells, &mut collected, &rx, fs);
+        Stats::add(&stats.skipped_samples, skipped);
+        tracing::info!(
+            "{}: live start: tracking from the newest samples, {skipped} samples queued during \
+             acquisition skipped",
+            info.name
+        );
+    }
     let t0 = t0.unwrap_or_default();
     if let Ok(mut c) = cells_found.lock() {
         *c = reports;
@@ -447,7 +558,7 @@ fn acquisition_thread<'scope, 'env>(
     for (i, cell) in cells.iter().enumerate() {
         let stage = TrackingStage::new(&cfg.track, cell, fs, info.center_frequency, t0)
             .map_err(|e| Error::Invalid(format!("{}: PCI {}: {e}", info.name, cell.pci)))?;
-        let (tx, crx) = bounded::<Arc<Arrived>>(cap);
+        let (tx, crx) = bounded::<Feed>(cap);
         txs.push(tx);
         let ntx = nav_tx.clone();
         let name = info.name.clone();
@@ -457,13 +568,28 @@ fn acquisition_thread<'scope, 'env>(
         ));
     }
     drop(nav_tx);
-    let fan_out = |a: Arc<Arrived>| -> bool {
+    let frame = (FRAME_S * fs).ceil() as usize;
+    let mut shared = SharedWindow::new(
+        SEGMENT_FRAMES as usize * frame,
+        tracking::MAX_READ_FRAMES as usize * frame,
+    )
+    .with_gap_fill(tracking::GAP_FILL_MAX_FRAMES * frame as u64);
+    let mut fan_out = |a: Arc<Arrived>| -> bool {
+        // The chunk's samples are written once for all cells; the chunk itself is freed here.
+        let seg = shared.push(a.chunk.first_sample, &a.chunk.samples);
+        let feed = Feed {
+            end: seg.end(),
+            seg,
+            first_sample: a.chunk.first_sample,
+            gap_before: a.chunk.gap_before,
+            at: a.at,
+        };
         // Blocking: inside the pipeline, a slow tracker holds the fan-out back; only the source drops.
         // A tracker gone (it panicked, or navigation ended) ends the run: the stages flush and the
         // error is reported, rather than the others running on without it.
         let mut all = true;
         for tx in &txs {
-            all &= tx.send(a.clone()).is_ok();
+            all &= tx.send(feed.clone()).is_ok();
         }
         all
     };
@@ -488,11 +614,42 @@ fn acquisition_thread<'scope, 'env>(
     err.map_or(Ok(()), Err)
 }
 
+/// Live start: keeps only the newest chunk of those collected and queued while the window was
+/// searched, and moves every cell's frame timing and SFN forward by whole frames to it. Returns the
+/// samples skipped.
+fn start_live(
+    cells: &mut [receiver::track::TrackCell],
+    collected: &mut Vec<Arc<Arrived>>,
+    rx: &Queue<'_>,
+    fs: f64,
+) -> u64 {
+    let mut newest = collected.pop();
+    let mut skipped: u64 = collected.iter().map(|a| a.chunk.samples.len() as u64).sum();
+    collected.clear();
+    for a in rx.try_iter() {
+        if let Some(old) = newest.replace(a) {
+            skipped += old.chunk.samples.len() as u64;
+        }
+    }
+    let Some(newest) = newest else {
+        return skipped;
+    };
+    let from = newest.chunk.first_sample as f64;
+    let frame = FRAME_S * fs;
+    for c in cells.iter_mut() {
+        let k = ((from - c.frame_start_sample) / frame).ceil().max(0.0);
+        c.frame_start_sample += k * frame;
+        c.sfn = ((u64::from(c.sfn) + k as u64) % SFN_PERIOD) as u16;
+    }
+    collected.push(newest);
+    skipped
+}
+
 fn cell_thread(
     i: usize,
     n_cells: u64,
     mut stage: TrackingStage,
-    rx: Receiver<Arc<Arrived>>,
+    rx: Receiver<Feed>,
     tx: Sender<NavMsg>,
     stats: &Stats,
     name: &str,
@@ -500,15 +657,16 @@ fn cell_thread(
     let mut caught_up = false;
     for (taken, a) in rx.iter().enumerate() {
         test_hooks::tracking_chunk(i, taken as u64);
-        if let Some(g) = a.chunk.gap_before {
+        if let Some(g) = a.gap_before {
             tracing::warn!(
                 "{name}: PCI {}: {} samples missing before sample {}",
                 stage.pci(),
                 g.samples,
-                a.chunk.first_sample
+                a.first_sample
             );
         }
-        let out = stage.process(&a.chunk);
+        let out = stage.process(&a.seg, a.end);
+        drop(a.seg);
         for ev in &out.events {
             match *ev {
                 LockEvent::Locked {
@@ -529,18 +687,37 @@ fn cell_thread(
                 }
             }
         }
+        for ev in &out.track_events {
+            match *ev {
+                TrackEvent::SfnMismatch { .. } => Stats::add(&stats.sfn_mismatches, 1),
+                TrackEvent::SfnUnconfirmed {
+                    pci,
+                    frame_start_sample,
+                } => {
+                    Stats::add(&stats.sfn_unconfirmed, 1);
+                    tracing::warn!(
+                        pci,
+                        frame_start_sample,
+                        "SFN not confirmed by a MIB after re-acquisition: the frame count is kept"
+                    );
+                }
+                // Variants added later: carried to the sink below like these.
+                _ => {}
+            }
+        }
         Stats::add(&stats.pseudoranges, out.epochs.len() as u64);
         let msg = NavMsg::Epochs {
             cell: i,
             epochs: out.epochs,
             events: out.events,
+            track_events: out.track_events,
             at: a.at,
             watermark_s: stage.watermark_s(),
         };
         if tx.send(msg).is_err() {
             return;
         }
-        if !caught_up && rx.is_empty() {
+        if !caught_up && rx.is_empty() && a.at.elapsed().as_secs_f64() < CAUGHT_UP_AGE_S {
             // The backlog queued while the first window was searched is worked off: steady state.
             caught_up = true;
             stats.caught_up(n_cells);
@@ -791,11 +968,17 @@ fn nav_thread(
                 cell,
                 epochs,
                 events,
+                track_events,
                 at,
                 watermark_s,
             }) => {
                 for ev in events {
                     if sink.send(SinkMsg::Lock(ev)).is_err() {
+                        return Ok(());
+                    }
+                }
+                for ev in track_events {
+                    if sink.send(SinkMsg::Track(ev)).is_err() {
                         return Ok(());
                     }
                 }
@@ -909,6 +1092,7 @@ fn sink_thread(mut sink: Box<dyn Sink>, rx: Receiver<SinkMsg>, _stats: &Stats) -
         let r = match &m {
             SinkMsg::Pr(e) => sink.pseudorange(e),
             SinkMsg::Lock(ev) => sink.lock_event(ev),
+            SinkMsg::Track(ev) => sink.track_event(ev),
             SinkMsg::Nav(e) => sink.nav(e),
             SinkMsg::Progress(t) => sink.progress(*t),
         };

@@ -3,7 +3,7 @@
 
 use crate::{Error, Result};
 use navigator::navigate::NavEpoch;
-use receiver::track::{Epoch, LockEvent};
+use receiver::track::{Epoch, LockEvent, TrackEvent};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -16,6 +16,11 @@ pub trait Sink: Send {
     /// A cell locked or lost lock. Sent as it happens: not ordered in time with the rows (the rows
     /// wait for every cell's watermark, the events do not).
     fn lock_event(&mut self, _ev: &LockEvent) -> Result<()> {
+        Ok(())
+    }
+    /// A tracker event besides lock changes (an SFN re-read after re-acquisition that disagreed
+    /// with the frame count, or found no MIB). Sent as it happens, like the lock events.
+    fn track_event(&mut self, _ev: &TrackEvent) -> Result<()> {
         Ok(())
     }
     /// No pseudorange before `t_s` (UNIX s) will follow.

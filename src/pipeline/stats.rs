@@ -13,6 +13,8 @@ pub struct Stats {
     /// Whole chunks dropped by a live source because the pipeline was behind, and their samples.
     pub dropped_chunks: AtomicU64,
     pub dropped_samples: AtomicU64,
+    /// Samples skipped on purpose by a live start (queued while the first window was searched).
+    pub skipped_samples: AtomicU64,
     /// Samples the source itself reported missing (radio overflows).
     pub source_gap_samples: AtomicU64,
     pub non_finite: AtomicU64,
@@ -22,6 +24,10 @@ pub struct Stats {
     pub locks: AtomicU64,
     pub losses_of_lock: AtomicU64,
     pub pseudoranges: AtomicU64,
+    /// Tracker events: SFN re-reads after a re-acquisition that corrected the frame count, and
+    /// those that found no MIB (the count kept, unconfirmed).
+    pub sfn_mismatches: AtomicU64,
+    pub sfn_unconfirmed: AtomicU64,
     /// Times the base link was re-connected after it dropped.
     pub base_redials: AtomicU64,
     pub nav_epochs: AtomicU64,
@@ -43,6 +49,7 @@ pub struct StatsSnapshot {
     pub chunks_in: u64,
     pub dropped_chunks: u64,
     pub dropped_samples: u64,
+    pub skipped_samples: u64,
     pub source_gap_samples: u64,
     pub non_finite: u64,
     pub cells: u64,
@@ -50,6 +57,8 @@ pub struct StatsSnapshot {
     pub locks: u64,
     pub losses_of_lock: u64,
     pub pseudoranges: u64,
+    pub sfn_mismatches: u64,
+    pub sfn_unconfirmed: u64,
     pub base_redials: u64,
     pub nav_epochs: u64,
     pub latency_p50_s: Option<f64>,
@@ -129,6 +138,7 @@ impl Stats {
             chunks_in: g(&self.chunks_in),
             dropped_chunks: g(&self.dropped_chunks),
             dropped_samples: g(&self.dropped_samples),
+            skipped_samples: g(&self.skipped_samples),
             source_gap_samples: g(&self.source_gap_samples),
             non_finite: g(&self.non_finite),
             cells: g(&self.cells),
@@ -136,6 +146,8 @@ impl Stats {
             locks: g(&self.locks),
             losses_of_lock: g(&self.losses_of_lock),
             pseudoranges: g(&self.pseudoranges),
+            sfn_mismatches: g(&self.sfn_mismatches),
+            sfn_unconfirmed: g(&self.sfn_unconfirmed),
             base_redials: g(&self.base_redials),
             nav_epochs: g(&self.nav_epochs),
             latency_p50_s: pct(0.5),

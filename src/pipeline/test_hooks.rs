@@ -12,7 +12,7 @@
 use super::sink::Sink;
 use crate::Result;
 use navigator::navigate::NavEpoch;
-use receiver::track::{Epoch, LockEvent};
+use receiver::track::{Epoch, LockEvent, TrackEvent};
 use std::sync::OnceLock;
 use std::time::Duration;
 
@@ -119,6 +119,9 @@ impl Sink for Stalled {
     }
     fn lock_event(&mut self, ev: &LockEvent) -> Result<()> {
         self.inner.lock_event(ev)
+    }
+    fn track_event(&mut self, ev: &TrackEvent) -> Result<()> {
+        self.inner.track_event(ev)
     }
     fn progress(&mut self, t_s: f64) -> Result<()> {
         self.inner.progress(t_s)

@@ -1,19 +1,26 @@
-//! The tracking stage of one cell: a sliding sample window feeding the cell's tracker frame by frame,
-//! exactly as `cellnav track` does, plus the handling of gaps in a live stream.
+//! The tracking stage of one cell: the cell's tracker fed frame by frame, exactly as `cellnav track`
+//! does, from the stream segments every cell shares (no copy per cell), plus the handling of gaps.
 //!
-//! A gap up to [`GAP_FILL_MAX_FRAMES`] frames is zero-filled (indices stay on the stream's clock; the
-//! frames it touches give no measurement and count towards loss of lock). A longer gap is skipped: the
-//! tracker coasts through its frames without samples (bounded memory) and the window restarts after
-//! it. "No output yet" is an empty [`TrackOutput::epochs`]; the watermark says how far the cell is.
+//! A gap in a live stream up to [`GAP_FILL_MAX_FRAMES`] is zero-filled in the shared segment (the frames
+//! it touches are tracked on the zeros, indices stay on the stream's clock); after a longer one the
+//! samples start a new segment, and every frame that is not whole in one segment (it touches or lies in
+//! the gap) is coasted through without a measurement, counting towards loss of lock. "No output yet" is an empty [`TrackOutput::epochs`];
+//! the watermark says how far the cell is.
 
 use crate::Result;
-use receiver::iq::SampleChunk;
 use receiver::time::Timestamp;
-use receiver::track::buffer::SampleWindow;
-use receiver::track::{CellTracker, Epoch, LockEvent, TrackCell, TrackConfig};
+use receiver::track::buffer::SharedSegment;
+use receiver::track::{CellTracker, Epoch, LockEvent, TrackCell, TrackConfig, TrackEvent};
 
-/// Gaps up to this many 10 ms frames are zero-filled; longer ones are skipped (2 frames: the
-/// zero-filled memory stays under that of the frames the tracker holds anyway).
+/// Frames of samples a tracker reads at most for one frame, with margin: the frame itself, or a PSS
+/// search span (a frame plus a symbol, `CellTracker::needs`), plus the timing window. The shared
+/// segments repeat this much of the previous one.
+pub const MAX_READ_FRAMES: u64 = 2;
+
+/// Gaps up to this many 10 ms frames are zero-filled; longer ones start a new segment (2 frames: a
+/// tagged 1920-sample drop at 7.68 Msps then moves no pseudorange by more than 0.0024 samples,
+/// tests/reliability_drops.rs, where coasting cost each cell the frame; the zeros take no more memory
+/// than the samples they stand for).
 pub const GAP_FILL_MAX_FRAMES: u64 = 2;
 
 /// One cell's output for one chunk.
@@ -21,16 +28,16 @@ pub const GAP_FILL_MAX_FRAMES: u64 = 2;
 pub struct TrackOutput {
     pub epochs: Vec<Epoch>,
     pub events: Vec<LockEvent>,
+    /// Tracker events besides lock changes (SFN re-reads after a re-acquisition).
+    pub track_events: Vec<TrackEvent>,
 }
 
 /// The tracking stage of one cell.
 #[derive(Debug)]
 pub struct TrackingStage {
     tracker: CellTracker,
-    win: SampleWindow,
     fs: f64,
     t0: Timestamp,
-    max_fill: u64,
     locked: bool,
 }
 
@@ -45,10 +52,8 @@ impl TrackingStage {
     ) -> Result<Self> {
         Ok(TrackingStage {
             tracker: CellTracker::new(cfg, cell, fs, fc, t0)?,
-            win: SampleWindow::new(),
             fs,
             t0,
-            max_fill: (GAP_FILL_MAX_FRAMES as f64 * 0.01 * fs).ceil() as u64,
             locked: false,
         })
     }
@@ -73,39 +78,26 @@ impl TrackingStage {
         self.t0.at_sample(self.tracker.needs().0, self.fs).as_f64()
     }
 
-    /// Takes one chunk and tracks every frame it completes.
-    pub fn process(&mut self, chunk: &SampleChunk) -> TrackOutput {
+    /// Tracks every frame that the stream up to sample `end`, held in `seg`, completes. Frames that
+    /// began before `seg` (only after a gap: a segment repeats what a frame needs of the previous
+    /// one) are coasted through.
+    pub fn process(&mut self, seg: &SharedSegment, end: u64) -> TrackOutput {
         let mut out = TrackOutput::default();
-        let end = self.win.end();
-        if self.win.end() > 0 && chunk.first_sample > end + self.max_fill {
-            // Coast through the frames that lie wholly inside the gap, then restart the window.
-            while self.tracker.needs().1 <= chunk.first_sample {
-                let (_, ev) = self.tracker.process_frame(&[], 0);
-                self.note(ev, &mut out);
-            }
-            self.win = SampleWindow::new();
-        }
-        self.win.push(chunk);
-        while self.tracker.needs().1 <= self.win.end() {
-            let (a, _) = self.tracker.needs();
-            let from = a.max(self.win.start());
-            let (epoch, ev) = match self.win.slice(from, self.win.end()) {
+        while self.tracker.needs().1 <= end {
+            let from = self.tracker.needs().0.max(seg.start());
+            let (epoch, ev) = match seg.slice(from, end) {
                 Some(buf) => self.tracker.process_frame(buf, from),
                 None => self.tracker.process_frame(&[], 0),
             };
-            self.note(ev, &mut out);
+            if let Some(e) = ev {
+                self.locked = matches!(e, LockEvent::Locked { .. });
+                out.events.push(e);
+            }
             if let Some(e) = epoch {
                 out.epochs.push(e);
             }
-            self.win.discard_before(self.tracker.needs().0);
         }
+        out.track_events = self.tracker.take_events();
         out
-    }
-
-    fn note(&mut self, ev: Option<LockEvent>, out: &mut TrackOutput) {
-        if let Some(e) = ev {
-            self.locked = matches!(e, LockEvent::Locked { .. });
-            out.events.push(e);
-        }
     }
 }

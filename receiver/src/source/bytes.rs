@@ -74,32 +74,36 @@ impl<R: Read + Send + std::fmt::Debug> SampleSource for ByteStream<R> {
         }
         let bps = self.info.datatype.bytes_per_sample();
         let want = max_samples * bps;
-        self.buf.clear();
-        self.buf.append(&mut self.pending);
+        // The read buffer only grows (zeroed once): resizing it to a whole chunk before each read
+        // zero-filled 0.5 MB per read at 30.72 Msps, where a TCP read brings 32 KB (memset was 7% of
+        // the live pipeline's time).
+        let mut have = self.pending.len();
+        if self.buf.len() < want.max(have) {
+            self.buf.resize(want.max(have), 0);
+        }
+        self.buf[..have].copy_from_slice(&self.pending);
+        self.pending.clear();
         let mut end = None;
         // Read until a whole chunk, or at least one sample and the stream pauses (a short read).
-        while self.buf.len() < want {
-            let have = self.buf.len();
-            self.buf.resize(want, 0);
-            match self.inner.read(&mut self.buf[have..]) {
+        while have < want {
+            match self.inner.read(&mut self.buf[have..want]) {
                 Ok(0) => {
-                    self.buf.truncate(have);
                     end = Some(StreamEnd::Eof);
                     break;
                 }
                 Ok(n) => {
-                    self.buf.truncate(have + n);
+                    let short = n < want - have;
+                    have += n;
                     self.last_byte = Instant::now();
                     if self.start.is_none() {
                         self.start = Some(host_now());
                     }
-                    if self.buf.len() >= bps && n < want - have {
+                    if have >= bps && short {
                         break;
                     }
                 }
-                Err(e) if e.kind() == ErrorKind::Interrupted => self.buf.truncate(have),
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
                 Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
-                    self.buf.truncate(have);
                     end = Some(StreamEnd::Idle {
                         after_s: self
                             .idle_s
@@ -107,14 +111,11 @@ impl<R: Read + Send + std::fmt::Debug> SampleSource for ByteStream<R> {
                     });
                     break;
                 }
-                Err(e) => {
-                    self.buf.truncate(have);
-                    return Err(Error::io(&self.info.name, e));
-                }
+                Err(e) => return Err(Error::io(&self.info.name, e)),
             }
         }
-        let whole = self.buf.len() / bps;
-        let rest = self.buf.split_off(whole * bps);
+        let whole = have / bps;
+        let rest = &self.buf[whole * bps..have];
         if let Some(e) = end {
             self.ended = Some(match e {
                 StreamEnd::Eof if !rest.is_empty() => StreamEnd::PartialSample {
@@ -123,13 +124,13 @@ impl<R: Read + Send + std::fmt::Debug> SampleSource for ByteStream<R> {
                 other => other,
             });
         } else {
-            self.pending = rest;
+            self.pending.extend_from_slice(rest);
         }
         if whole == 0 {
             return Ok(Next::End(self.ended.unwrap_or(StreamEnd::Eof)));
         }
         let mut samples = vec![Complex32::default(); whole];
-        let non_finite = decode_into(self.info.datatype, &self.buf, &mut samples);
+        let non_finite = decode_into(self.info.datatype, &self.buf[..whole * bps], &mut samples);
         let t0 = self.start.unwrap_or_else(host_now);
         let chunk = SampleChunk {
             first_sample: self.next_sample,
