@@ -1,6 +1,8 @@
 //! Tracking speed (issue 4, item 4): 4 cells at 20 MHz (30.72 Msps) on one core and on two threads,
 //! and 1 cell at 3 MHz (3.84 Msps), as multiples of real time. Targets: >= 5x and >= 100x.
-//! Run: `cargo bench --bench track_speed` (prints the real-time factors, then criterion's timings).
+//! Run: `cargo bench --bench track_speed` (prints the real-time factors, then criterion's timings;
+//! `cargo bench --bench track_speed zzz` prints the factors only). "One core" tracks cell after cell
+//! through the whole capture; "cells in time order" serves them frame by frame as `cellnav track` does.
 //! Profile: `TRACK_SPEED_PROFILE=1 valgrind --tool=callgrind --toggle-collect='*CellTracker::process_frame*'
 //! <bench binary>` runs each configuration once on one core and prints the cell-frames processed (the
 //! instruction count per cell-frame is callgrind's total over that).
@@ -87,6 +89,28 @@ fn track_counting(x: &[Complex32], fs: f64, cells: &[TrackCell]) -> (usize, usiz
     (n, frames)
 }
 
+/// The same with the cells served in time order, the tracker whose next frame starts earliest first
+/// (as `cellnav track` and the pipeline do): the cells then read the same 10 ms of samples one after
+/// another, from cache, where cell after cell streams the whole capture from memory once per cell.
+fn track_interleaved(x: &[Complex32], fs: f64, cells: &[TrackCell]) -> usize {
+    let cfg = TrackConfig::default();
+    let mut trackers: Vec<CellTracker> = cells
+        .iter()
+        .map(|c| {
+            CellTracker::new(&cfg, c, fs, Some(1.8e9), Timestamp::default()).expect("valid tracker")
+        })
+        .collect();
+    let mut n = 0;
+    while let Some(t) = trackers
+        .iter_mut()
+        .filter(|t| usize::try_from(t.needs().1).unwrap_or(usize::MAX) <= x.len())
+        .min_by_key(|t| t.needs().0)
+    {
+        n += usize::from(t.process_frame(x, 0).0.is_some());
+    }
+    n
+}
+
 /// The same on two threads, cells split between them.
 fn track_two_threads(x: &[Complex32], fs: f64, cells: &[TrackCell]) -> usize {
     let (a, b) = cells.split_at(cells.len() / 2);
@@ -153,6 +177,13 @@ fn bench(c: &mut Criterion) {
         fs20,
         true,
         || track(&x20, fs20, &cells20),
+    );
+    realtime(
+        "4 cells, 20 MHz (30.72 Msps), one core, cells in time order",
+        &x20,
+        fs20,
+        true,
+        || track_interleaved(&x20, fs20, &cells20),
     );
     realtime(
         "4 cells, 20 MHz (30.72 Msps), two threads",

@@ -1,9 +1,10 @@
 //! Small signal-processing building blocks shared by acquisition and tracking: resampling, half-band
-//! decimation and frequency shifting. Pure functions, no state across calls.
+//! decimation, frequency shifting and SIMD kernels. Pure functions, no state across calls.
 
 pub mod halfband;
 pub mod resample;
 pub mod rotate;
+pub mod simd;
 
 /// A unit complex tone of frequency `f` at rate `fs`, for the resampler and decimator tests.
 #[cfg(test)]

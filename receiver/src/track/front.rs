@@ -1,7 +1,8 @@
 //! The tracker's CRS front end: per CRS symbol, the carrier removed by a table of NCO phasors (rebuilt
 //! once per frame, not stepped per sample), one FFT, and only the pilot bins read out and combined.
 
-use super::paths::{phasors_into, run_steer_f32, DelayEstimate, PathFitter, Pilots};
+use super::paths::{DelayEstimate, PathFitter, Pilots};
+use crate::dsp::simd::{self, Lanes};
 use crate::lte::crs::CRS_STEP;
 use crate::lte::numerology::Numerology;
 use crate::Complex32;
@@ -52,6 +53,13 @@ pub(crate) struct Front {
     groups: Vec<Group>,
     tmp: Vec<Complex32>,
     ramp: Vec<Complex32>,
+    gathered: Vec<Complex32>,
+    /// The pilots' phase ramp step (rad per pilot) with its phasor and that phasor to the LANES-th.
+    ramp_step: (f64, Complex64, Complex64),
+    /// Steering phasors at the first path's delay per layout (real, imaginary parts), reused by every
+    /// symbol of that layout.
+    steer_re: Vec<f64>,
+    steer_im: Vec<f64>,
     /// Port 0's pilots of every symbol of the frame, back to back, with each symbol's body start
     /// (capture samples) and layout: the carrier loops read the first path's phase per symbol.
     port0: Vec<Complex32>,
@@ -85,6 +93,10 @@ impl Front {
             groups: Vec::new(),
             tmp: Vec::new(),
             ramp: Vec::new(),
+            gathered: Vec::new(),
+            ramp_step: (f64::NAN, Complex64::new(1.0, 0.0), Complex64::new(1.0, 0.0)),
+            steer_re: Vec::new(),
+            steer_im: Vec::new(),
             port0: Vec::new(),
             port0_meta: Vec::new(),
             fitter: PathFitter::default(),
@@ -115,18 +127,7 @@ impl Front {
 
     /// Demodulates the FFT window `x` (fft_size samples) with the frame's NCO table.
     pub(crate) fn demod(&mut self, x: &[Complex32]) {
-        // On the f32 parts: the plain form the compiler vectorises.
-        let xs: &[f32] = bytemuck::cast_slice(x);
-        let rs: &[f32] = bytemuck::cast_slice(&self.nco);
-        let bs: &mut [f32] = bytemuck::cast_slice_mut(&mut self.buf);
-        for ((b, v), r) in bs
-            .chunks_exact_mut(2)
-            .zip(xs.chunks_exact(2))
-            .zip(rs.chunks_exact(2))
-        {
-            b[0] = v[0] * r[0] - v[1] * r[1];
-            b[1] = v[0] * r[1] + v[1] * r[0];
-        }
+        simd::cmul(&mut self.buf, x, &self.nco);
         self.fft
             .process_with_scratch(&mut self.buf, &mut self.scratch);
     }
@@ -191,20 +192,35 @@ impl Front {
         self.tmp.clear();
         self.tmp.resize(crs.len(), Complex32::default());
         self.ramp.resize(crs.len(), Complex32::default());
+        self.gathered.resize(crs.len(), Complex32::default());
+        // The ramp's step exp(j wf CRS_STEP) (and its LANES-th power) is the same for both runs and,
+        // as the ports of a symbol share wf, for the next call: computed once per symbol.
+        let dphi = wf * CRS_STEP as f64;
+        if self.ramp_step.0 != dphi {
+            self.ramp_step = (
+                dphi,
+                Complex64::from_polar(1.0, dphi),
+                Complex64::from_polar(1.0, dphi * simd::LANES as f64),
+            );
+        }
+        let (_, s1, s4) = self.ramp_step;
         for r in &lay.runs {
             let (a, e) = (r.start, r.start + r.len);
             // exp(j wf f) times the symbol's constant along the run, computed apart (independent
-            // recurrences) so that the loop below has no chain through its iterations.
-            phasors_into(&mut self.ramp[a..e], c, wf * r.f0, wf * CRS_STEP as f64);
+            // recurrences) so that the product loop below has no chain through its iterations; the
+            // run's bins (every CRS_STEP-th) gathered first so that it runs on contiguous slices.
+            let p0 = c * Complex64::from_polar(1.0, wf * r.f0);
+            simd::phasors_f32(&mut self.ramp[a..e], Lanes::from_phasors(p0, s1, s4));
             let bins = self.buf[r.bin0..].iter().step_by(CRS_STEP);
-            for (((o, &y), v), u) in self.tmp[a..e]
-                .iter_mut()
-                .zip(bins)
-                .zip(&crs[a..e])
-                .zip(&self.ramp[a..e])
-            {
-                *o = y * v.conj() * u;
+            for (g, &y) in self.gathered[a..e].iter_mut().zip(bins) {
+                *g = y;
             }
+            simd::cmul_conj_mul(
+                &mut self.tmp[a..e],
+                &self.gathered[a..e],
+                &crs[a..e],
+                &self.ramp[a..e],
+            );
         }
         if port == 0 {
             self.port0.extend_from_slice(&self.tmp);
@@ -216,20 +232,13 @@ impl Front {
             .find(|g| g.port == port && g.layout == li)
         {
             Some(g) => {
-                let cr: Complex32 = g
-                    .values
-                    .iter()
-                    .zip(&self.tmp)
-                    .map(|(a, b)| b * a.conj())
-                    .sum();
+                let cr = simd::cdot_conj(&self.tmp, &g.values);
                 let rot = if cr.norm() > 0.0 {
                     cr.conj() / cr.norm()
                 } else {
                     Complex32::new(1.0, 0.0)
                 };
-                for (a, b) in g.values.iter_mut().zip(&self.tmp) {
-                    *a += b * rot;
-                }
+                simd::caxpy(&mut g.values, &self.tmp, rot);
             }
             None => self.groups.push(Group {
                 port,
@@ -255,8 +264,29 @@ impl Front {
 
     /// Port 0's complex amplitude of a path at `delay` (samples) in each symbol of the frame, with
     /// the symbol's body start.
-    pub(crate) fn port0_amplitudes(&self, delay: f64) -> Vec<(f64, Complex32)> {
+    pub(crate) fn port0_amplitudes(&mut self, delay: f64) -> Vec<(f64, Complex32)> {
         let theta = std::f64::consts::TAU * delay / self.num.fft_size as f64;
+        // The steering vector exp(j theta f) of each layout, once: the symbols of a layout share
+        // it (laid out per layout at `base[li]`).
+        let mut base = Vec::with_capacity(self.layouts.len());
+        let mut len = 0;
+        for lay in &self.layouts {
+            base.push(len);
+            len += lay.freqs.len();
+        }
+        self.steer_re.resize(len, 0.0);
+        self.steer_im.resize(len, 0.0);
+        for (lay, &b0) in self.layouts.iter().zip(&base) {
+            for r in &lay.runs {
+                let (a, e) = (b0 + r.start, b0 + r.start + r.len);
+                let lanes = Lanes::new(
+                    Complex64::new(1.0, 0.0),
+                    theta * r.f0,
+                    theta * CRS_STEP as f64,
+                );
+                simd::phasor_table(&mut self.steer_re[a..e], &mut self.steer_im[a..e], lanes);
+            }
+        }
         let mut at = 0;
         self.port0_meta
             .iter()
@@ -264,12 +294,17 @@ impl Front {
                 let lay = &self.layouts[li];
                 let vals = &self.port0[at..at + lay.freqs.len()];
                 at += lay.freqs.len();
+                let b0 = base[li];
                 let a: Complex64 = lay
                     .runs
                     .iter()
                     .map(|r| {
-                        let v = &vals[r.start..r.start + r.len];
-                        run_steer_f32(v, r.f0, CRS_STEP as f64, theta)
+                        let (s, e) = (r.start, r.start + r.len);
+                        simd::table_dot(
+                            &vals[s..e],
+                            &self.steer_re[b0 + s..b0 + e],
+                            &self.steer_im[b0 + s..b0 + e],
+                        )
                     })
                     .sum();
                 (body, Complex32::new(a.re as f32, a.im as f32))

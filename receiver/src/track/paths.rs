@@ -2,6 +2,7 @@
 //! response of every CRS symbol, paths found one by one (CLEAN) on the power delay profile and refined
 //! jointly, and the earliest significant path taken: not the strongest, which multipath may be.
 
+use crate::dsp::simd::{self, Lanes, LANES};
 use crate::Complex32;
 use num_complex::Complex64;
 use rustfft::FftPlanner;
@@ -34,12 +35,13 @@ const BRENT_TOL: f64 = 2.5e-6;
 /// bounds the rare non-smooth case).
 const BRENT_MAX_EVALS: usize = 60;
 
+/// `grid_comb` phasor tables kept at most (a tracker needs one per run of each pilot pattern at its
+/// locked and its unlocked window: 2 patterns x 2 runs x 2 windows; more means a changing grid, and
+/// the cache starts afresh).
+const COMB_TABLES: usize = 16;
 /// Two pilots belong to one uniform run if their spacing equals the run's within this (subcarrier
 /// spacings; pilot frequencies are whole subcarrier indices, so any real change of spacing is >= 1).
 const RUN_TOL: f64 = 1e-9;
-/// Phasor lanes stepped side by side in the pilot loops: four independent recurrences let the CPU
-/// overlap their multiplies instead of waiting on one chain.
-const LANES: usize = 4;
 /// |sin x| under which sin(M x) / sin(x) is taken by its limit M cos(M x) / cos(x) (x within 1e-9
 /// of a multiple of pi: the limit's error, O((M dx)^2), is below 1e-12 for M < 1000).
 const DIRICHLET_LIMIT: f64 = 1e-9;
@@ -82,73 +84,6 @@ pub struct DelayEstimate {
     pub rms_freq: f64,
 }
 
-/// sum z_m exp(j theta (f0 + df m)) over pilots given in f32 (the carrier's per-symbol amplitude).
-pub(crate) fn run_steer_f32(values: &[Complex32], f0: f64, df: f64, theta: f64) -> Complex64 {
-    let (mut pr, mut pi) = lanes_start(Complex64::new(1.0, 0.0), theta * f0, theta * df);
-    let s4 = Complex64::from_polar(1.0, theta * df * LANES as f64);
-    let (mut ar, mut ai) = ([0.0f64; LANES], [0.0f64; LANES]);
-    let n = values.len() / LANES * LANES;
-    for z in values[..n].chunks_exact(LANES) {
-        for l in 0..LANES {
-            let (zr, zi) = (f64::from(z[l].re), f64::from(z[l].im));
-            ar[l] += zr * pr[l] - zi * pi[l];
-            ai[l] += zr * pi[l] + zi * pr[l];
-        }
-        lanes_step(&mut pr, &mut pi, s4);
-    }
-    for (l, z) in values[n..].iter().enumerate() {
-        let (zr, zi) = (f64::from(z.re), f64::from(z.im));
-        ar[l] += zr * pr[l] - zi * pi[l];
-        ai[l] += zr * pi[l] + zi * pr[l];
-    }
-    Complex64::new(ar.iter().sum(), ai.iter().sum())
-}
-
-/// out[m] = a exp(j (phi0 + m dphi)), in f32 (the tracker's per-symbol phase ramps).
-pub(crate) fn phasors_into(out: &mut [Complex32], a: Complex64, phi0: f64, dphi: f64) {
-    let (mut pr, mut pi) = lanes_start(a, phi0, dphi);
-    let s4 = Complex64::from_polar(1.0, dphi * LANES as f64);
-    let n = out.len() / LANES * LANES;
-    for o in out[..n].chunks_exact_mut(LANES) {
-        for l in 0..LANES {
-            o[l] = Complex32::new(pr[l] as f32, pi[l] as f32);
-        }
-        lanes_step(&mut pr, &mut pi, s4);
-    }
-    for (l, o) in out[n..].iter_mut().enumerate() {
-        *o = Complex32::new(pr[l] as f32, pi[l] as f32);
-    }
-}
-
-/// The phasors a exp(j (phi0 + l dphi)) of lanes l < LANES, real and imaginary parts apart.
-#[inline]
-fn lanes_start(a: Complex64, phi0: f64, dphi: f64) -> ([f64; LANES], [f64; LANES]) {
-    let s = Complex64::from_polar(1.0, dphi);
-    let mut p = a * Complex64::from_polar(1.0, phi0);
-    let (mut pr, mut pi) = ([0.0f64; LANES], [0.0f64; LANES]);
-    for l in 0..LANES {
-        pr[l] = p.re;
-        pi[l] = p.im;
-        p *= s;
-    }
-    (pr, pi)
-}
-
-/// Every lane's phasor times `s`.
-#[inline]
-fn lanes_step(pr: &mut [f64; LANES], pi: &mut [f64; LANES], s: Complex64) {
-    for l in 0..LANES {
-        let t = pr[l] * s.re - pi[l] * s.im;
-        pi[l] = pr[l] * s.im + pi[l] * s.re;
-        pr[l] = t;
-    }
-}
-
-#[inline]
-fn c64(z: Complex32) -> Complex64 {
-    Complex64::new(f64::from(z.re), f64::from(z.im))
-}
-
 /// Pilots `start..start + len` at frequencies `f0 + df * m`, m < len: an LTE symbol's pilots are two
 /// such runs (either side of the unused DC subcarrier). Over a run the steering phasors step by
 /// recurrence and the Gram entries have a closed form (a Dirichlet kernel).
@@ -187,6 +122,9 @@ fn runs_of(freqs: &[f64]) -> Vec<Run> {
 struct Pattern {
     runs: Vec<Run>,
     count: usize,
+    /// Index of the first run's steering lanes in [`steering`]'s output (the patterns' runs back to
+    /// back, in order).
+    lane0: usize,
 }
 
 impl Pattern {
@@ -228,82 +166,46 @@ struct Sym {
     pattern: usize,
 }
 
-/// sum z_m exp(j theta (f0 + df m)) over one run.
-fn run_dtft(re: &[f64], im: &[f64], f0: f64, df: f64, theta: f64) -> Complex64 {
-    let s = Complex64::from_polar(1.0, theta * df);
-    let mut p = Complex64::from_polar(1.0, theta * f0);
-    let (mut pr, mut pi) = ([0.0f64; LANES], [0.0f64; LANES]);
-    for l in 0..LANES {
-        pr[l] = p.re;
-        pi[l] = p.im;
-        p *= s;
+/// The steering lanes exp(j theta (f0 + df m)) of every run of every pattern at one delay (theta =
+/// 2 pi d / N), the patterns' runs back to back: computed once per delay and shared by every symbol
+/// of a pattern, with one sincos pair per distinct spacing (all runs of an LTE comb share it) instead
+/// of three per run and symbol. The same phasors as each symbol's own would be, to the bit.
+fn steering(patterns: &[Pattern], theta: f64, lanes: &mut Vec<Lanes>) {
+    lanes.clear();
+    let mut step: Option<(f64, Complex64, Complex64)> = None;
+    for r in patterns.iter().flat_map(|p| p.runs.iter()) {
+        let (s, s4) = match step {
+            Some((df, s, s4)) if df == r.df => (s, s4),
+            _ => {
+                let s = Complex64::from_polar(1.0, theta * r.df);
+                let s4 = Complex64::from_polar(1.0, theta * r.df * LANES as f64);
+                step = Some((r.df, s, s4));
+                (s, s4)
+            }
+        };
+        lanes.push(Lanes::from_phasors(
+            Complex64::from_polar(1.0, theta * r.f0),
+            s,
+            s4,
+        ));
     }
-    let s4 = Complex64::from_polar(1.0, theta * df * LANES as f64);
-    let (cr, ci) = (s4.re, s4.im);
-    let (mut ar, mut ai) = ([0.0f64; LANES], [0.0f64; LANES]);
-    let n = re.len() / LANES * LANES;
-    for (zr, zi) in re[..n].chunks_exact(LANES).zip(im[..n].chunks_exact(LANES)) {
-        for l in 0..LANES {
-            ar[l] += zr[l] * pr[l] - zi[l] * pi[l];
-            ai[l] += zr[l] * pi[l] + zi[l] * pr[l];
-            let t = pr[l] * cr - pi[l] * ci;
-            pi[l] = pr[l] * ci + pi[l] * cr;
-            pr[l] = t;
-        }
-    }
-    for (l, j) in (n..re.len()).enumerate() {
-        ar[l] += re[j] * pr[l] - im[j] * pi[l];
-        ai[l] += re[j] * pi[l] + im[j] * pr[l];
-    }
-    Complex64::new(ar.iter().sum(), ai.iter().sum())
 }
 
 /// z_m += a exp(j theta (f0 + df m)) over one run.
 fn run_axpy(re: &mut [f64], im: &mut [f64], f0: f64, df: f64, theta: f64, a: Complex64) {
-    let s = Complex64::from_polar(1.0, theta * df);
-    let mut p = a * Complex64::from_polar(1.0, theta * f0);
-    let (mut pr, mut pi) = ([0.0f64; LANES], [0.0f64; LANES]);
-    for l in 0..LANES {
-        pr[l] = p.re;
-        pi[l] = p.im;
-        p *= s;
-    }
-    let s4 = Complex64::from_polar(1.0, theta * df * LANES as f64);
-    let (cr, ci) = (s4.re, s4.im);
-    let n = re.len() / LANES * LANES;
-    for (zr, zi) in re[..n]
-        .chunks_exact_mut(LANES)
-        .zip(im[..n].chunks_exact_mut(LANES))
-    {
-        for l in 0..LANES {
-            zr[l] += pr[l];
-            zi[l] += pi[l];
-            let t = pr[l] * cr - pi[l] * ci;
-            pi[l] = pr[l] * ci + pi[l] * cr;
-            pr[l] = t;
-        }
-    }
-    let len = re.len();
-    for (l, j) in (n..len).enumerate() {
-        re[j] += pr[l];
-        im[j] += pi[l];
-    }
+    simd::steer_add(re, im, Lanes::new(a, theta * f0, theta * df));
 }
 
 impl Sym {
-    /// A^H y for a steering vector at delay d: sum z exp(j theta f), theta = 2 pi d / N.
-    fn dtft(&self, pat: &Pattern, theta: f64) -> Complex64 {
+    /// A^H y for a steering vector at delay d: sum z exp(j theta f), theta = 2 pi d / N, with the
+    /// lanes [`steering`] gave for that theta.
+    fn dtft(&self, pat: &Pattern, lanes: &[Lanes]) -> Complex64 {
         pat.runs
             .iter()
-            .map(|r| {
+            .zip(&lanes[pat.lane0..])
+            .map(|(r, &l)| {
                 let e = r.start + r.len;
-                run_dtft(
-                    &self.re[r.start..e],
-                    &self.im[r.start..e],
-                    r.f0,
-                    r.df,
-                    theta,
-                )
+                simd::steer_sum(&self.re[r.start..e], &self.im[r.start..e], l)
             })
             .sum()
     }
@@ -475,6 +377,8 @@ pub struct PathFitter {
     planner: FftPlanner<f32>,
     buf: Vec<Complex32>,
     scratch: Vec<Complex32>,
+    /// `grid_comb`'s offset phasor tables, keyed by (phase step's bits, first grid index, points).
+    comb: Vec<((u64, i64, usize), Vec<Complex64>)>,
 }
 
 impl std::fmt::Debug for PathFitter {
@@ -489,6 +393,7 @@ impl Default for PathFitter {
             planner: FftPlanner::new(),
             buf: Vec::new(),
             scratch: Vec::new(),
+            comb: Vec::new(),
         }
     }
 }
@@ -539,7 +444,12 @@ impl PathFitter {
                 let pattern = match patterns.iter().position(|p| p.runs == runs) {
                     Some(i) => i,
                     None => {
-                        patterns.push(Pattern { runs, count: n });
+                        let lane0 = patterns.iter().map(|p| p.runs.len()).sum();
+                        patterns.push(Pattern {
+                            runs,
+                            count: n,
+                            lane0,
+                        });
                         patterns.len() - 1
                     }
                 };
@@ -568,14 +478,16 @@ impl PathFitter {
         let mut delays: Vec<f64> = Vec::new();
         let mut peak = None;
         let res = n_fft / span;
+        let mut lanes = Vec::new();
         for _ in 0..MAX_PATHS {
-            let t = self.argmax(&resid, &patterns, n_fft, lo, hi, grid);
+            let t = self.argmax(&resid, &patterns, n_fft, lo, hi, grid, &mut lanes);
             // The single-path peak of the whole profile: the answer when the fit cannot resolve paths.
             peak.get_or_insert(t);
             let theta = TAU * t / n_fft;
+            steering(&patterns, theta, &mut lanes);
             let a: Vec<Complex64> = resid
                 .iter()
-                .map(|s| s.dtft(&patterns[s.pattern], theta) / s.re.len().max(1) as f64)
+                .map(|s| s.dtft(&patterns[s.pattern], &lanes) / s.re.len().max(1) as f64)
                 .collect();
             let p_energy: f64 = a.iter().map(Complex64::norm_sqr).sum::<f64>()
                 * (n_pilots as f64 / syms.len() as f64);
@@ -618,7 +530,7 @@ impl PathFitter {
                 if a >= b {
                     continue;
                 }
-                delays[i] = refine_one(&syms, &patterns, n_fft, &delays, i, a, b);
+                delays[i] = refine_one(&syms, &patterns, n_fft, &delays, i, (a, b), &mut lanes);
             }
             // Converged (or a lone path, which one sweep places): further sweeps would not move it.
             let moved = before
@@ -635,10 +547,18 @@ impl PathFitter {
         let thetas: Vec<f64> = delays.iter().map(|d| TAU * d / n_fft).collect();
         let mut noise_e = 0.0;
         let mut power = vec![0.0f64; delays.len()];
-        for s in &syms {
+        // A^H y per symbol (rows) and delay (columns), the steering of each delay computed once.
+        let mut bs = vec![Complex64::new(0.0, 0.0); syms.len() * thetas.len()];
+        for (p, &th) in thetas.iter().enumerate() {
+            steering(&patterns, th, &mut lanes);
+            for (k, s) in syms.iter().enumerate() {
+                bs[k * thetas.len() + p] = s.dtft(&patterns[s.pattern], &lanes);
+            }
+        }
+        for (k, s) in syms.iter().enumerate() {
             let pat = &patterns[s.pattern];
-            let b: Vec<Complex64> = thetas.iter().map(|&th| s.dtft(pat, th)).collect();
-            let x = solve(&grams[s.pattern], &b, pat.count);
+            let b = &bs[k * thetas.len()..(k + 1) * thetas.len()];
+            let x = solve(&grams[s.pattern], b, pat.count);
             let mut r = s.clone();
             for (p, &th) in thetas.iter().enumerate() {
                 r.add_path(pat, th, -x[p]);
@@ -696,7 +616,8 @@ impl PathFitter {
     }
 
     /// Maximises the energy of `syms` over [lo, hi] by a grid of at least `grid` points and
-    /// a one-dimensional search about the grid's best point.
+    /// a one-dimensional search about the grid's best point (`lanes`: a buffer for [`steering`]).
+    #[allow(clippy::too_many_arguments)]
     fn argmax(
         &mut self,
         syms: &[Sym],
@@ -705,13 +626,14 @@ impl PathFitter {
         lo: f64,
         hi: f64,
         grid: usize,
+        lanes: &mut Vec<Lanes>,
     ) -> f64 {
-        let energy = |t: f64| -> f64 {
-            let theta = TAU * t / n_fft;
+        let mut energy = |t: f64| -> f64 {
+            steering(patterns, TAU * t / n_fft, lanes);
             syms.iter()
                 .map(|s| {
                     let n = s.re.len().max(1) as f64;
-                    (s.dtft(&patterns[s.pattern], theta) / n).norm_sqr()
+                    (s.dtft(&patterns[s.pattern], lanes) / n).norm_sqr()
                 })
                 .sum()
         };
@@ -781,21 +703,46 @@ impl PathFitter {
             acc.fill(Complex64::new(0.0, 0.0));
             for r in &patterns[s.pattern].runs {
                 let buf = &mut self.buf[..p];
-                buf.fill(Complex32::default());
-                let (re, im) = (&s.re[r.start..], &s.im[r.start..]);
+                // The run's pilots, then zeros (only the padding needs clearing: p >= r.len).
+                let (re, im) = (
+                    &s.re[r.start..r.start + r.len],
+                    &s.im[r.start..r.start + r.len],
+                );
                 for ((b, &x), &y) in buf[..r.len].iter_mut().zip(re).zip(im) {
                     *b = Complex32::new(x as f32, y as f32);
                 }
+                buf[r.len..].fill(Complex32::default());
                 fft.process_with_scratch(buf, &mut self.scratch);
-                // The run's offset f0 at t = k * step: exp(j 2 pi k f0 / (df P)), by recurrence.
+                // The run's offset f0 at t = k * step: exp(j 2 pi k f0 / (df P)), by recurrence, as
+                // a table kept between calls (it depends on the run and the grid only: the same for
+                // every symbol of the pattern, every CLEAN pass and, while locked, every frame).
                 let w = TAU * r.f0 / (df * p as f64);
-                let mut ph = Complex64::from_polar(1.0, w * i_lo as f64);
-                let st = Complex64::from_polar(1.0, w);
-                for (j, a) in acc.iter_mut().enumerate() {
-                    let k = (i_lo + j as i64).rem_euclid(p as i64) as usize;
-                    *a += ph * c64(buf[k]);
-                    ph *= st;
-                }
+                let key = (w.to_bits(), i_lo, cnt);
+                let ti = match self.comb.iter().position(|t| t.0 == key) {
+                    Some(ti) => ti,
+                    None => {
+                        if self.comb.len() >= COMB_TABLES {
+                            self.comb.clear();
+                        }
+                        let mut ph = Complex64::from_polar(1.0, w * i_lo as f64);
+                        let st = Complex64::from_polar(1.0, w);
+                        let table = (0..cnt)
+                            .map(|_| {
+                                let v = ph;
+                                ph *= st;
+                                v
+                            })
+                            .collect();
+                        self.comb.push((key, table));
+                        self.comb.len() - 1
+                    }
+                };
+                // Grid point j reads bin (i_lo + j) mod P: at most one wrap, as cnt <= P.
+                let k0 = i_lo.rem_euclid(p as i64) as usize;
+                let (head, tail) = acc.split_at_mut((p - k0).min(cnt));
+                let (th, tt) = self.comb[ti].1.split_at(head.len());
+                simd::cmac_f32(head, th, &buf[k0..]);
+                simd::cmac_f32(tail, tt, buf);
             }
             for (pw, a) in power.iter_mut().zip(&acc) {
                 *pw += a.norm_sqr();
@@ -871,21 +818,19 @@ fn refine_one(
     n_fft: f64,
     delays: &[f64],
     i: usize,
-    a: f64,
-    b: f64,
+    (a, b): (f64, f64),
+    lanes: &mut Vec<Lanes>,
 ) -> f64 {
     let p = delays.len();
     let mut grams: Vec<Vec<Complex64>> =
         patterns.iter().map(|pt| gram(pt, n_fft, delays)).collect();
-    let mut rhs: Vec<Vec<Complex64>> = syms
-        .iter()
-        .map(|s| {
-            delays
-                .iter()
-                .map(|d| s.dtft(&patterns[s.pattern], TAU * d / n_fft))
-                .collect()
-        })
-        .collect();
+    let mut rhs: Vec<Vec<Complex64>> = vec![vec![Complex64::new(0.0, 0.0); p]; syms.len()];
+    for (j, d) in delays.iter().enumerate() {
+        steering(patterns, TAU * d / n_fft, lanes);
+        for (s, bv) in syms.iter().zip(rhs.iter_mut()) {
+            bv[j] = s.dtft(&patterns[s.pattern], lanes);
+        }
+    }
     let cost = |t: f64| -> f64 {
         for (pt, g) in patterns.iter().zip(grams.iter_mut()) {
             for (j, &dj) in delays.iter().enumerate() {
@@ -896,11 +841,11 @@ fn refine_one(
                 }
             }
         }
-        let theta = TAU * t / n_fft;
+        steering(patterns, TAU * t / n_fft, lanes);
         let mut explained = 0.0;
         for (s, bv) in syms.iter().zip(rhs.iter_mut()) {
             let pt = &patterns[s.pattern];
-            bv[i] = s.dtft(pt, theta);
+            bv[i] = s.dtft(pt, lanes);
             let x = solve(&grams[s.pattern], bv, pt.count);
             explained += bv
                 .iter()
@@ -948,6 +893,7 @@ mod tests {
         let pat = Pattern {
             runs,
             count: freqs.len(),
+            lane0: 0,
         };
         for phi in [0.0, 1e-7, 0.013, -0.4, TAU / 6.0, TAU / 3.0 + 1e-12, 2.9] {
             let direct: Complex64 = freqs
