@@ -2,8 +2,7 @@
 //! and, with its MIB, the PBCH) are rebuilt in the central 6 RB and subtracted with a least-squares
 //! gain per antenna port and subframe, so that cells hidden under it can be searched for again.
 
-use super::CellReport;
-use crate::dsp::rotate::rotate_in_place;
+use super::{kernels, CellReport};
 use crate::lte::downlink::{CellConfig, DownlinkGenerator};
 use crate::lte::numerology::Numerology;
 use crate::lte::ofdm::OfdmModulator;
@@ -78,7 +77,7 @@ pub fn cancel_cell(y: &mut [Complex32], fs: f64, cell: &CellReport) {
         for (g, r) in grids.iter().zip(refs.iter_mut()) {
             modulate_delayed(&mut modulator, &num, g, frac, &mut sym, r);
             // The cell's carrier offset, phase-referenced to sample 0 of `y`.
-            rotate_in_place(
+            kernels::rotate(
                 r,
                 cell.cfo_hz,
                 fs,
@@ -90,9 +89,9 @@ pub fn cancel_cell(y: &mut [Complex32], fs: f64, cell: &CellReport) {
         let Some(gains) = fit_gains(seg, &refs, off) else {
             continue;
         };
-        for (n, v) in seg.iter_mut().enumerate() {
-            let est: Complex32 = refs.iter().zip(&gains).map(|(r, g)| r[off + n] * g).sum();
-            *v -= est;
+        // Port by port: contiguous passes that vectorise, not a sum over ports per sample.
+        for (r, &g) in refs.iter().zip(&gains) {
+            kernels::sub_scaled(seg, &r[off..], g);
         }
     }
 }
@@ -111,12 +110,22 @@ fn modulate_delayed(
     out.fill(Complex32::default());
     let per_slot = num.cp.symbols_per_slot();
     let mut buf = Vec::new();
-    for l in 0..grid.n_sym() {
-        for (k, (o, &v)) in sym.iter_mut().zip(grid.symbol(l)).enumerate() {
+    // A delay of frac samples: subcarrier f turns by exp(-j 2 pi f frac / N), alike in every symbol.
+    let ramp: Vec<Complex32> = (0..sym.len())
+        .map(|k| {
             let f = num.subcarrier_freq_index(k) as f64;
-            // A delay of frac samples: subcarrier f turns by exp(-j 2 pi f frac / N).
             let ph = -2.0 * std::f64::consts::PI * f * frac / num.fft_size as f64;
-            *o = v * Complex32::from_polar(1.0, ph as f32);
+            Complex32::from_polar(1.0, ph as f32)
+        })
+        .collect();
+    for l in 0..grid.n_sym() {
+        // Without data, most symbols carry nothing known (no CRS, PSS, SSS or PBCH): their
+        // modulation would add zeros.
+        if grid.symbol(l).iter().all(|v| *v == Complex32::default()) {
+            continue;
+        }
+        for ((o, &v), &r) in sym.iter_mut().zip(grid.symbol(l)).zip(&ramp) {
+            *o = v * r;
         }
         let len = num.cp_len(l % per_slot) + num.fft_size;
         buf.resize(len, Complex32::default());
@@ -136,10 +145,9 @@ fn fit_gains(seg: &[Complex32], refs: &[Vec<Complex32>], off: usize) -> Option<V
     for (i, ri) in refs.iter().enumerate() {
         let ri = &ri[off..off + seg.len()];
         for (j, rj) in refs.iter().enumerate() {
-            let rj = &rj[off..off + seg.len()];
-            a[i][j] = ri.iter().zip(rj).map(|(x, y)| x.conj() * y).sum();
+            a[i][j] = kernels::conj_dot(ri, &rj[off..off + seg.len()]);
         }
-        a[i][p] = ri.iter().zip(seg).map(|(x, y)| x.conj() * y).sum();
+        a[i][p] = kernels::conj_dot(ri, seg);
     }
     let scale = (0..p).map(|i| a[i][i].norm()).fold(0.0f32, f32::max);
     if scale <= 0.0 {

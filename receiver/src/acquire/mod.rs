@@ -8,6 +8,7 @@
 pub mod cancel;
 pub mod delay;
 pub mod demod;
+pub mod kernels;
 pub mod mib;
 pub mod pss_search;
 pub mod refine;
@@ -16,7 +17,6 @@ pub mod threshold;
 
 use crate::dsp::halfband::decimate_pow2;
 use crate::dsp::resample::resample_fft;
-use crate::dsp::rotate::rotate_in_place;
 use crate::lte::numerology::CyclicPrefix;
 use crate::lte::{PhichDuration, PhichResource};
 use crate::{Complex32, Error, Result};
@@ -176,7 +176,7 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
     for v in &mut y {
         *v -= mean;
     }
-    let searcher = PssSearcher::new(&PssSearchConfig {
+    let searcher = PssSearcher::shared(&PssSearchConfig {
         cfo_max_hz: cfg.cfo_max_hz,
         cfo_step_hz: cfg.cfo_step_hz,
     })?;
@@ -301,7 +301,7 @@ fn cancellation_rounds(
     start_tol: f64,
     cells: &mut Vec<CellReport>,
 ) -> Result<()> {
-    let narrow = PssSearcher::new(&PssSearchConfig {
+    let narrow = PssSearcher::shared(&PssSearchConfig {
         cfo_max_hz: RESEARCH_CFO_MAX_HZ,
         cfo_step_hz: RESEARCH_CFO_STEP_HZ,
     })?;
@@ -332,7 +332,7 @@ fn cancellation_rounds(
         }
         let common = cells[0].cfo_hz;
         let mut turned = residual.clone();
-        rotate_in_place(&mut turned, -common, SEARCH_RATE_HZ, 0.0);
+        kernels::rotate(&mut turned, -common, SEARCH_RATE_HZ, 0.0);
         let surface = narrow.search(&turned);
         let before = cells.len();
         examine_candidates(&residual, &surface, common, false, cfg, start_tol, cells);
@@ -373,8 +373,9 @@ fn examine(
     reference: Option<f64>,
 ) -> Option<CellReport> {
     let mut yc = y.to_vec();
-    rotate_in_place(&mut yc, -coarse_cfo, SEARCH_RATE_HZ, 0.0);
-    let sync = sync::detect_sss(&yc, n_id_2, lag)?;
+    let yc = yc.as_mut_slice();
+    kernels::rotate(yc, -coarse_cfo, SEARCH_RATE_HZ, 0.0);
+    let sync = sync::detect_sss(yc, n_id_2, lag)?;
     tracing::debug!(
         n_id_2,
         lag,
@@ -390,8 +391,8 @@ fn examine(
     }
     let pci = 3 * sync.n_id_1 + u16::from(sync.n_id_2);
     // Rotations compose: turning the already turned copy by the correction alone.
-    rotate_in_place(&mut yc, -sync.cfo_residual_hz, SEARCH_RATE_HZ, 0.0);
-    let r = refine::refine(&yc, pci, sync.cp, sync.frame_start);
+    kernels::rotate(yc, -sync.cfo_residual_hz, SEARCH_RATE_HZ, 0.0);
+    let r = refine::refine(yc, pci, sync.cp, sync.frame_start);
     tracing::debug!(
         pci,
         sss_frame_start = sync.frame_start,
@@ -414,8 +415,8 @@ fn examine(
     if frame_start > frame_len - start_tol {
         frame_start -= frame_len;
     }
-    rotate_in_place(&mut yc, -r.dcfo_hz, SEARCH_RATE_HZ, 0.0);
-    let mib = mib::decode_mib(&yc, pci, sync.cp, frame_start);
+    kernels::rotate(yc, -r.dcfo_hz, SEARCH_RATE_HZ, 0.0);
+    let mib = mib::decode_mib(yc, pci, sync.cp, frame_start);
     Some(CellReport {
         pci,
         n_id_1: sync.n_id_1,

@@ -10,6 +10,7 @@
 //! implies, and only those exact values form the surface: the threshold applies to full-coherence
 //! correlations of the whole grid, as in a full search.
 
+use super::kernels;
 use crate::lte::numerology::{CyclicPrefix, Numerology};
 use crate::lte::ofdm::OfdmModulator;
 use crate::lte::pss::{pss_sequence, pss_symbol_in_slot, sync_subcarrier, SYNC_LEN};
@@ -25,14 +26,14 @@ pub const SEARCH_RATE_HZ: f64 = 1.92e6;
 /// Half the PSS bandwidth, Hz: 31 subcarriers of 15 kHz each side of DC (TS 36.211 6.11.1.2).
 const PSS_HALF_WIDTH_HZ: f64 = 31.0 * 15e3;
 /// Length of the PSS template: one OFDM symbol body at 1.92 Msps.
-pub const TEMPLATE_LEN: usize = 128;
-/// Overlap-save FFT size; each block yields BLOCK - TEMPLATE_LEN + 1 valid lags, of which we use STEP.
-/// STEP divides the half-frame, so a range of STEP lags is accumulated over every half-frame while
-/// its sums (hypotheses x STEP floats) stay in cache; 1024 was the fastest size measured (256: 51 ms,
-/// 512: 43, 1024: 40, 2048: 41 ms per 40 ms capture, whole acquisition, full 123-filter search).
+pub const TEMPLATE_LEN: usize = kernels::DOT_LEN;
+/// Overlap-save FFT size; each block yields STEP = BLOCK - TEMPLATE_LEN + 1 valid lags, all used. A
+/// range of STEP lags is accumulated over every half-frame while its sums (hypotheses x STEP floats)
+/// stay in cache (the last range of a half-frame is shorter); 1024 was the fastest size measured
+/// (256: 51 ms, 512: 43, 1024: 40, 2048: 41 ms per 40 ms capture, whole acquisition, full
+/// 123-filter search).
 const BLOCK: usize = 1024;
-const STEP: usize = 800;
-const _: () = assert!(HALF_FRAME.is_multiple_of(STEP) && STEP + TEMPLATE_LEN <= BLOCK + 1);
+const STEP: usize = BLOCK - TEMPLATE_LEN + 1;
 
 /// Carrier offsets the coarse stage searches exactly, +- Hz: one and a half subcarriers (15 kHz, TS
 /// 36.211 6.12) each side. Within it the two-stage search equals the full one, so the sensitivity
@@ -193,8 +194,8 @@ fn image_table(step_hz: f64, span: usize) -> Arc<[Vec<Image>; 3]> {
 
 /// The exact stage of a two-stage search.
 struct Rescorer {
-    /// Conjugated templates turned by each grid offset, [root][grid], split into re and im.
-    templates: Vec<Vec<([f32; TEMPLATE_LEN], [f32; TEMPLATE_LEN])>>,
+    /// Conjugated templates turned by each grid offset, [root][grid].
+    templates: Vec<Vec<[Complex32; TEMPLATE_LEN]>>,
     /// For each root and coarse hypothesis, the grid offsets it rescores with their image shifts.
     plan: Vec<Vec<Vec<(usize, i64)>>>,
 }
@@ -204,8 +205,9 @@ pub struct PssSearcher {
     cfos: Vec<f64>,
     /// Grid indices of the offsets the overlap-save stage searches (all of them without rescoring).
     coarse: Vec<usize>,
-    /// conj(FFT_BLOCK(template rotated by cfo)) on its band (two bin ranges), [root * coarse.len() + i].
-    filters: Vec<([std::ops::Range<usize>; 2], Vec<Complex32>)>,
+    /// conj(FFT_BLOCK(template rotated by cfo)) on its band, zeros elsewhere,
+    /// [root * coarse.len() + i].
+    filters: Vec<Vec<Complex32>>,
     template_energy: f32,
     rescorer: Option<Rescorer>,
     fft: Arc<dyn Fft<f32>>,
@@ -264,7 +266,7 @@ impl PssSearcher {
                 // the noise normalisation holds for every filter alike.
                 let band = filter_band(cfos[g]);
                 let mut kept = vec![Complex32::default(); BLOCK];
-                for r in band.clone() {
+                for r in band {
                     kept[r.clone()].copy_from_slice(&buf[r]);
                 }
                 let e_kept: f32 = kept.iter().map(|v| v.norm_sqr()).sum::<f32>() / BLOCK as f32;
@@ -273,7 +275,7 @@ impl PssSearcher {
                 for v in &mut kept {
                     *v = v.conj() * scale;
                 }
-                filters.push((band, kept));
+                filters.push(kept);
             }
         }
         let rescorer = (coarse.len() < cfos.len()).then(|| {
@@ -313,14 +315,11 @@ impl PssSearcher {
                 .map(|t| {
                     cfos.iter()
                         .map(|&f| {
-                            let mut re = [0.0f32; TEMPLATE_LEN];
-                            let mut im = [0.0f32; TEMPLATE_LEN];
-                            for (m, &v) in t.iter().enumerate() {
-                                let c = (v * turn(f, m)).conj();
-                                re[m] = c.re;
-                                im[m] = c.im;
+                            let mut c = [Complex32::default(); TEMPLATE_LEN];
+                            for (m, (o, &v)) in c.iter_mut().zip(t.iter()).enumerate() {
+                                *o = (v * turn(f, m)).conj();
                             }
-                            (re, im)
+                            c
                         })
                         .collect()
                 })
@@ -336,6 +335,29 @@ impl PssSearcher {
             fft,
             ifft,
         })
+    }
+
+    /// The searcher of `cfg`, built once per process and configuration: its filters, exact
+    /// templates and rescoring plan cost more to build than the cheaper searches they serve.
+    pub fn shared(cfg: &PssSearchConfig) -> Result<Arc<Self>> {
+        /// Configurations kept; a caller sweeping more of them builds the others afresh.
+        const MAX_CACHED: usize = 8;
+        type Cache = Mutex<Vec<((u64, u64), Arc<PssSearcher>)>>;
+        static CACHE: OnceLock<Cache> = OnceLock::new();
+        let key = (cfg.cfo_max_hz.to_bits(), cfg.cfo_step_hz.to_bits());
+        let cache = CACHE.get_or_init(|| Mutex::new(Vec::new()));
+        if let Ok(c) = cache.lock() {
+            if let Some((_, s)) = c.iter().find(|(k, _)| *k == key) {
+                return Ok(Arc::clone(s));
+            }
+        }
+        let searcher = Arc::new(Self::new(cfg)?);
+        if let Ok(mut c) = cache.lock() {
+            if c.len() < MAX_CACHED {
+                c.push((key, Arc::clone(&searcher)));
+            }
+        }
+        Ok(searcher)
     }
 
     /// The carrier-offset grid, Hz.
@@ -371,6 +393,8 @@ impl PssSearcher {
         let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
         let mut cfo_index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
         let mut acc = vec![0.0f32; n_hyp * STEP];
+        let mut best = vec![0.0f32; STEP];
+        let mut best_k = vec![0u32; STEP];
         let mut blk = vec![Complex32::default(); BLOCK];
         let mut prod = vec![Complex32::default(); BLOCK];
         let mut scratch = vec![
@@ -380,6 +404,7 @@ impl PssSearcher {
                 .max(self.ifft.get_inplace_scratch_len())
         ];
         for lag0 in (0..HALF_FRAME.min(n_lags)).step_by(STEP) {
+            let width = STEP.min(HALF_FRAME - lag0);
             acc.fill(0.0);
             let mut start = lag0;
             while start < n_lags {
@@ -394,45 +419,28 @@ impl PssSearcher {
                         .sum::<f64>();
                     full_blocks += 1;
                 }
-                let valid = STEP.min(n_lags - start);
-                for ((band, filt), row) in self.filters.iter().zip(acc.chunks_exact_mut(STEP)) {
-                    // The IFFT leaves its buffer garbage: only the gap between the band's two
-                    // ranges needs zeros again, the ranges are overwritten.
-                    prod[band[0].end..band[1].start].fill(Complex32::default());
-                    for r in band.clone() {
-                        for ((p, a), b) in prod[r.clone()]
-                            .iter_mut()
-                            .zip(&blk[r.clone()])
-                            .zip(&filt[r])
-                        {
-                            *p = a * b;
-                        }
-                    }
+                let valid = width.min(n_lags - start);
+                for (filt, row) in self.filters.iter().zip(acc.chunks_exact_mut(STEP)) {
+                    // The whole block: the filter's zeros outside its band clear what the last
+                    // IFFT left there, for about what filling that gap with zeros costs.
+                    kernels::mul_into(&mut prod, &blk, filt);
                     self.ifft.process_with_scratch(&mut prod, &mut scratch);
-                    for (r, c) in row[..valid].iter_mut().zip(&prod[..valid]) {
-                        *r += c.norm_sqr();
-                    }
+                    kernels::accumulate_norm_sqr(&mut row[..valid], &prod[..valid]);
                 }
                 start += HALF_FRAME;
             }
-            // The best carrier offset per root and lag of this range.
+            // The best carrier offset per root and lag of this range (the first of equal values
+            // wins, as in a scan per lag).
             for root in 0..3 {
-                for i in 0..STEP.min(HALF_FRAME - lag0) {
+                let rows = &acc[root * n_cfo * STEP..(root + 1) * n_cfo * STEP];
+                kernels::argmax_rows(rows, STEP, n_cfo, &mut best[..width], &mut best_k[..width]);
+                for i in 0..width {
                     let lag = lag0 + i;
                     if count[lag] == 0 {
                         continue;
                     }
-                    let mut best = 0.0f32;
-                    let mut bi = 0usize;
-                    for k in 0..n_cfo {
-                        let v = acc[(root * n_cfo + k) * STEP + i];
-                        if v > best {
-                            best = v;
-                            bi = k;
-                        }
-                    }
-                    stat[root][lag] = best / count[lag] as f32;
-                    cfo_index[root][lag] = self.coarse[bi] as u16;
+                    stat[root][lag] = best[i] / count[lag] as f32;
+                    cfo_index[root][lag] = self.coarse[best_k[i] as usize] as u16;
                 }
             }
         }
@@ -450,10 +458,12 @@ impl PssSearcher {
                 *v /= norm;
             }
         }
+        // The median by selection: the same value as sorting, in linear time.
         let floor: [f64; 3] = std::array::from_fn(|root| {
-            let mut sorted = stat[root].clone();
-            sorted.sort_by(f32::total_cmp);
-            f64::from(sorted[sorted.len() / 2]).max(1e-12)
+            let mut v = stat[root].clone();
+            let mid = v.len() / 2;
+            let (_, median, _) = v.select_nth_unstable_by(mid, f32::total_cmp);
+            f64::from(*median).max(1e-12)
         });
         if let Some(r) = &self.rescorer {
             let (stat_x, index_x) = self.rescore(r, y, &stat, &cfo_index, &count, noise);
@@ -481,8 +491,6 @@ impl PssSearcher {
         count: &[u32],
         noise: f32,
     ) -> ([Vec<f32>; 3], [Vec<u16>; 3]) {
-        let re: Vec<f32> = y.iter().map(|v| v.re).collect();
-        let im: Vec<f32> = y.iter().map(|v| v.im).collect();
         let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
         let mut index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
         let hf = HALF_FRAME as i64;
@@ -493,7 +501,7 @@ impl PssSearcher {
                     continue;
                 };
                 for &(g, shift) in &r.plan[root][h] {
-                    let (tr, ti) = &r.templates[root][g];
+                    let t = &r.templates[root][g];
                     let centre = lag as i64 - shift;
                     for d in -RESCORE_LAG_SPREAD..=RESCORE_LAG_SPREAD {
                         let l = (centre + d).rem_euclid(hf) as usize;
@@ -503,12 +511,11 @@ impl PssSearcher {
                         let mut sum = 0.0f32;
                         let mut s = l;
                         while s + TEMPLATE_LEN <= y.len() {
-                            sum += dot_norm_sqr(
-                                &re[s..s + TEMPLATE_LEN],
-                                &im[s..s + TEMPLATE_LEN],
-                                tr,
-                                ti,
-                            );
+                            if let Ok(w) =
+                                <&[Complex32; TEMPLATE_LEN]>::try_from(&y[s..s + TEMPLATE_LEN])
+                            {
+                                sum += kernels::dot_norm_sqr(w, t);
+                            }
                             s += HALF_FRAME;
                         }
                         let v = sum / (count[l] as f32 * noise);
@@ -543,32 +550,6 @@ fn filter_band(f_hz: f64) -> [std::ops::Range<usize>; 2] {
 fn turn(f_hz: f64, m: usize) -> Complex32 {
     let ph = 2.0 * std::f64::consts::PI * f_hz * m as f64 / SEARCH_RATE_HZ;
     Complex32::from_polar(1.0, ph as f32)
-}
-
-/// |sum_m y[m] t[m]|^2 with y and t split into real and imaginary parts (t already conjugated),
-/// as four real dot products: the form the compiler vectorises (a complex accumulator is not).
-fn dot_norm_sqr(yr: &[f32], yi: &[f32], tr: &[f32; TEMPLATE_LEN], ti: &[f32; TEMPLATE_LEN]) -> f32 {
-    let (Ok(yr), Ok(yi)) = (
-        <&[f32; TEMPLATE_LEN]>::try_from(yr),
-        <&[f32; TEMPLATE_LEN]>::try_from(yi),
-    ) else {
-        return 0.0;
-    };
-    let r = dot(yr, tr) - dot(yi, ti);
-    let i = dot(yr, ti) + dot(yi, tr);
-    r * r + i * i
-}
-
-/// sum_m x[m] t[m] in eight independent lanes.
-#[inline(always)]
-fn dot(x: &[f32; TEMPLATE_LEN], t: &[f32; TEMPLATE_LEN]) -> f32 {
-    let mut acc = [0.0f32; 8];
-    for (a, b) in x.chunks_exact(8).zip(t.chunks_exact(8)) {
-        for k in 0..8 {
-            acc[k] += a[k] * b[k];
-        }
-    }
-    acc.iter().sum()
 }
 
 /// The indices of the `n` largest values of `v`, each at least `exclusion` + 1 (circularly) from a

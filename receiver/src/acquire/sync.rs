@@ -182,7 +182,9 @@ fn detect_sss_cp(
         }
     }
     let table = sss_table(n_id_2);
-    let mut metrics = Vec::with_capacity(2 * (usize::from(N_ID_1_MAX) + 1));
+    // The best hypothesis and, per N_ID_1, its better parity: one pass, no sort.
+    let mut best: Option<(f32, Complex32, u16, usize)> = None;
+    let mut per_id = Vec::with_capacity(usize::from(N_ID_1_MAX) + 1);
     for (n_id_1, [s0, s5]) in (0..=N_ID_1_MAX).zip(table.iter()) {
         let dot = |s: &[f32; SYNC_LEN], a: &[Complex32; SYNC_LEN]| -> Complex32 {
             s.iter().zip(a).map(|(&w, &v)| v * w).sum()
@@ -194,19 +196,26 @@ fn detect_sss_cp(
             dot(s5, &folded[1]),
         );
         // Parity 0: the even occurrences are subframe 0; parity 1: they are subframe 5.
+        let mut id_best = 0.0f32;
         for (parity, m) in [(0usize, e0 + o5), (1usize, e5 + o0)] {
-            metrics.push((m.norm(), m, n_id_1, parity));
+            let a = m.norm();
+            id_best = id_best.max(a);
+            if best.is_none_or(|b| a > b.0) {
+                best = Some((a, m, n_id_1, parity));
+            }
         }
+        per_id.push(id_best);
     }
-    metrics.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let (best_m, best_c, n_id_1, parity) = metrics[0];
+    let (best_m, best_c, n_id_1, parity) = best?;
     // The runner-up must be a different N_ID_1 (the same one at the other parity is the same cell
     // seen with a swapped subframe hypothesis).
-    let second = metrics
+    let second = per_id
         .iter()
-        .skip(1)
-        .find(|m| m.2 != n_id_1)
-        .map_or(1e-30, |m| m.0);
+        .enumerate()
+        .filter(|&(i, _)| i != usize::from(n_id_1))
+        .map(|(_, &m)| m)
+        .fold(0.0f32, f32::max);
+    let second = if second > 0.0 { second } else { 1e-30 };
     let dt = back as f64 / SEARCH_RATE_HZ;
     let cfo_residual_hz = -f64::from(best_c.arg()) / (2.0 * std::f64::consts::PI * dt);
     // Occurrence j is subframe 0 when (j + parity) is even: with parity 1 the first occurrence is

@@ -53,31 +53,77 @@ fn bessel_i0(x: f64) -> f64 {
 }
 
 /// One half-band stage: out[m] = x[2m] / 2 + sum_j h_j (x[2m - n_j] + x[2m + n_j]), n_j = 2j + 1,
-/// with zeros outside the input. Only odd-indexed inputs meet the taps, so they are gathered once
-/// (zero-padded) and each tap becomes one pass over contiguous slices, which vectorises.
+/// with zeros outside the input. Only odd-indexed inputs meet the taps, so they are gathered (zero-
+/// padded) block by block into a small buffer that stays in cache, and each tap becomes one pass over
+/// contiguous slices of it, which vectorises; no capture-sized temporary is needed.
 fn decimate_once(x: &[Complex32], taps: &[f32]) -> Vec<Complex32> {
     let n_out = x.len().div_ceil(2);
     let t = taps.len();
-    // padded[i + t] = x[2i + 1]: x[2m - n_j] = padded[m - j - 1 + t], x[2m + n_j] = padded[m + j + t].
-    // Even and odd inputs are split in one pass over pairs (a strided iterator does not vectorise).
-    let mut out = vec![Complex32::default(); n_out];
-    let mut padded = vec![Complex32::default(); n_out + 2 * t];
     let (pairs, rest) = x.as_chunks::<2>();
-    for ((o, p), pair) in out.iter_mut().zip(&mut padded[t..]).zip(pairs) {
-        *o = pair[0] * 0.5;
-        *p = pair[1];
-    }
-    if let (Some(&v), Some(o)) = (rest.first(), out.get_mut(pairs.len())) {
-        *o = v * 0.5;
-    }
-    for (j, &h) in taps.iter().enumerate() {
-        let before = &padded[t - j - 1..t - j - 1 + n_out];
-        let after = &padded[t + j..t + j + n_out];
-        for ((o, &a), &b) in out.iter_mut().zip(before).zip(after) {
-            *o += (a + b) * h;
-        }
+    let mut out: Vec<Complex32> = Vec::with_capacity(n_out);
+    out.extend(pairs.iter().map(|p| p[0] * 0.5));
+    out.extend(rest.iter().map(|&v| v * 0.5));
+    // odd[i] = x[2 (m0 + i - t) + 1] for the block of outputs m0..m1: x[2m - n_j] = odd[m - m0 - j - 1
+    // + t] and x[2m + n_j] = odd[m - m0 + j + t].
+    let mut odd: Vec<Complex32> = Vec::with_capacity(TAP_BLOCK + 2 * t);
+    for m0 in (0..n_out).step_by(TAP_BLOCK) {
+        let m1 = (m0 + TAP_BLOCK).min(n_out);
+        // Zeros before the first and after the last input, the odd inputs between.
+        let len = m1 - m0 + 2 * t;
+        let lead = t.saturating_sub(m0).min(len);
+        let first = (m0 + lead).saturating_sub(t).min(pairs.len());
+        let avail = (pairs.len() - first).min(len - lead);
+        odd.clear();
+        odd.resize(lead, Complex32::default());
+        odd.extend(pairs[first..first + avail].iter().map(|p| p[1]));
+        odd.resize(len, Complex32::default());
+        apply_taps(
+            bytemuck::cast_slice_mut(&mut out[m0..m1]),
+            bytemuck::cast_slice(&odd),
+            taps,
+        );
     }
     out
+}
+
+/// Outputs per block of `decimate_once`: the block of `out` and its gathered inputs (2 x 16 KiB)
+/// stay in the first-level cache while all taps pass over them.
+const TAP_BLOCK: usize = 2048;
+
+/// out[i] += h_j (odd[i + 2 (t - j - 1)] + odd[i + 2 (t + j)]) for every tap j, on the interleaved
+/// floats of complex values (a real tap scales both parts alike).
+fn apply_taps(out: &mut [f32], odd: &[f32], taps: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        #[allow(unsafe_code)]
+        unsafe {
+            apply_taps_avx2(out, odd, taps)
+        };
+        return;
+    }
+    apply_taps_body(out, odd, taps);
+}
+
+/// The portable loop compiled with AVX2 and FMA enabled (the same operations in the same order, so
+/// the same values as the portable version).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn apply_taps_avx2(out: &mut [f32], odd: &[f32], taps: &[f32]) {
+    apply_taps_body(out, odd, taps);
+}
+
+#[inline(always)]
+fn apply_taps_body(out: &mut [f32], odd: &[f32], taps: &[f32]) {
+    let t = taps.len();
+    let n = out.len();
+    for (j, &h) in taps.iter().enumerate() {
+        let before = &odd[2 * (t - j - 1)..2 * (t - j - 1) + n];
+        let after = &odd[2 * (t + j)..2 * (t + j) + n];
+        for ((v, &a), &b) in out.iter_mut().zip(before).zip(after) {
+            *v += (a + b) * h;
+        }
+    }
 }
 
 /// Decimates `x` by 2^`stages`, keeping +-`passband_hz` flat (ripple 0.003 dB) and attenuating
@@ -140,6 +186,33 @@ mod tests {
                 .map(|(a, b)| (a - b).norm())
                 .fold(0.0f32, f32::max);
             assert!(err < 5e-3, "fs {fs_in}: max error {err}");
+        }
+    }
+
+    /// The blocked, vectorised stage (AVX2 where the CPU has it) against the defining sum evaluated
+    /// directly, across block boundaries and with an odd input length.
+    #[test]
+    fn blocked_stage_matches_the_direct_sum() {
+        let taps = halfband_taps(640e3 / 3.84e6);
+        let n = 2 * TAP_BLOCK + 1_001;
+        let x: Vec<Complex32> = (0..n)
+            .map(|i| {
+                let t = i as f32 * 0.377;
+                Complex32::new(t.sin() + 0.1 * (3.1 * t).cos(), (1.3 * t).cos())
+            })
+            .collect();
+        let at = |k: i64| usize::try_from(k).ok().and_then(|k| x.get(k)).copied();
+        let y = decimate_once(&x, &taps);
+        assert_eq!(y.len(), n.div_ceil(2));
+        for (m, v) in y.iter().enumerate() {
+            let mut want = x[2 * m] * 0.5;
+            for (j, &h) in taps.iter().enumerate() {
+                let d = 2 * j as i64 + 1;
+                let a = at(2 * m as i64 - d).unwrap_or_default();
+                let b = at(2 * m as i64 + d).unwrap_or_default();
+                want += (a + b) * h;
+            }
+            assert!((v - want).norm() < 1e-5, "m {m}: {v} vs {want}");
         }
     }
 
