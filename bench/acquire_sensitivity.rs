@@ -3,7 +3,7 @@
 //! +-20 kHz, a random PCI and a random start; and the false-alarm rate on noise-only captures.
 //! Run: `cargo bench --bench acquire_sensitivity` (CELLNAV_TRIALS=200 by default; prints a table and
 //! writes target/acquire_sensitivity.svg). CELLNAV_SNRS="-12,-10,-8,-6" runs only those points (quick
-//! mode; no plot).
+//! mode; no plot). CELLNAV_LIST_MISSES=1 prints each trial that missed its cell, with what was found.
 
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
@@ -79,6 +79,9 @@ fn trial(snr_db: Option<f64>, seed: u64) -> Tally {
         } else {
             t.false_cells += 1;
         }
+    }
+    if std::env::var_os("CELLNAV_LIST_MISSES").is_some() && t.found == 0 {
+        println!("miss: seed {seed} snr {snr} pci {pci} cells {cells:?}");
     }
     t
 }

@@ -4,6 +4,8 @@
 //! minimum of the runs and the real-time factor. CELLNAV_ONLY=<text> keeps the cases whose label contains
 //! it (e.g. `CELLNAV_ONLY="7.68 Msps 25 PRB, 1 cell" CELLNAV_RUNS=1` under
 //! `valgrind --tool=callgrind --toggle-collect='receiver::acquire::acquire'` for instruction counts).
+//! CELLNAV_SPEED_SNR=<dB> sets the per-RE SNR (default 0 dB); at -10 dB the early PSS search fails and
+//! the full search runs after it, the weak-signal cost.
 
 use receiver::acquire::{acquire, AcquireConfig};
 use receiver::synth::{generate, CellSpec, SynthConfig};
@@ -19,7 +21,7 @@ fn thread_cpu_ns() -> Option<u64> {
     s.split_whitespace().next()?.parse().ok()
 }
 
-fn capture(fs: f64, n_rb: u16, two_cells: bool) -> Vec<Complex32> {
+fn capture(fs: f64, n_rb: u16, two_cells: bool, snr_db: f64) -> Vec<Complex32> {
     let mut a = CellSpec::new(17, n_rb);
     a.cfo = 4_321.0;
     a.sfn = 100;
@@ -35,7 +37,7 @@ fn capture(fs: f64, n_rb: u16, two_cells: bool) -> Vec<Complex32> {
     let cfg = SynthConfig {
         sample_rate: Some(fs),
         duration_ms: DURATION_MS,
-        snr_db: Some(0.0),
+        snr_db: Some(snr_db),
         seed: 7,
         center_frequency: Some(1.955e9),
         datetime: None,
@@ -85,7 +87,13 @@ fn main() {
         .unwrap_or(15)
         .max(1);
     let only = std::env::var("CELLNAV_ONLY").unwrap_or_default();
-    println!("acquisition speed: 40 ms captures, 0 dB per-RE SNR, {runs} runs each, one thread");
+    let snr_db: f64 = std::env::var("CELLNAV_SPEED_SNR")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
+    println!(
+        "acquisition speed: 40 ms captures, {snr_db} dB per-RE SNR, {runs} runs each, one thread"
+    );
     for (fs, n_rb) in [(1.92e6, 6u16), (7.68e6, 25), (30.72e6, 100)] {
         for two in [false, true] {
             let label = format!(
@@ -97,7 +105,7 @@ fn main() {
             if !label.contains(only.as_str()) {
                 continue;
             }
-            let x = capture(fs, n_rb, two);
+            let x = capture(fs, n_rb, two, snr_db);
             measure(&label, &x, fs, runs, 1 + usize::from(two));
         }
     }

@@ -20,7 +20,9 @@ use crate::dsp::resample::resample_fft;
 use crate::lte::numerology::CyclicPrefix;
 use crate::lte::{PhichDuration, PhichResource};
 use crate::{Complex32, Error, Result};
-use pss_search::{PssSearchConfig, PssSearcher, PssSurface, HALF_FRAME, SEARCH_RATE_HZ};
+use pss_search::{
+    PssSearchConfig, PssSearcher, PssSurface, HALF_FRAME, SEARCH_RATE_HZ, TEMPLATE_LEN,
+};
 use serde::{Deserialize, Serialize};
 
 /// Lowest capture rate accepted: the central 6 RB need 1.92 Msps (TS 36.211 table 6.12-1, N = 128).
@@ -68,6 +70,25 @@ const CANCEL_ROUNDS: usize = 3;
 const RESEARCH_CFO_MAX_HZ: f64 = 0.0;
 /// The grid step of that search (irrelevant with a single offset; the searcher needs one).
 const RESEARCH_CFO_STEP_HZ: f64 = 2_000.0;
+
+/// Half-frames of the early (sequential) search: the wide search over the first 10 ms only, a quarter
+/// of its cost on a 40 ms capture. If its strongest peak passes EARLY_FALSE_ALARM_SHARE's threshold,
+/// the single-offset search at that peak's offset over the whole capture finds the cell and every
+/// cell that agrees with it (CFO_COMMON_TOL_HZ), as early termination does in GNSS acquisition; the
+/// result stands only if every cell in it has a CRC-passing MIB. K = 2 should pass from about -6 dB per-RE SNR (estimate: threshold 12.4
+/// against a mean of 1 + 62 SNR over the 62 PSS REs); weaker captures take the full search, as before.
+const EARLY_HALF_FRAMES: usize = 2;
+/// The early test's false-alarm probability as a share of the full search's: its threshold follows
+/// the same Gamma(K, 1)/K law with EFFECTIVE_CELL_FRACTION over the whole grid, at a hundred times
+/// smaller probability. At K = 2 the law is optimistic (measured over 1000 noise-only 10 ms
+/// captures: 3.1% above its 1% threshold, 0.2% above its 0.1%, none above its 0.01% = 12.4), so a
+/// share of 0.01 is what keeps the early test at or below a tenth of the full search's 1%
+/// (`early_threshold_holds_on_noise`). A wrong early pass costs only time: without a decoded MIB the
+/// full search runs.
+const EARLY_FALSE_ALARM_SHARE: f64 = 0.01;
+/// The early search is tried only on captures at least this many times its length: on shorter ones
+/// it saves too little to pay for itself when it fails.
+const EARLY_MIN_CAPTURE_RATIO: usize = 3;
 
 /// Settings of the acquisition.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -180,10 +201,37 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
         cfo_max_hz: cfg.cfo_max_hz,
         cfo_step_hz: cfg.cfo_step_hz,
     })?;
-    let surface = searcher.search(&y);
     let tol = FRAME_START_TOLERANCE / ratio;
     let mut cells: Vec<CellReport> = Vec::new();
-    examine_candidates(&y, &surface, 0.0, true, cfg, tol, &mut cells);
+    let n_grid = searcher.cfos().len();
+    if let Some(common) = early_cfo(&searcher, &y, cfg.false_alarm) {
+        // The single-offset search at the early cell's offset over the whole capture; its peaks are
+        // held to the full grid's threshold, so no cell is reported that the full search would not
+        // have passed at that offset.
+        let narrow = research_searcher()?;
+        let mut turned = y.clone();
+        kernels::rotate(&mut turned, -common, SEARCH_RATE_HZ, 0.0);
+        let surface = narrow.search(&turned);
+        let theta = grid_threshold(surface.half_frames, n_grid, cfg.false_alarm);
+        examine_candidates(&y, &surface, common, true, theta, cfg, tol, &mut cells);
+        tracing::debug!(common, found = cells.len(), "early search");
+        // Two half-frames do not always put a cell's own offset above its Zadoff-Chu images
+        // (ghosts tens of kHz off, nearly as strong for some roots), and a ghost's offset can still
+        // give an SSS-confirmed wrong cell (measured: 4 of 200 trials at -6 dB). And the
+        // single-offset surface is not the wide search's (band-limited filter at every lag, not
+        // exact rescoring of the top lags): on the srsRAN PCI 301 vector it passes an SSS-confirmed
+        // phantom PCI 302 that the wide search does not. A CRC-passing MIB proves a cell, so the
+        // early result stands only if every cell in it has one; otherwise the full search decides,
+        // exactly as before.
+        if cells.is_empty() || cells.iter().any(|c| c.mib.is_none()) {
+            cells.clear();
+        }
+    }
+    if cells.is_empty() {
+        let surface = searcher.search(&y);
+        let theta = grid_threshold(surface.half_frames, n_grid, cfg.false_alarm);
+        examine_candidates(&y, &surface, 0.0, true, theta, cfg, tol, &mut cells);
+    }
     if !cells.is_empty() {
         cancellation_rounds(&y, cfg, tol, &mut cells)?;
     }
@@ -194,11 +242,50 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
     Ok(cells)
 }
 
+/// The detection threshold on the normalised statistic of `half_frames` accumulated half-frames for a
+/// false-alarm probability `pfa` over a search of all roots, lags and `n_cfos` carrier offsets.
+fn grid_threshold(half_frames: u32, n_cfos: usize, pfa: f64) -> f64 {
+    let cells_searched = (3 * n_cfos * HALF_FRAME) as f64 * EFFECTIVE_CELL_FRACTION;
+    threshold::normalised_threshold(half_frames, pfa / cells_searched)
+}
+
 /// The detection threshold on a surface's normalised statistic for a false-alarm probability `pfa`
 /// over the whole surface.
 fn surface_threshold(surface: &PssSurface, pfa: f64) -> f64 {
-    let cells_searched = (3 * surface.cfos.len() * HALF_FRAME) as f64 * EFFECTIVE_CELL_FRACTION;
-    threshold::normalised_threshold(surface.half_frames, pfa / cells_searched)
+    grid_threshold(surface.half_frames, surface.cfos.len(), pfa)
+}
+
+/// The single-offset searcher of the search at a known common carrier offset.
+fn research_searcher() -> Result<std::sync::Arc<PssSearcher>> {
+    PssSearcher::shared(&PssSearchConfig {
+        cfo_max_hz: RESEARCH_CFO_MAX_HZ,
+        cfo_step_hz: RESEARCH_CFO_STEP_HZ,
+    })
+}
+
+/// The early search: the wide search over the first EARLY_HALF_FRAMES half-frames of `y`. Returns
+/// the carrier offset (grid value, Hz) of its strongest peak if that passes the early threshold
+/// (EARLY_FALSE_ALARM_SHARE of `pfa`), else None (also for captures too short to gain from it).
+fn early_cfo(searcher: &PssSearcher, y: &[Complex32], pfa: f64) -> Option<f64> {
+    let n = EARLY_HALF_FRAMES * HALF_FRAME + TEMPLATE_LEN - 1;
+    if y.len() < EARLY_MIN_CAPTURE_RATIO * n {
+        return None;
+    }
+    let surface = searcher.search(&y[..n]);
+    let theta = surface_threshold(&surface, pfa * EARLY_FALSE_ALARM_SHARE);
+    let (root, lag, s) = strongest(&surface)?;
+    tracing::debug!(theta, s, root, lag, "early pss peak");
+    (f64::from(s) >= theta).then(|| surface.cfos[usize::from(surface.cfo_index[root][lag])])
+}
+
+/// The largest value of a surface: (root, lag, value).
+fn strongest(surface: &PssSurface) -> Option<(usize, usize, f32)> {
+    surface
+        .stat
+        .iter()
+        .enumerate()
+        .flat_map(|(root, stat)| stat.iter().enumerate().map(move |(lag, &s)| (root, lag, s)))
+        .max_by(|a, b| a.2.total_cmp(&b.2))
 }
 
 /// The peaks of `surface` above `theta`, strongest first, at most `limit`; a lag within
@@ -241,16 +328,17 @@ fn peaks(surface: &PssSurface, theta: f64, limit: usize) -> Vec<(usize, usize, f
 /// false-alarm law does not hold there: a new cell counts only with a CRC-passing MIB (measured: the
 /// Amarisoft and HackRF captures gave one SSS-confirmed phantom each without this rule, while the
 /// HackRF's co-sited PCI 301 decodes).
+#[allow(clippy::too_many_arguments)]
 fn examine_candidates(
     y: &[Complex32],
     surface: &PssSurface,
     cfo_base: f64,
     first: bool,
+    theta: f64,
     cfg: &AcquireConfig,
     start_tol: f64,
     cells: &mut Vec<CellReport>,
 ) {
-    let theta = surface_threshold(surface, cfg.false_alarm);
     tracing::debug!(
         theta,
         half_frames = surface.half_frames,
@@ -301,10 +389,7 @@ fn cancellation_rounds(
     start_tol: f64,
     cells: &mut Vec<CellReport>,
 ) -> Result<()> {
-    let narrow = PssSearcher::shared(&PssSearchConfig {
-        cfo_max_hz: RESEARCH_CFO_MAX_HZ,
-        cfo_step_hz: RESEARCH_CFO_STEP_HZ,
-    })?;
+    let narrow = research_searcher()?;
     for _ in 0..CANCEL_ROUNDS {
         let mut residual = y.to_vec();
         for c in cells.iter() {
@@ -335,7 +420,10 @@ fn cancellation_rounds(
         kernels::rotate(&mut turned, -common, SEARCH_RATE_HZ, 0.0);
         let surface = narrow.search(&turned);
         let before = cells.len();
-        examine_candidates(&residual, &surface, common, false, cfg, start_tol, cells);
+        let theta = surface_threshold(&surface, cfg.false_alarm);
+        examine_candidates(
+            &residual, &surface, common, false, theta, cfg, start_tol, cells,
+        );
         if cells.len() == before {
             break;
         }
@@ -437,4 +525,60 @@ fn examine(
             sfn: m.sfn_first,
         }),
     })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::StandardNormal;
+
+    /// The early threshold is at least ten times stricter than the full search's 1% false-alarm
+    /// rate on noise: over 1000 noise-only captures of EARLY_HALF_FRAMES half-frames (the sample
+    /// rate and grid of the default search) at most one passes it, and their 99.9th percentile is
+    /// below it.
+    #[test]
+    fn early_threshold_holds_on_noise() {
+        const TRIALS: usize = 1000;
+        let searcher = PssSearcher::shared(&PssSearchConfig::default()).unwrap();
+        let n_grid = searcher.cfos().len();
+        let n = EARLY_HALF_FRAMES * HALF_FRAME + TEMPLATE_LEN - 1;
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(11);
+        let mut maxima: Vec<f32> = (0..TRIALS)
+            .map(|_| {
+                let y: Vec<Complex32> = (0..n)
+                    .map(|_| {
+                        Complex32::new(
+                            rng.sample::<f32, _>(StandardNormal),
+                            rng.sample::<f32, _>(StandardNormal),
+                        )
+                    })
+                    .collect();
+                strongest(&searcher.search(&y)).unwrap().2
+            })
+            .collect();
+        maxima.sort_by(f32::total_cmp);
+        let k = EARLY_HALF_FRAMES as u32;
+        let theta_early = grid_threshold(k, n_grid, 1e-2 * EARLY_FALSE_ALARM_SHARE);
+        let p999 = f64::from(maxima[TRIALS * 999 / 1000 - 1]);
+        let passed = maxima
+            .iter()
+            .filter(|&&m| f64::from(m) >= theta_early)
+            .count();
+        println!(
+            "K = {k}: median {} p99.9 {p999} max {}; early threshold {theta_early}; \
+             {passed} of {TRIALS} pass it",
+            maxima[TRIALS / 2],
+            maxima[TRIALS - 1]
+        );
+        assert!(
+            p999 < theta_early,
+            "99.9th percentile {p999} >= {theta_early}"
+        );
+        assert!(
+            passed <= 1,
+            "{passed} of {TRIALS} noise captures took the early path"
+        );
+    }
 }
