@@ -105,6 +105,18 @@ struct Collect {
     finished: Arc<AtomicBool>,
 }
 
+impl Collect {
+    /// A sink that never stalls, collecting into `rows`.
+    fn unstalled(rows: &Arc<Mutex<Vec<Epoch>>>) -> Self {
+        Collect {
+            rows: rows.clone(),
+            stall_at: usize::MAX,
+            stall: Duration::ZERO,
+            finished: Arc::new(AtomicBool::new(false)),
+        }
+    }
+}
+
 impl Sink for Collect {
     fn pseudorange(&mut self, e: &Epoch) -> cellnav::Result<()> {
         let mut r = self.rows.lock().expect("lock");
@@ -251,12 +263,7 @@ fn short_reads_of_a_live_source_get_the_whole_queue_length_in_samples() {
     // queue. Counted in messages of a whole chunk, the queue held 0.27 s and dropped the rest.
     let x = capture(dir.path(), 1500);
     let rows = Arc::new(Mutex::new(Vec::new()));
-    let sink = Collect {
-        rows: rows.clone(),
-        stall_at: usize::MAX,
-        stall: Duration::ZERO,
-        finished: Arc::new(AtomicBool::new(false)),
-    };
+    let sink = Collect::unstalled(&rows);
     let cfg = Config {
         stats_every: None,
         drop_when_behind: true,
@@ -282,12 +289,7 @@ fn a_live_start_skips_the_acquisition_backlog_and_keeps_the_frame_timing_and_sfn
     let x = capture(dir.path(), 2000);
     let run = |live_start: bool| {
         let rows = Arc::new(Mutex::new(Vec::new()));
-        let sink = Collect {
-            rows: rows.clone(),
-            stall_at: usize::MAX,
-            stall: Duration::ZERO,
-            finished: Arc::new(AtomicBool::new(false)),
-        };
+        let sink = Collect::unstalled(&rows);
         let cfg = Config {
             stats_every: None,
             drop_when_behind: true,
