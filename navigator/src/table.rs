@@ -95,25 +95,31 @@ impl Table {
         cov: &[[f64; 3]; 3],
         radius_m: f64,
     ) -> Option<Vec<u16>> {
-        let Lookup::On { flagged, .. } = self.lookup(p, radius_m) else {
+        if !(radius_m.is_finite() && p.iter().all(|v| v.is_finite())) {
             return None;
-        };
+        }
         let mut c = *cov;
         for (i, row) in c.iter_mut().enumerate() {
             row[i] += ROW_VARIANCE_M2;
         }
-        let Some(inv) = invert3(&c) else {
-            return Some(flagged.to_vec());
-        };
+        let inv = invert3(&c);
         let r2 = radius_m * radius_m;
+        // One pass over the rows: the nearest (off the table without one, and the verdict when the
+        // covariance cannot weigh) and the weights.
+        let mut nearest: Option<(usize, f64)> = None;
         let mut total = 0.0;
         let mut per_pci = vec![0.0; self.pcis.len()];
         self.for_rows_near(p, radius_m, |i| {
             let q = self.rows[i].pos_m;
             let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
-            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > r2 {
+            let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            if d2 > r2 {
                 return;
             }
+            if nearest.is_none_or(|(_, b)| d2 < b) {
+                nearest = Some((i, d2));
+            }
+            let Some(inv) = &inv else { return };
             let m: f64 = (0..3)
                 .map(|a| (0..3).map(|b| d[a] * inv[a][b] * d[b]).sum::<f64>())
                 .sum();
@@ -125,9 +131,11 @@ impl Table {
                 }
             }
         });
-        // Every row far out in the covariance's own terms (a tiny covariance between rows): the nearest decides.
-        if total.is_nan() || total <= 1e-300 {
-            return Some(flagged.to_vec());
+        let (i, _) = nearest?;
+        // A singular covariance, or every row far out in the covariance's own terms (a tiny covariance
+        // between rows): the nearest decides.
+        if inv.is_none() || total.is_nan() || total <= 1e-300 {
+            return Some(self.rows[i].flagged.clone());
         }
         Some(
             self.pcis
