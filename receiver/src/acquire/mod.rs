@@ -33,6 +33,15 @@ const PEAK_EXCLUSION: usize = 4;
 /// An SSS decision counts only if its metric beats the best other N_ID_1 by this ratio; under noise
 /// the best of 336 hypotheses beats the runner-up by < 1.3 in 99% of trials (measured, 40 ms captures).
 const SSS_MIN_RATIO: f64 = 1.3;
+/// False-alarm probability of the CRS presence test (`refine::Refined::crs_presence`, Gamma(K, 1)/K
+/// without the cell's CRS) that a cell without a MIB must pass once a stronger cell is confirmed. A
+/// strong cell's PSS correlation sidelobes (its data and CP about the PSS, lags within a few hundred
+/// samples of its own) pass the noise-referenced PSS threshold over long windows, and the SSS of a
+/// sector-like hypothesis (another N_ID_2 at that timing) shares the strong cell's N_ID_1 structure
+/// enough to pass SSS_MIN_RATIO: measured, 8 phantom cells (PSR 1.8-4.3, no MIB) in 280 single-cell
+/// 200 ms captures at -8..+10 dB per RE. Their CRS is absent; a real cell's is 1.45x its noise
+/// expectation at -10 dB per RE. 1e-4 per candidate leaves room for the delay search's maximum.
+const CRS_FALSE_ALARM: f64 = 1e-4;
 
 /// All cells in one capture are seen through the same receiver oscillator, so their carrier offsets
 /// agree to within the eNodeB frequency error (+-0.05 ppm, TS 36.104 6.5.1: +-100 Hz at 2 GHz, twice
@@ -364,7 +373,12 @@ fn examine_candidates(
             continue;
         }
         let psr = f64::from(s) / floors[root];
-        let Some(cell) = examine(y, root as u8, lag, coarse, psr, start_tol, reference) else {
+        // A cell with a CRC-passing MIB is proven; any other cell under a confirmed one must show
+        // its CRS (CRS_FALSE_ALARM).
+        let need_crs = !cells.is_empty();
+        let Some(cell) = examine(
+            y, root as u8, lag, coarse, psr, start_tol, reference, need_crs,
+        ) else {
             continue;
         };
         if !first && cell.mib.is_none() {
@@ -445,12 +459,15 @@ fn reexamine(y: &[Complex32], cell: &CellReport, start_tol: f64) -> Option<CellR
         cell.psr,
         start_tol,
         Some(cell.cfo_hz),
+        false,
     )?;
     (again.pci == cell.pci).then_some(again)
 }
 
-/// From one PSS peak to a cell report, or None if the SSS does not confirm it or its carrier offset
-/// disagrees with `reference` (the strongest cell's) by more than CFO_COMMON_TOL_HZ.
+/// From one PSS peak to a cell report, or None if the SSS does not confirm it, its carrier offset
+/// disagrees with `reference` (the strongest cell's) by more than CFO_COMMON_TOL_HZ, or (`need_crs`)
+/// it decodes no MIB and its CRS fails the presence test.
+#[allow(clippy::too_many_arguments)]
 fn examine(
     y: &[Complex32],
     n_id_2: u8,
@@ -459,6 +476,7 @@ fn examine(
     psr: f64,
     start_tol: f64,
     reference: Option<f64>,
+    need_crs: bool,
 ) -> Option<CellReport> {
     let mut yc = y.to_vec();
     let yc = yc.as_mut_slice();
@@ -487,6 +505,7 @@ fn examine(
         dtau = r.dtau,
         dcfo = r.dcfo_hz,
         cfo_sigma = r.cfo_sigma_hz,
+        crs = r.crs_presence,
         "refined"
     );
     let cfo = coarse_cfo + sync.cfo_residual_hz + r.dcfo_hz;
@@ -505,6 +524,13 @@ fn examine(
     }
     kernels::rotate(yc, -r.dcfo_hz, SEARCH_RATE_HZ, 0.0);
     let mib = mib::decode_mib(yc, pci, sync.cp, frame_start);
+    if need_crs
+        && mib.is_none()
+        && r.crs_presence < threshold::normalised_threshold(r.crs_groups, CRS_FALSE_ALARM)
+    {
+        tracing::debug!(pci, crs = r.crs_presence, "rejected: no CRS");
+        return None;
+    }
     Some(CellReport {
         pci,
         n_id_1: sync.n_id_1,

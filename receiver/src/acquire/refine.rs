@@ -18,6 +18,10 @@ const CRS_DELAY_STEP: f64 = 0.05;
 /// unambiguous range (+-fs/(2*delta)): 1/5 keeps the wrong-unwrap probability below ~1e-6 (5 sigma).
 const UNWRAP_MARGIN: f64 = 0.2;
 
+/// Adjacent port-0 CRS of one symbol summed coherently in the presence statistic: 6 of the 12 in the
+/// central 6 RB, 540 kHz, so that a channel with ~1 us of delay spread stays coherent over a group.
+const CRS_GROUP: usize = 6;
+
 /// One CRS symbol's flat channel estimate.
 #[derive(Debug, Clone, Copy)]
 struct Pilot {
@@ -42,6 +46,12 @@ pub struct Refined {
     pub dtau: f64,
     /// Estimated 1-sigma of the final carrier offset, Hz.
     pub cfo_sigma_hz: f64,
+    /// CRS presence: the port-0 pilots' energy after the ML phase ramp, coherent over groups of
+    /// CRS_GROUP adjacent pilots, over its noise-only expectation. Without the cell's CRS it follows
+    /// Gamma(K, 1)/K for K = `crs_groups` (as the PSS statistic); with it, about 1 + 6 x per-RE SNR.
+    pub crs_presence: f64,
+    /// The number of pilot groups behind `crs_presence` (its Gamma law's K).
+    pub crs_groups: u32,
 }
 
 /// Refines carrier offset and timing of cell `pci` in `y` (1.92 Msps, coarse offset removed), whose
@@ -88,6 +98,7 @@ pub fn refine(y: &[Complex32], pci: u16, cp: CyclicPrefix, frame_start: f64) -> 
         CRS_DELAY_RANGE,
         CRS_DELAY_STEP,
     );
+    let (crs_presence, crs_groups) = presence(&ls_symbols, num.fft_size as f64, dtau);
     let mut dcfo = 0.0f64;
     let mut sigma = f64::INFINITY;
     let syms = crs_symbols_in_slot(0, cp);
@@ -142,5 +153,30 @@ pub fn refine(y: &[Complex32], pci: u16, cp: CyclicPrefix, frame_start: f64) -> 
         dcfo_hz: dcfo,
         dtau,
         cfo_sigma_hz: sigma,
+        crs_presence,
+        crs_groups,
+    }
+}
+
+/// The CRS presence statistic of `symbols` (pilots in frequency order) at the delay `tau` (samples at
+/// N = `n_fft`, the sign of `ml_delay`), and its number of groups.
+fn presence(symbols: &[PilotSymbol], n_fft: f64, tau: f64) -> (f64, u32) {
+    let w = 2.0 * std::f64::consts::PI * tau / n_fft;
+    let (mut coherent, mut power, mut groups) = (0.0f64, 0.0f64, 0u32);
+    for s in symbols {
+        for g in s.chunks(CRS_GROUP) {
+            let c: Complex32 = g
+                .iter()
+                .map(|&(f, z)| z * Complex32::from_polar(1.0, (w * f) as f32))
+                .sum();
+            coherent += f64::from(c.norm_sqr());
+            power += g.iter().map(|&(_, z)| f64::from(z.norm_sqr())).sum::<f64>();
+            groups += 1;
+        }
+    }
+    if power > 0.0 && power.is_finite() {
+        (coherent / power, groups)
+    } else {
+        (0.0, groups)
     }
 }

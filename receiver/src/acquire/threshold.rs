@@ -6,14 +6,28 @@ pub fn gamma_upper_tail(k: u32, x: f64) -> f64 {
     if x <= 0.0 {
         return 1.0;
     }
-    // Sum in log space term by term to stay finite for large x and K.
-    let mut term = (-x).exp();
-    let mut sum = term;
+    // The terms relative to e^-x, rescaled whenever they grow large, so that x beyond ~745 (where
+    // e^-x underflows: K of a thousand and more, the CRS presence test over 200 ms) stays exact.
+    const RESCALE_AT: f64 = 1e250;
+    let mut rescaled = 0i32;
+    let mut term = 1.0f64;
+    let mut sum = 1.0f64;
     for i in 1..k {
         term *= x / f64::from(i);
         sum += term;
+        if term > RESCALE_AT {
+            term /= RESCALE_AT;
+            sum /= RESCALE_AT;
+            rescaled += 1;
+        }
     }
-    sum.min(1.0)
+    if rescaled == 0 {
+        ((-x).exp() * sum).min(1.0)
+    } else {
+        (f64::from(rescaled) * RESCALE_AT.ln() - x + sum.ln())
+            .exp()
+            .min(1.0)
+    }
 }
 
 /// The threshold theta on the mean-normalised statistic (Gamma(K,1)/K) such that
@@ -41,6 +55,16 @@ pub fn normalised_threshold(k: u32, p: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Regression: e^-x underflowed for x > ~745, so every threshold for K of a thousand came out
+    /// below the mean. Wilson-Hilferty for K = 1600 at 1e-4: (1 - 1/9K + 3.719 / (3 sqrt K))^3 = 1.0957.
+    #[test]
+    fn threshold_for_large_k_is_above_the_mean() {
+        let t = normalised_threshold(1600, 1e-4);
+        assert!((t - 1.0957).abs() < 0.003, "{t}");
+        let p = gamma_upper_tail(1600, 1600.0);
+        assert!((p - 0.5).abs() < 0.01, "{p}");
+    }
 
     #[test]
     fn exponential_tail_for_one_term() {
