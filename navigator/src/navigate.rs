@@ -1,12 +1,12 @@
 //! The navigation run: pairs UAV and base pseudoranges, groups them with GNSS fixes into epochs, drops the
-//! towers the table flags at the predicted position, and runs the EKF over the epochs in time order.
+//! towers the table flags (unless consistent with the others within its b_max), runs the EKF in time order.
 //!
 //! Off the table (no row within `table_radius_m`) the configured [`OffTablePolicy`] applies. Towers in the
 //! pseudoranges but not in the tower list are skipped and listed once each in [`Counters::unknown_towers`].
 
 use crate::ekf::{Ekf, GnssFix, TowerMeas};
 use crate::error::Result;
-use crate::model::{Cov, Model, OffTablePolicy, State, MAX_TOWERS, N};
+use crate::model::{Cov, Model, OffTablePolicy, State, CLK, MAX_TOWERS, N};
 use crate::pairing::{pair, PairStats, Paired};
 use crate::table::Table;
 use crate::track::TrackRow;
@@ -16,6 +16,13 @@ use nalgebra::SMatrix;
 /// cells (their frame starts differ by the towers' clock offsets and ranges, microseconds) fall together
 /// and consecutive 10 ms frames never do.
 pub const EPOCH_GROUP_S: f64 = 0.005;
+
+/// Fewest unflagged towers that make the reference of the table's consistency check
+/// ([`consistent_flagged`]). Two, when they agree with each other to within b_max (one alone cannot show
+/// that it is clean itself); three or more give their median, which one biased tower the table missed
+/// cannot move. Found on the Delft replay: the table flagged up to four of six towers at once, none of
+/// them biased beyond 2.2 m (b_max 4 m), and dropping them cost 9.6% of the 2-D RMSE (docs/replay.md).
+pub const MIN_REFERENCE_TOWERS: usize = 2;
 
 /// A tower: PCI and ENU position.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,6 +88,9 @@ pub struct Counters {
     pub epochs_before_init: usize,
     pub tower_used: usize,
     pub tower_excluded: usize,
+    /// Towers the table flagged that were used all the same: they agreed with the unflagged towers to
+    /// within the table's b_max ([`consistent_flagged`]).
+    pub tower_reinstated: usize,
     pub tower_rejected: usize,
     pub tower_overflow: usize,
     pub gnss_used: usize,
@@ -217,9 +227,55 @@ pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> R
     Ok(run)
 }
 
+/// The flagged towers (`flagged`) of an epoch whose innovations about the prediction `x` agree with the
+/// unflagged towers' to within `b_max_m`: the table says such a tower *may* carry a bias beyond b_max
+/// here; its measurement says that, now, it does not (by more than b_max) against a consistent reference.
+/// The difference of two towers' innovations is free of the receiver clock (common to every tower), so
+/// the clock's uncertainty, metres per epoch under the paper's Table I, does not enter; what is left is
+/// the bias difference, the geometry's share of the position error and the noise. The reference is the
+/// unflagged towers' median ([`MIN_REFERENCE_TOWERS`]); without one, nothing is re-admitted.
+pub fn consistent_flagged(
+    x: &State,
+    towers: &[TowerMeas],
+    flagged: &[u16],
+    b_max_m: f64,
+) -> Vec<u16> {
+    let innovation = |m: &TowerMeas| {
+        let range = dist([x[0], x[1], x[2]], m.tower_m);
+        m.drho_m - (range - m.base_range_m + x[CLK] - m.base_clock_m)
+    };
+    let mut refs: Vec<f64> = towers
+        .iter()
+        .filter(|m| !flagged.contains(&m.pci))
+        .map(innovation)
+        .filter(|y| y.is_finite())
+        .collect();
+    if refs.len() < MIN_REFERENCE_TOWERS || !b_max_m.is_finite() {
+        return Vec::new();
+    }
+    refs.sort_unstable_by(f64::total_cmp);
+    let n = refs.len();
+    // Two references must vouch for each other; three or more outvote one biased reference.
+    if n == 2 && (refs[1] - refs[0]).abs() > b_max_m {
+        return Vec::new();
+    }
+    let reference = if n % 2 == 1 {
+        refs[n / 2]
+    } else {
+        0.5 * (refs[n / 2 - 1] + refs[n / 2])
+    };
+    towers
+        .iter()
+        .filter(|m| flagged.contains(&m.pci))
+        .filter(|m| (innovation(m) - reference).abs() <= b_max_m)
+        .map(|m| m.pci)
+        .collect()
+}
+
 /// One epoch of the filter, shared by the batch run and the online navigator so both give the same
 /// numbers: predicts to `t0`, drops the towers the table flags at the predicted position given its
-/// covariance ([`Table::lookup_uncertain`]; or all of them
+/// covariance ([`Table::lookup_uncertain`]) unless the table knows its b_max and they agree with the
+/// unflagged towers to within it ([`consistent_flagged`]; or all of them
 /// off the table under `ExcludeAll`), updates, counts into `c` and hands each rejected measurement to
 /// `reject`. None while the filter is not initialised (before the first GNSS fix).
 #[allow(clippy::too_many_arguments)]
@@ -238,8 +294,9 @@ pub(crate) fn filter_epoch(
     let was_init = ekf.is_initialised();
     // Table exclusion at the predicted position.
     let mut excluded = 0u32;
+    let mut reinstated = 0usize;
     let mut off_table = false;
-    if was_init {
+    if let (true, Some(table)) = (was_init, table) {
         let pos = ekf.position();
         let p = ekf.covariance();
         let cov = [
@@ -247,13 +304,20 @@ pub(crate) fn filter_epoch(
             [p[(1, 0)], p[(1, 1)], p[(1, 2)]],
             [p[(2, 0)], p[(2, 1)], p[(2, 2)]],
         ];
-        match table.map(|t| t.lookup_uncertain(pos, &cov, model.table_radius_m)) {
-            Some(Some(flagged)) => {
+        match table.lookup_uncertain(pos, &cov, model.table_radius_m) {
+            Some(flagged) => {
+                let keep = match table.bias_bound_m() {
+                    Some(b) if !flagged.is_empty() => {
+                        consistent_flagged(ekf.state(), towers, &flagged, b)
+                    }
+                    _ => Vec::new(),
+                };
+                reinstated = keep.len();
                 let before = towers.len();
-                towers.retain(|m| !flagged.contains(&m.pci));
+                towers.retain(|m| !flagged.contains(&m.pci) || keep.contains(&m.pci));
                 excluded = (before - towers.len()) as u32;
             }
-            Some(None) => {
+            None => {
                 off_table = true;
                 c.off_table_epochs += 1;
                 if model.off_table == OffTablePolicy::ExcludeAll {
@@ -261,7 +325,6 @@ pub(crate) fn filter_epoch(
                     towers.clear();
                 }
             }
-            None => {}
         }
     }
     let rep = ekf.update(fix, towers);
@@ -272,9 +335,11 @@ pub(crate) fn filter_epoch(
     if rep.initialised_position {
         // The epoch that initialised: its towers are not applied (the clock comes with the next one).
         excluded = 0;
+        reinstated = 0;
     }
     c.tower_used += rep.used as usize;
     c.tower_excluded += excluded as usize;
+    c.tower_reinstated += reinstated;
     c.tower_rejected += rep.rejected as usize;
     c.tower_overflow += rep.overflow as usize;
     c.gnss_used += usize::from(rep.gnss_used);
@@ -315,4 +380,79 @@ pub(crate) fn filter_epoch(
 
 pub(crate) fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
+mod tests {
+    use super::*;
+
+    /// Six towers around a UAV at `uav` whose state is exact but for a clock error `clk_err_m`, each
+    /// measurement carrying `bias[i]` on top of the truth.
+    fn epoch(bias: [f64; 6], clk_err_m: f64) -> (State, Vec<TowerMeas>) {
+        let uav = [10.0, -5.0, 7.0];
+        let base = [-140.0, -100.0, 12.0];
+        let pos = [
+            [-150.0, -110.0, 30.0],
+            [150.0, -110.0, 28.0],
+            [150.0, 110.0, 32.0],
+            [-150.0, 110.0, 26.0],
+            [0.0, -130.0, 35.0],
+            [0.0, 130.0, 30.0],
+        ];
+        let clock = 1234.5;
+        let mut x = State::zeros();
+        x[0] = uav[0];
+        x[1] = uav[1];
+        x[2] = uav[2];
+        x[CLK] = clock + clk_err_m;
+        let towers = pos
+            .iter()
+            .zip(bias)
+            .enumerate()
+            .map(|(i, (p, b))| TowerMeas {
+                pci: 10 + i as u16,
+                tower_m: *p,
+                base_range_m: dist(base, *p),
+                base_clock_m: 0.0,
+                drho_m: dist(uav, *p) - dist(base, *p) + clock + b,
+            })
+            .collect();
+        (x, towers)
+    }
+
+    #[test]
+    fn a_flagged_tower_that_agrees_with_the_others_is_readmitted_a_biased_one_is_not() {
+        // What broke (Delft replay): flags at low rows, where the filter's altitude wandered, dropped
+        // towers whose true bias was < 0.6 m. A 9 m clock error is common to all and must not matter.
+        let (x, towers) = epoch([0.2, -0.1, 0.0, 0.5, 1.5, 12.0], 9.0);
+        let keep = consistent_flagged(&x, &towers, &[13, 14, 15], 4.0);
+        assert_eq!(keep, vec![13, 14]);
+        // A bias just beyond b_max against a clean reference: dropped.
+        let (x, towers) = epoch([0.0, 0.0, 0.0, 0.0, 4.5, 0.0], 0.0);
+        assert!(consistent_flagged(&x, &towers, &[14], 4.0).is_empty());
+    }
+
+    #[test]
+    fn the_reference_must_be_consistent_itself() {
+        // One unflagged tower cannot vouch for itself: nothing re-admitted.
+        let (x, towers) = epoch([0.0; 6], 0.0);
+        assert!(consistent_flagged(&x, &towers, &[10, 11, 12, 13, 14], 4.0).is_empty());
+        // Two that disagree by more than b_max: no reference.
+        let (x, towers) = epoch([0.0, 0.0, 0.0, 0.0, 0.0, 20.0], 0.0);
+        assert!(consistent_flagged(&x, &towers, &[10, 11, 12, 13], 4.0).is_empty());
+        // Two that agree: a reference.
+        let (x, towers) = epoch([0.0, 0.0, 0.0, 0.0, 1.0, 0.5], 0.0);
+        assert_eq!(
+            consistent_flagged(&x, &towers, &[10, 11, 12, 13], 4.0),
+            vec![10, 11, 12, 13]
+        );
+        // Three, one of them biased by 30 m the table missed: the median holds, the flagged tower with
+        // the same 30 m bias is not re-admitted and the clean flagged one is.
+        let (x, towers) = epoch([0.0, 30.0, 0.3, 30.0, 0.0, 0.0], 0.0);
+        assert_eq!(
+            consistent_flagged(&x, &towers, &[11, 13, 14], 4.0),
+            vec![14]
+        );
+    }
 }

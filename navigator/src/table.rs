@@ -1,6 +1,6 @@
 //! The planner's table as the filter uses it: for a position, the towers to drop (nearest row's NLOS and
 //! multipath flags, or the flags the rows around an uncertain position most likely hold), or "off the table"
-//! when no row lies within the set radius.
+//! when no row lies within the set radius; optionally the bias bound b_max the flags were computed for.
 
 use std::collections::HashMap;
 
@@ -25,12 +25,13 @@ pub struct TableRow {
     pub flagged: Vec<u16>,
 }
 
-/// The table: rows, the PCIs it has columns for, and a spatial index.
+/// The table: rows, the PCIs it has columns for, a spatial index, and the planner's b_max if known.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
     rows: Vec<TableRow>,
     pcis: Vec<u16>,
     index: HashMap<[i64; 3], Vec<usize>>,
+    bias_bound_m: Option<f64>,
 }
 
 /// The table's verdict at a position.
@@ -52,7 +53,26 @@ impl Table {
         for (i, r) in rows.iter().enumerate() {
             index.entry(cell(r.pos_m)).or_default().push(i);
         }
-        Table { rows, pcis, index }
+        Table {
+            rows,
+            pcis,
+            index,
+            bias_bound_m: None,
+        }
+    }
+
+    /// The table with the pseudorange bias bound b_max (m) its flags stand for: a flag says "the bias
+    /// may exceed b_max here". Known, it lets the filter re-admit a flagged tower that agrees with the
+    /// unflagged ones to within b_max (navigate's consistency check); a non-finite or non-positive
+    /// value leaves the bound unknown.
+    pub fn with_bias_bound(mut self, b_max_m: f64) -> Self {
+        self.bias_bound_m = (b_max_m.is_finite() && b_max_m > 0.0).then_some(b_max_m);
+        self
+    }
+
+    /// The bias bound b_max of the flags, m, when the table's maker gave it.
+    pub fn bias_bound_m(&self) -> Option<f64> {
+        self.bias_bound_m
     }
 
     pub fn rows(&self) -> &[TableRow] {
@@ -84,17 +104,17 @@ impl Table {
         }
     }
 
-    /// The towers to drop at an estimated position `p` with position covariance `cov` (m^2): those flagged
-    /// with probability >= [`DROP_PROBABILITY`] over the rows within `radius_m` of `p`, each row weighted by the
-    /// Gaussian density of `p`'s error at it. `None` = off the table (no row within the radius), as
-    /// [`Table::lookup`]. Where the covariance is small against the grid this is the nearest row's verdict;
-    /// where it is not (a GNSS altitude 5 m off), it stops one wrong-altitude row from dropping a clean tower.
-    pub fn lookup_uncertain(
+    /// The probability that each tower of [`Table::pcis`] is flagged at an estimated position `p` with
+    /// position covariance `cov` (m^2), over the rows within `radius_m` of `p`, each row weighted by the
+    /// Gaussian density of `p`'s error at it. `None` = off the table (no row within the radius). A singular
+    /// covariance, or one so tight that every row is far out in its own terms, gives the nearest row's
+    /// verdict (probabilities 0 or 1).
+    pub fn flag_probabilities(
         &self,
         p: [f64; 3],
         cov: &[[f64; 3]; 3],
         radius_m: f64,
-    ) -> Option<Vec<u16>> {
+    ) -> Option<Vec<f64>> {
         if !(radius_m.is_finite() && p.iter().all(|v| v.is_finite())) {
             return None;
         }
@@ -132,16 +152,36 @@ impl Table {
             }
         });
         let (i, _) = nearest?;
-        // A singular covariance, or every row far out in the covariance's own terms (a tiny covariance
-        // between rows): the nearest decides.
         if inv.is_none() || total.is_nan() || total <= 1e-300 {
-            return Some(self.rows[i].flagged.clone());
+            // A singular covariance, or every row far out in the covariance's own terms (a tiny covariance
+            // between rows): the nearest decides.
+            let f = &self.rows[i].flagged;
+            return Some(
+                self.pcis
+                    .iter()
+                    .map(|pci| if f.contains(pci) { 1.0 } else { 0.0 })
+                    .collect(),
+            );
         }
+        Some(per_pci.iter().map(|w| w / total).collect())
+    }
+
+    /// The towers to drop at an estimated position `p` with position covariance `cov` (m^2): those flagged
+    /// with probability >= [`DROP_PROBABILITY`] ([`Table::flag_probabilities`]). `None` = off the table, as
+    /// [`Table::lookup`]. Where the covariance is small against the grid this is the nearest row's verdict;
+    /// where it is not (a GNSS altitude 5 m off), it stops one wrong-altitude row from dropping a clean tower.
+    pub fn lookup_uncertain(
+        &self,
+        p: [f64; 3],
+        cov: &[[f64; 3]; 3],
+        radius_m: f64,
+    ) -> Option<Vec<u16>> {
+        let prob = self.flag_probabilities(p, cov, radius_m)?;
         Some(
             self.pcis
                 .iter()
-                .zip(&per_pci)
-                .filter(|(_, &w)| w / total >= DROP_PROBABILITY)
+                .zip(&prob)
+                .filter(|(_, &w)| w >= DROP_PROBABILITY)
                 .map(|(&pci, _)| pci)
                 .collect(),
         )
@@ -290,5 +330,33 @@ mod tests {
             t.lookup_uncertain([0.0, 0.0, 4.9], &nan, 10.0),
             Some(vec![7])
         );
+    }
+
+    #[test]
+    fn flag_probabilities_weigh_the_rows_and_the_drop_list_follows_them() {
+        let t = column();
+        let loose = [[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 25.0]];
+        let p = t.flag_probabilities([0.0, 0.0, 4.9], &loose, 10.0).unwrap();
+        assert_eq!(p.len(), 2);
+        // PCI 8 is flagged nowhere; PCI 7 below 4 m only, a minority of the weight at 4.9 +- 5 m.
+        assert_eq!(p[1], 0.0);
+        assert!(p[0] > 0.05 && p[0] < DROP_PROBABILITY, "{p:?}");
+        let deep = t.flag_probabilities([0.0, 0.0, 0.5], &loose, 10.0).unwrap();
+        assert!(deep[0] >= DROP_PROBABILITY, "{deep:?}");
+        // A NaN covariance: the nearest row's verdict as 0 / 1.
+        let nan = [[f64::NAN; 3]; 3];
+        assert_eq!(
+            t.flag_probabilities([0.0, 0.0, 4.9], &nan, 10.0),
+            Some(vec![1.0, 0.0])
+        );
+        assert_eq!(t.flag_probabilities([50.0, 0.0, 4.9], &loose, 10.0), None);
+    }
+
+    #[test]
+    fn the_bias_bound_is_kept_only_when_it_is_a_length() {
+        assert_eq!(column().bias_bound_m(), None);
+        assert_eq!(column().with_bias_bound(4.0).bias_bound_m(), Some(4.0));
+        assert_eq!(column().with_bias_bound(0.0).bias_bound_m(), None);
+        assert_eq!(column().with_bias_bound(f64::NAN).bias_bound_m(), None);
     }
 }

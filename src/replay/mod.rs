@@ -88,6 +88,8 @@ pub struct RouteRun {
     pub drho_error: ErrorStats,
     pub towers_used: usize,
     pub towers_excluded: usize,
+    /// Towers the table flagged but the filter used: consistent with the unflagged ones within b_max.
+    pub towers_reinstated: usize,
     pub towers_rejected: usize,
     #[serde(skip)]
     pub errors: Vec<EpochError>,
@@ -297,8 +299,13 @@ fn seg_dist(p: V3, a: V3, b: V3) -> f64 {
     flight::dist(p, [a[0] + f * d[0], a[1] + f * d[1], a[2] + f * d[2]])
 }
 
-/// The planner's table as the EKF uses it: the free grid points near either route with their flags.
-fn nav_table(plan: &planner::planner::Plan, routes: &[&[V3]]) -> navigator::table::Table {
+/// The planner's table as the EKF uses it: the free grid points near either route with their flags, and
+/// the b_max the flags were computed for (the filter re-admits a flagged tower consistent within it).
+fn nav_table(
+    plan: &planner::planner::Plan,
+    routes: &[&[V3]],
+    b_max_m: f64,
+) -> navigator::table::Table {
     let t = &plan.table;
     let pcis: Vec<u16> = t.towers.iter().map(|x| x.pci).collect();
     let near = |p: V3| {
@@ -325,7 +332,7 @@ fn nav_table(plan: &planner::planner::Plan, routes: &[&[V3]]) -> navigator::tabl
             })
         })
         .collect();
-    navigator::table::Table::new(rows, pcis)
+    navigator::table::Table::new(rows, pcis).with_bias_bound(b_max_m)
 }
 
 fn radios(s: &Scenario) -> Vec<TowerRadio> {
@@ -469,7 +476,11 @@ pub fn run(s: Scenario, opts: &Options, progress: Progress<'_>) -> Result<Outcom
         plan.length_m,
         Trajectory::new(&shortest, 1.0).length_m()
     );
-    let table = Arc::new(nav_table(&plan, &[&shortest, &planned]));
+    let table = Arc::new(nav_table(
+        &plan,
+        &[&shortest, &planned],
+        s.file.planner.b_max_m,
+    ));
     let speed = f.speed_mps;
     let epoch_s = 1.0 / f.epoch_rate_hz;
     let per = (f.epoch_rate_hz.recip() / FRAME_S).round() as i64;
@@ -732,6 +743,7 @@ fn route_run(seed: u64, sc: RunScore, drho: &[f64]) -> RouteRun {
         drho_error: ErrorStats::of(drho),
         towers_used: sc.counters.tower_used,
         towers_excluded: sc.counters.tower_excluded,
+        towers_reinstated: sc.counters.tower_reinstated,
         towers_rejected: sc.counters.tower_rejected,
         errors: sc.errors,
     }
