@@ -5,7 +5,8 @@
 //! it (e.g. `CELLNAV_ONLY="7.68 Msps 25 PRB, 1 cell" CELLNAV_RUNS=1` under
 //! `valgrind --tool=callgrind --toggle-collect='receiver::acquire::acquire'` for instruction counts).
 //! CELLNAV_SPEED_SNR=<dB> sets the per-RE SNR (default 0 dB); at -10 dB the early PSS search fails and
-//! the full search runs after it, the weak-signal cost.
+//! the full search runs after it, the weak-signal cost. CPU time: the thread's own clock
+//! (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`, ns resolution); wall time where that is missing.
 
 use receiver::acquire::{acquire, AcquireConfig};
 use receiver::synth::{generate, CellSpec, SynthConfig};
@@ -15,10 +16,31 @@ use std::time::Instant;
 /// The 40 ms of the speed target: one BCH period.
 const DURATION_MS: f64 = 40.0;
 
-/// CPU time of the calling thread, ns, from the scheduler's own account (Linux); None elsewhere.
+/// CPU time of the calling thread, ns, from `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`: the kernel's
+/// precise per-thread account (ns resolution). /proc/thread-self/schedstat, used before, is
+/// tick-quantised on this VM (4 ms steps) and reported 4.00 ms for a 5.3 ms wall-time case.
+#[cfg(unix)]
+#[allow(unsafe_code)]
 fn thread_cpu_ns() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    s.split_whitespace().next()?.parse().ok()
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec for the call's duration; the clock id is a constant
+    // the C library defines.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return None;
+    }
+    let s = u64::try_from(ts.tv_sec).ok()?;
+    let ns = u64::try_from(ts.tv_nsec).ok()?;
+    Some(s * 1_000_000_000 + ns)
+}
+
+/// No per-thread CPU clock elsewhere: the wall time is reported instead.
+#[cfg(not(unix))]
+fn thread_cpu_ns() -> Option<u64> {
+    None
 }
 
 fn capture(fs: f64, n_rb: u16, two_cells: bool, snr_db: f64) -> Vec<Complex32> {
@@ -86,6 +108,9 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(15)
         .max(1);
+    if let Ok(filter) = tracing_subscriber::EnvFilter::try_from_env("CELLNAV_LOG") {
+        tracing_subscriber::fmt().with_env_filter(filter).init();
+    }
     let only = std::env::var("CELLNAV_ONLY").unwrap_or_default();
     let snr_db: f64 = std::env::var("CELLNAV_SPEED_SNR")
         .ok()

@@ -37,10 +37,26 @@ pub fn accumulate_norm_sqr(acc: &mut [f32], c: &[Complex32]) {
     #[cfg(target_arch = "x86_64")]
     if avx2() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above); the slices have equal lengths.
-        unsafe { x86::accumulate_norm_sqr(acc, c) };
+        unsafe { x86::accumulate_norm_sqr::<true>(acc, c) };
         return;
     }
     accumulate_norm_sqr_scalar(acc, c);
+}
+
+/// out[i] = |c[i]|^2, over the shorter of the two: `accumulate_norm_sqr` onto zeros (the same
+/// values) without reading them, for the first of a series of sums.
+pub fn norm_sqr_into(out: &mut [f32], c: &[Complex32]) {
+    let n = out.len().min(c.len());
+    let (out, c) = (&mut out[..n], &c[..n]);
+    #[cfg(target_arch = "x86_64")]
+    if avx2() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above); the slices have equal lengths.
+        unsafe { x86::accumulate_norm_sqr::<false>(out, c) };
+        return;
+    }
+    for (o, v) in out.iter_mut().zip(c) {
+        *o = 0.0 + v.norm_sqr();
+    }
 }
 
 fn accumulate_norm_sqr_scalar(acc: &mut [f32], c: &[Complex32]) {
@@ -134,6 +150,25 @@ pub fn rotate(x: &mut [Complex32], freq_hz: f64, fs: f64, phase0: f64) {
     crate::dsp::rotate::rotate_in_place(x, freq_hz, fs, phase0);
 }
 
+/// `x` turned as `rotate` turns it, into a new vector in one pass: each block is copied and turned
+/// while in cache (a copy of the whole capture, then a rotation pass over it, read it twice). The
+/// same values as copying then rotating: every block restarts from the same exact phase.
+pub fn rotated(x: &[Complex32], freq_hz: f64, fs: f64, phase0: f64) -> Vec<Complex32> {
+    let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
+    let mut out = Vec::with_capacity(x.len());
+    for (bi, block) in x.chunks(ROTATE_BLOCK).enumerate() {
+        let at = out.len();
+        out.extend_from_slice(block);
+        rotate(
+            &mut out[at..],
+            freq_hz,
+            fs,
+            phase0 + w * (bi * ROTATE_BLOCK) as f64,
+        );
+    }
+    out
+}
+
 /// Length of the templates `dot_norm_sqr` takes: one PSS symbol body at 1.92 Msps.
 pub const DOT_LEN: usize = 128;
 
@@ -192,8 +227,9 @@ mod x86 {
 
     /// |c|^2 of eight values per step: squares, pairwise horizontal sums (which interleave the two
     /// 128-bit lanes), and a 64-bit permutation back to the natural order.
+    /// With ADD false the sums are stored instead of added (what adding them to zeros gives).
     #[target_feature(enable = "avx2,fma")]
-    pub(super) fn accumulate_norm_sqr(acc: &mut [f32], c: &[Complex32]) {
+    pub(super) fn accumulate_norm_sqr<const ADD: bool>(acc: &mut [f32], c: &[Complex32]) {
         let n = acc.len().min(c.len());
         let octs = n / 8;
         let (pc, pa) = (c.as_ptr().cast::<f32>(), acc.as_mut_ptr());
@@ -206,22 +242,30 @@ mod x86 {
                 let h = _mm256_hadd_ps(_mm256_mul_ps(v0, v0), _mm256_mul_ps(v1, v1));
                 let ordered =
                     _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(h), 0b11_01_10_00));
-                let s = _mm256_add_ps(_mm256_loadu_ps(pa.add(8 * o)), ordered);
+                let s = if ADD {
+                    _mm256_add_ps(_mm256_loadu_ps(pa.add(8 * o)), ordered)
+                } else {
+                    ordered
+                };
                 _mm256_storeu_ps(pa.add(8 * o), s);
             }
         }
         for i in 8 * octs..n {
-            acc[i] += c[i].norm_sqr();
+            acc[i] = if ADD { acc[i] } else { 0.0 } + c[i].norm_sqr();
         }
     }
 
-    /// Complex products of four values by four phasors; the phasors advance by four samples'
-    /// turn with the same product, restarting from exact values every ROTATE_BLOCK samples.
+    /// Complex products of four values by four phasors. Four such phasor vectors (16 consecutive
+    /// samples) advance side by side by sixteen samples' turn: one chain of dependent products
+    /// would bound the loop by their latency (~3x slower, measured), not by its throughput. The
+    /// recurrence restarts from exact values every ROTATE_BLOCK samples.
     #[target_feature(enable = "avx2,fma")]
     pub(super) fn rotate(x: &mut [Complex32], freq_hz: f64, fs: f64, phase0: f64) {
         let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
         let (s4, c4) = ((4.0 * w) as f32).sin_cos();
-        let step = [c4, s4, c4, s4, c4, s4, c4, s4];
+        let (s16, c16) = ((16.0 * w) as f32).sin_cos();
+        let step4 = [c4, s4, c4, s4, c4, s4, c4, s4];
+        let step16 = [c16, s16, c16, s16, c16, s16, c16, s16];
         for (bi, block) in x.chunks_mut(ROTATE_BLOCK).enumerate() {
             let start = phase0 + w * (bi * ROTATE_BLOCK) as f64;
             let mut ph = [0.0f32; 8];
@@ -232,29 +276,40 @@ mod x86 {
                 ph[2 * k + 1] = s;
             }
             let quads = block.len() / 4;
+            let groups = quads / 4;
             let px = block.as_mut_ptr().cast::<f32>();
-            // SAFETY: `ph` and `step` hold 8 floats each; 4 q + 4 <= block.len() complex values,
-            // i.e. 8 floats from 8 q, lie within the block; unaligned loads and stores.
+            // SAFETY: `ph`, `step4` and `step16` hold 8 floats each; the quads 4 g .. 4 g + 3 of a
+            // group (g < groups) and the remaining quads (< quads) hold 8 floats each from 8 q, with
+            // 4 q + 4 <= block.len() complex values; unaligned loads and stores.
             unsafe {
-                let vs = _mm256_loadu_ps(step.as_ptr());
-                let (sr, si) = (_mm256_moveldup_ps(vs), _mm256_movehdup_ps(vs));
-                let mut p = _mm256_loadu_ps(ph.as_ptr());
-                for q in 0..quads {
-                    let v = _mm256_loadu_ps(px.add(8 * q));
+                let mul = |v: __m256, p: __m256| {
                     let (pr, pi) = (_mm256_moveldup_ps(p), _mm256_movehdup_ps(p));
-                    let r = _mm256_fmaddsub_ps(
+                    _mm256_fmaddsub_ps(
                         v,
                         pr,
                         _mm256_mul_ps(_mm256_permute_ps(v, 0b10_11_00_01), pi),
-                    );
-                    _mm256_storeu_ps(px.add(8 * q), r);
-                    p = _mm256_fmaddsub_ps(
-                        p,
-                        sr,
-                        _mm256_mul_ps(_mm256_permute_ps(p, 0b10_11_00_01), si),
-                    );
+                    )
+                };
+                let v4 = _mm256_loadu_ps(step4.as_ptr());
+                let v16 = _mm256_loadu_ps(step16.as_ptr());
+                let mut p = [_mm256_loadu_ps(ph.as_ptr()); 4];
+                for j in 1..4 {
+                    p[j] = mul(p[j - 1], v4);
                 }
-                _mm256_storeu_ps(ph.as_mut_ptr(), p);
+                for g in 0..groups {
+                    for (j, pj) in p.iter_mut().enumerate() {
+                        let at = px.add(8 * (4 * g + j));
+                        _mm256_storeu_ps(at, mul(_mm256_loadu_ps(at), *pj));
+                        *pj = mul(*pj, v16);
+                    }
+                }
+                // Fewer than four quads left: the chains hold the phasors of the next quads.
+                let rem = quads - 4 * groups;
+                for (j, pj) in p.iter().enumerate().take(rem) {
+                    let at = px.add(8 * (4 * groups + j));
+                    _mm256_storeu_ps(at, mul(_mm256_loadu_ps(at), *pj));
+                }
+                _mm256_storeu_ps(ph.as_mut_ptr(), p[rem]);
             }
             // The tail (fewer than four samples) with the phasors reached.
             for (k, v) in block[4 * quads..].iter_mut().enumerate() {
@@ -443,11 +498,31 @@ mod tests {
         }
     }
 
+    /// Storing the first sums gives exactly what accumulating them onto zeros gives.
+    #[test]
+    fn stored_norms_equal_norms_added_to_zeros() {
+        for n in [0, 5, 16, 45, 800] {
+            let c = signal(n, 4);
+            let mut added = vec![0.0f32; n];
+            accumulate_norm_sqr(&mut added, &c);
+            let mut stored = vec![f32::NAN; n];
+            norm_sqr_into(&mut stored, &c);
+            assert_eq!(stored, added, "{n} values");
+        }
+    }
+
     #[test]
     fn simd_and_scalar_rotations_agree() {
-        // 2051 samples: two whole blocks and a tail that is not a multiple of four.
-        for (f, phase0) in [(4_321.0, 0.3), (-97_500.0, 5.9), (0.0, 0.0)] {
-            let x = signal(2_051, 6);
+        // 2051 samples: two whole blocks and a tail that is not a multiple of four; 1024 + 13 and
+        // 1024 + 60: a last block with one and with three quads after its groups of four.
+        for (n, f, phase0) in [
+            (2_051, 4_321.0, 0.3),
+            (2_051, -97_500.0, 5.9),
+            (2_051, 0.0, 0.0),
+            (1_037, 12_345.0, 1.0),
+            (1_084, -3_000.0, 2.0),
+        ] {
+            let x = signal(n, 6);
             let mut fast = x.clone();
             let mut slow = x.clone();
             rotate(&mut fast, f, 1.92e6, phase0);
@@ -458,6 +533,21 @@ mod tests {
                     "{f} Hz, n {n}: {a} vs {b}"
                 );
             }
+        }
+    }
+
+    /// The one-pass rotated copy holds exactly the values of a copy rotated in place.
+    #[test]
+    fn rotated_copy_equals_rotation_in_place() {
+        for (n, f, phase0) in [
+            (3_001, 4_321.0, 0.3),
+            (1_024, -55_000.0, 6.0),
+            (5, 10.0, 0.0),
+        ] {
+            let x = signal(n, 9);
+            let mut want = x.clone();
+            rotate(&mut want, f, 1.92e6, phase0);
+            assert_eq!(rotated(&x, f, 1.92e6, phase0), want, "{n} samples, {f} Hz");
         }
     }
 

@@ -34,13 +34,14 @@ const PEAK_EXCLUSION: usize = 4;
 /// the best of 336 hypotheses beats the runner-up by < 1.3 in 99% of trials (measured, 40 ms captures).
 const SSS_MIN_RATIO: f64 = 1.3;
 /// False-alarm probability of the CRS presence test (`refine::Refined::crs_presence`, Gamma(K, 1)/K
-/// without the cell's CRS) that a cell without a MIB must pass once a stronger cell is confirmed. A
-/// strong cell's PSS correlation sidelobes (its data and CP about the PSS, lags within a few hundred
-/// samples of its own) pass the noise-referenced PSS threshold over long windows, and the SSS of a
-/// sector-like hypothesis (another N_ID_2 at that timing) shares the strong cell's N_ID_1 structure
-/// enough to pass SSS_MIN_RATIO: measured, 8 phantom cells (PSR 1.8-4.3, no MIB) in 280 single-cell
-/// 200 ms captures at -8..+10 dB per RE. Their CRS is absent; a real cell's is 1.45x its noise
-/// expectation at -10 dB per RE. 1e-4 per candidate leaves room for the delay search's maximum.
+/// without the cell's CRS) that every cell without a CRC-passing MIB must pass. A strong cell's PSS
+/// correlation sidelobes (its data and CP about the PSS, lags within a few hundred samples of its own)
+/// pass the noise-referenced PSS threshold over long windows, and the SSS of a sector-like hypothesis
+/// (another N_ID_2 at that timing) shares the strong cell's N_ID_1 structure enough to pass
+/// SSS_MIN_RATIO: measured, 9 phantom cells (PSR 1.8-4.3, no MIB) in 240 single-cell 200 ms captures at
+/// -10..+10 dB per RE; at 40 ms and -10..-6 dB, 1-2 wrong cells per 200 trials (Zadoff-Chu ghosts that
+/// then blocked the true cell by their carrier offset). Their CRS is absent; a real cell's is 1.45x its
+/// noise expectation at -10 dB per RE. 1e-4 per candidate leaves room for the delay search's maximum.
 const CRS_FALSE_ALARM: f64 = 1e-4;
 
 /// All cells in one capture are seen through the same receiver oscillator, so their carrier offsets
@@ -82,9 +83,10 @@ const RESEARCH_CFO_STEP_HZ: f64 = 2_000.0;
 
 /// Half-frames of the early (sequential) search: the wide search over the first 10 ms only, a quarter
 /// of its cost on a 40 ms capture. If its strongest peak passes EARLY_FALSE_ALARM_SHARE's threshold,
-/// the single-offset search at that peak's offset over the whole capture finds the cell and every
-/// cell that agrees with it (CFO_COMMON_TOL_HZ), as early termination does in GNSS acquisition; the
-/// result stands only if every cell in it has a CRC-passing MIB. K = 2 should pass from about -6 dB per-RE SNR (estimate: threshold 12.4
+/// the single-offset search at that peak's offset over the whole capture, for the roots of the early
+/// peaks only, finds their cells, as early termination does in GNSS acquisition; the cancellation
+/// rounds find the cells of the other roots that agree with them (CFO_COMMON_TOL_HZ). The result
+/// stands only if every cell in it has a CRC-passing MIB. K = 2 should pass from about -6 dB per-RE SNR (estimate: threshold 12.4
 /// against a mean of 1 + 62 SNR over the 62 PSS REs); weaker captures take the full search, as before.
 const EARLY_HALF_FRAMES: usize = 2;
 /// The early test's false-alarm probability as a share of the full search's: its threshold follows
@@ -202,7 +204,7 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
         ));
     }
     // Remove a DC offset (cheap receivers have one); LTE leaves the DC subcarrier empty.
-    let mean = y.iter().sum::<Complex32>() / y.len() as f32;
+    let mean = mean(&y);
     for v in &mut y {
         *v -= mean;
     }
@@ -213,17 +215,36 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
     let tol = FRAME_START_TOLERANCE / ratio;
     let mut cells: Vec<CellReport> = Vec::new();
     let n_grid = searcher.cfos().len();
-    if let Some(common) = early_cfo(&searcher, &y, cfg.false_alarm) {
-        // The single-offset search at the early cell's offset over the whole capture; its peaks are
-        // held to the full grid's threshold, so no cell is reported that the full search would not
-        // have passed at that offset.
-        let narrow = research_searcher()?;
-        let mut turned = y.clone();
-        kernels::rotate(&mut turned, -common, SEARCH_RATE_HZ, 0.0);
-        let surface = narrow.search(&turned);
-        let theta = grid_threshold(surface.half_frames, n_grid, cfg.false_alarm);
-        examine_candidates(&y, &surface, common, true, theta, cfg, tol, &mut cells);
-        tracing::debug!(common, found = cells.len(), "early search");
+    if let Some((early, theta_early)) = early_surface(&searcher, &y, cfg.false_alarm) {
+        // The single-offset search at the strongest early peak's offset over the whole capture,
+        // for the roots of the early peaks at that offset only: a peak's lag over 10 ms can be a
+        // few samples from its lag over the whole capture (measured: up to 3 on the RTL-SDR
+        // captures), and the SSS timing search starts from the lag. Its peaks are held to the
+        // full grid's threshold, so no cell is reported that the full search would not have passed
+        // at that offset; the cells of the other roots are the cancellation rounds' to find.
+        let step = cfg.cfo_step_hz.abs();
+        let cfo_of =
+            |(r, l, _): (usize, usize, f32)| early.cfos[usize::from(early.cfo_index[r][l])];
+        // Strongest first: the first peak is the surface's maximum.
+        let early_peaks = peaks(&early, theta_early, 4 * cfg.max_cells);
+        if let Some(common) = early_peaks.first().map(|&p| cfo_of(p)) {
+            let mut roots: Vec<usize> = early_peaks
+                .iter()
+                .filter(|&&p| (cfo_of(p) - common).abs() <= CFO_COMMON_TOL_HZ + step)
+                .map(|&(r, _, _)| r)
+                .collect();
+            roots.sort_unstable();
+            roots.dedup();
+            let narrow = research_searcher()?;
+            let turned = kernels::rotated(&y, -common, SEARCH_RATE_HZ, 0.0);
+            let surface = narrow.search_roots(&turned, &roots);
+            let theta = grid_threshold(surface.half_frames, n_grid, cfg.false_alarm);
+            let turned = Some(turned.as_slice());
+            examine_candidates(
+                &y, turned, &surface, common, true, theta, cfg, tol, &mut cells,
+            );
+            tracing::debug!(common, ?roots, found = cells.len(), "early search");
+        }
         // Two half-frames do not always put a cell's own offset above its Zadoff-Chu images
         // (ghosts tens of kHz off, nearly as strong for some roots), and a ghost's offset can still
         // give an SSS-confirmed wrong cell (measured: 4 of 200 trials at -6 dB). And the
@@ -239,7 +260,7 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
     if cells.is_empty() {
         let surface = searcher.search(&y);
         let theta = grid_threshold(surface.half_frames, n_grid, cfg.false_alarm);
-        examine_candidates(&y, &surface, 0.0, true, theta, cfg, tol, &mut cells);
+        examine_candidates(&y, None, &surface, 0.0, true, theta, cfg, tol, &mut cells);
     }
     if !cells.is_empty() {
         cancellation_rounds(&y, cfg, tol, &mut cells)?;
@@ -249,6 +270,27 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
     }
     cells.sort_by(|a, b| b.psr.total_cmp(&a.psr));
     Ok(cells)
+}
+
+/// The mean of `y` (non-empty), from eight partial sums of its interleaved floats: one running
+/// complex sum is a chain of dependent additions, bound by their latency.
+fn mean(y: &[Complex32]) -> Complex32 {
+    let floats: &[f32] = bytemuck::cast_slice(y);
+    let (octs, rest) = floats.as_chunks::<8>();
+    let mut acc = [0.0f32; 8];
+    for o in octs {
+        for (a, &v) in acc.iter_mut().zip(o) {
+            *a += v;
+        }
+    }
+    let mut sum = Complex32::new(
+        (acc[0] + acc[2]) + (acc[4] + acc[6]),
+        (acc[1] + acc[3]) + (acc[5] + acc[7]),
+    );
+    for p in rest.chunks_exact(2) {
+        sum += Complex32::new(p[0], p[1]);
+    }
+    sum / y.len().max(1) as f32
 }
 
 /// The detection threshold on the normalised statistic of `half_frames` accumulated half-frames for a
@@ -272,29 +314,33 @@ fn research_searcher() -> Result<std::sync::Arc<PssSearcher>> {
     })
 }
 
-/// The early search: the wide search over the first EARLY_HALF_FRAMES half-frames of `y`. Returns
-/// the carrier offset (grid value, Hz) of its strongest peak if that passes the early threshold
-/// (EARLY_FALSE_ALARM_SHARE of `pfa`), else None (also for captures too short to gain from it).
-fn early_cfo(searcher: &PssSearcher, y: &[Complex32], pfa: f64) -> Option<f64> {
+/// The early search: the wide search over the first EARLY_HALF_FRAMES half-frames of `y` (without
+/// noise floors: only its peaks' places count), with its threshold (EARLY_FALSE_ALARM_SHARE of
+/// `pfa`), if its strongest peak passes that; else None (also for captures too short to gain).
+fn early_surface(searcher: &PssSearcher, y: &[Complex32], pfa: f64) -> Option<(PssSurface, f64)> {
     let n = EARLY_HALF_FRAMES * HALF_FRAME + TEMPLATE_LEN - 1;
     if y.len() < EARLY_MIN_CAPTURE_RATIO * n {
         return None;
     }
-    let surface = searcher.search(&y[..n]);
+    let surface = searcher.search_without_floor(&y[..n]);
     let theta = surface_threshold(&surface, pfa * EARLY_FALSE_ALARM_SHARE);
     let (root, lag, s) = strongest(&surface)?;
     tracing::debug!(theta, s, root, lag, "early pss peak");
-    (f64::from(s) >= theta).then(|| surface.cfos[usize::from(surface.cfo_index[root][lag])])
+    (f64::from(s) >= theta).then_some((surface, theta))
 }
 
-/// The largest value of a surface: (root, lag, value).
+/// The largest value of a surface: (root, lag, value); of equal values the last, as
+/// `Iterator::max_by` takes.
 fn strongest(surface: &PssSurface) -> Option<(usize, usize, f32)> {
-    surface
-        .stat
-        .iter()
-        .enumerate()
-        .flat_map(|(root, stat)| stat.iter().enumerate().map(move |(lag, &s)| (root, lag, s)))
-        .max_by(|a, b| a.2.total_cmp(&b.2))
+    let mut best: Option<(usize, usize, f32)> = None;
+    for (root, stat) in surface.stat.iter().enumerate() {
+        for (lag, &s) in stat.iter().enumerate() {
+            if best.is_none_or(|b| s.total_cmp(&b.2).is_ge()) {
+                best = Some((root, lag, s));
+            }
+        }
+    }
+    best
 }
 
 /// The peaks of `surface` above `theta`, strongest first, at most `limit`; a lag within
@@ -328,18 +374,20 @@ fn peaks(surface: &PssSurface, theta: f64, limit: usize) -> Vec<(usize, usize, f
     out
 }
 
-/// Examines the peaks of `surface` (searched on `y` turned by -`cfo_base`) on `y`, adding every
-/// confirmed cell to `cells` (timing at 1.92 Msps).
+/// Examines the peaks of `surface` (searched on `y` turned by -`cfo_base`, which `turned` holds if
+/// given) on `y`, adding every confirmed cell to `cells` (timing at 1.92 Msps).
 ///
 /// After cancellation (`first` false) two things differ. A known PCI found again is the residue of
 /// its own imperfect cancellation (multipath, gain error), not a better measurement: it is dropped.
 /// And the residual is no longer white noise (data REs, cancellation residues), so the threshold's
-/// false-alarm law does not hold there: a new cell counts only with a CRC-passing MIB (measured: the
-/// Amarisoft and HackRF captures gave one SSS-confirmed phantom each without this rule, while the
-/// HackRF's co-sited PCI 301 decodes).
+/// false-alarm law does not hold there: a new cell counts only with a CRC-passing MIB or its own CRS
+/// (CRS_FALSE_ALARM; the MIB alone was the rule before the CRS test: the Amarisoft and HackRF captures
+/// gave one SSS-confirmed phantom each without any rule, and give none with the CRS test, while a real
+/// cell 9 dB under another, whose MIB fails, is found: test `cell_9db_under_another_found_by_its_crs_without_mib`).
 #[allow(clippy::too_many_arguments)]
 fn examine_candidates(
     y: &[Complex32],
+    turned: Option<&[Complex32]>,
     surface: &PssSurface,
     cfo_base: f64,
     first: bool,
@@ -373,17 +421,14 @@ fn examine_candidates(
             continue;
         }
         let psr = f64::from(s) / floors[root];
-        // A cell with a CRC-passing MIB is proven; any other cell under a confirmed one must show
-        // its CRS (CRS_FALSE_ALARM).
-        let need_crs = !cells.is_empty();
+        // A candidate at the surface's own offset starts from the copy already turned by it. A cell
+        // with a CRC-passing MIB is proven; any other must show its CRS (CRS_FALSE_ALARM).
+        let pre = turned.filter(|_| coarse == cfo_base);
         let Some(cell) = examine(
-            y, root as u8, lag, coarse, psr, start_tol, reference, need_crs,
+            y, pre, root as u8, lag, coarse, psr, start_tol, reference, true,
         ) else {
             continue;
         };
-        if !first && cell.mib.is_none() {
-            continue;
-        }
         match cells.iter_mut().find(|c| c.pci == cell.pci) {
             // The same cell again (a multipath echo, or a neighbouring offset): keep the stronger.
             Some(c) if !first || c.psr >= cell.psr => {}
@@ -430,13 +475,20 @@ fn cancellation_rounds(
             break;
         }
         let common = cells[0].cfo_hz;
-        let mut turned = residual.clone();
-        kernels::rotate(&mut turned, -common, SEARCH_RATE_HZ, 0.0);
+        let turned = kernels::rotated(&residual, -common, SEARCH_RATE_HZ, 0.0);
         let surface = narrow.search(&turned);
         let before = cells.len();
         let theta = surface_threshold(&surface, cfg.false_alarm);
         examine_candidates(
-            &residual, &surface, common, false, theta, cfg, start_tol, cells,
+            &residual,
+            Some(turned.as_slice()),
+            &surface,
+            common,
+            false,
+            theta,
+            cfg,
+            start_tol,
+            cells,
         );
         if cells.len() == before {
             break;
@@ -453,6 +505,7 @@ fn reexamine(y: &[Complex32], cell: &CellReport, start_tol: f64) -> Option<CellR
     let lag = (body.round() as i64).rem_euclid(HALF_FRAME as i64) as usize;
     let again = examine(
         y,
+        None,
         cell.n_id_2,
         lag,
         cell.cfo_hz,
@@ -466,10 +519,12 @@ fn reexamine(y: &[Complex32], cell: &CellReport, start_tol: f64) -> Option<CellR
 
 /// From one PSS peak to a cell report, or None if the SSS does not confirm it, its carrier offset
 /// disagrees with `reference` (the strongest cell's) by more than CFO_COMMON_TOL_HZ, or (`need_crs`)
-/// it decodes no MIB and its CRS fails the presence test.
+/// it decodes no MIB and its CRS fails the presence test. `turned`, if given, is `y` already turned
+/// by -`coarse_cfo` (`kernels::rotated`, the same values).
 #[allow(clippy::too_many_arguments)]
 fn examine(
     y: &[Complex32],
+    turned: Option<&[Complex32]>,
     n_id_2: u8,
     lag: usize,
     coarse_cfo: f64,
@@ -478,9 +533,11 @@ fn examine(
     reference: Option<f64>,
     need_crs: bool,
 ) -> Option<CellReport> {
-    let mut yc = y.to_vec();
+    let mut yc = match turned {
+        Some(t) => t.to_vec(),
+        None => kernels::rotated(y, -coarse_cfo, SEARCH_RATE_HZ, 0.0),
+    };
     let yc = yc.as_mut_slice();
-    kernels::rotate(yc, -coarse_cfo, SEARCH_RATE_HZ, 0.0);
     let sync = sync::detect_sss(yc, n_id_2, lag)?;
     tracing::debug!(
         n_id_2,
@@ -581,7 +638,7 @@ mod tests {
                         )
                     })
                     .collect();
-                strongest(&searcher.search(&y)).unwrap().2
+                strongest(&searcher.search_without_floor(&y)).unwrap().2
             })
             .collect();
         maxima.sort_by(f32::total_cmp);

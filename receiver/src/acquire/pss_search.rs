@@ -208,6 +208,9 @@ pub struct PssSearcher {
     /// conj(FFT_BLOCK(template rotated by cfo)) on its band, zeros elsewhere,
     /// [root * coarse.len() + i].
     filters: Vec<Vec<Complex32>>,
+    /// The bins of each filter that may be non-zero (its band widened to whole SIMD quads), as in
+    /// `filters`; the products are formed there only.
+    bands: Vec<[std::ops::Range<usize>; 2]>,
     template_energy: f32,
     rescorer: Option<Rescorer>,
     fft: Arc<dyn Fft<f32>>,
@@ -251,6 +254,7 @@ impl PssSearcher {
         let fft = planner.plan_fft_forward(BLOCK);
         let ifft = planner.plan_fft_inverse(BLOCK);
         let mut filters = Vec::with_capacity(3 * coarse.len());
+        let mut bands = Vec::with_capacity(3 * coarse.len());
         let mut template_energy = 0.0;
         let templates: [Vec<Complex32>; 3] = std::array::from_fn(|r| pss_template(r as u8));
         for t in &templates {
@@ -265,6 +269,7 @@ impl PssSearcher {
                 // the neighbouring subcarriers), rescaled to the whole template's energy so that
                 // the noise normalisation holds for every filter alike.
                 let band = filter_band(cfos[g]);
+                bands.push(quad_aligned(&band));
                 let mut kept = vec![Complex32::default(); BLOCK];
                 for r in band {
                     kept[r.clone()].copy_from_slice(&buf[r]);
@@ -330,6 +335,7 @@ impl PssSearcher {
             cfos,
             coarse,
             filters,
+            bands,
             template_energy,
             rescorer,
             fft,
@@ -367,6 +373,29 @@ impl PssSearcher {
 
     /// Correlates `y` (1.92 Msps) with every root and offset and accumulates over half-frames.
     pub fn search(&self, y: &[Complex32]) -> PssSurface {
+        self.search_with(y, true, None)
+    }
+
+    /// `search` without the noise floors (`floor` left at 1): for a caller that uses only the
+    /// statistic, as the early test does; the medians cost a selection over every lag of each root.
+    pub fn search_without_floor(&self, y: &[Complex32]) -> PssSurface {
+        self.search_with(y, false, None)
+    }
+
+    /// `search` of only the roots in `roots`, the others left at 0: a root's values (statistic,
+    /// offsets, floor) are exactly those `search` gives, for a third of its cost per root left out.
+    /// For a caller that knows which roots its cells have.
+    pub fn search_roots(&self, y: &[Complex32], roots: &[usize]) -> PssSurface {
+        self.search_with(y, true, Some(roots))
+    }
+
+    fn search_with(
+        &self,
+        y: &[Complex32],
+        with_floor: bool,
+        roots: Option<&[usize]>,
+    ) -> PssSurface {
+        let wanted_root = |root: usize| roots.is_none_or(|w| w.contains(&root));
         let n_cfo = self.coarse.len();
         let n_hyp = 3 * n_cfo;
         let n_lags = (y.len() + 1).saturating_sub(TEMPLATE_LEN);
@@ -378,16 +407,8 @@ impl PssSearcher {
         // offset searched. A decimator's transition band (the half-band cascade's response falls
         // to -6 dB at 960 kHz) must not lower the estimate and so the threshold's false-alarm rate.
         let band_hz = PSS_HALF_WIDTH_HZ + self.cfos.iter().fold(0.0f64, |m, f| m.max(f.abs()));
-        let in_band: Vec<usize> = (0..BLOCK)
-            .filter(|&k| {
-                let k = if k > BLOCK / 2 {
-                    k as f64 - BLOCK as f64
-                } else {
-                    k as f64
-                };
-                (k * SEARCH_RATE_HZ / BLOCK as f64).abs() <= band_hz
-            })
-            .collect();
+        let in_band = noise_band(band_hz);
+        let n_in_band = in_band.iter().map(ExactSizeIterator::len).sum::<usize>();
         let mut band_energy = 0.0f64;
         let mut full_blocks = 0usize;
         let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
@@ -405,49 +426,81 @@ impl PssSearcher {
         ];
         for lag0 in (0..HALF_FRAME.min(n_lags)).step_by(STEP) {
             let width = STEP.min(HALF_FRAME - lag0);
-            acc.fill(0.0);
             let mut start = lag0;
             while start < n_lags {
-                blk.fill(Complex32::default());
+                let first = start == lag0;
                 let end = (start + BLOCK).min(y.len());
                 blk[..end - start].copy_from_slice(&y[start..end]);
+                // Zeros after the capture's end only (a full block overwrites all of it).
+                blk[end - start..].fill(Complex32::default());
                 self.fft.process_with_scratch(&mut blk, &mut scratch);
                 if end - start == BLOCK {
                     band_energy += in_band
                         .iter()
-                        .map(|&k| f64::from(blk[k].norm_sqr()))
+                        .map(|r| band_power(&blk[r.clone()]))
                         .sum::<f64>();
                     full_blocks += 1;
                 }
                 let valid = width.min(n_lags - start);
-                for (filt, row) in self.filters.iter().zip(acc.chunks_exact_mut(STEP)) {
-                    // The whole block: the filter's zeros outside its band clear what the last
-                    // IFFT left there, for about what filling that gap with zeros costs.
-                    kernels::mul_into(&mut prod, &blk, filt);
+                for (i, ((filt, band), row)) in self
+                    .filters
+                    .iter()
+                    .zip(&self.bands)
+                    .zip(acc.chunks_exact_mut(STEP))
+                    .enumerate()
+                {
+                    if !wanted_root(i / n_cfo) {
+                        continue;
+                    }
+                    // Products on the filter's band only, zeros elsewhere (what the whole
+                    // block's products would give there, for the cost of a fill).
+                    let [pos, neg] = band;
+                    prod[pos.end..neg.start].fill(Complex32::default());
+                    for r in [pos, neg] {
+                        kernels::mul_into(&mut prod[r.clone()], &blk[r.clone()], &filt[r.clone()]);
+                    }
                     self.ifft.process_with_scratch(&mut prod, &mut scratch);
-                    kernels::accumulate_norm_sqr(&mut row[..valid], &prod[..valid]);
+                    // The first half-frame stores its sums (no clearing pass over the
+                    // accumulators), the others add to them.
+                    if first {
+                        kernels::norm_sqr_into(&mut row[..valid], &prod[..valid]);
+                        row[valid..width].fill(0.0);
+                    } else {
+                        kernels::accumulate_norm_sqr(&mut row[..valid], &prod[..valid]);
+                    }
                 }
                 start += HALF_FRAME;
             }
             // The best carrier offset per root and lag of this range (the first of equal values
             // wins, as in a scan per lag).
-            for root in 0..3 {
+            for root in (0..3).filter(|&r| wanted_root(r)) {
                 let rows = &acc[root * n_cfo * STEP..(root + 1) * n_cfo * STEP];
                 kernels::argmax_rows(rows, STEP, n_cfo, &mut best[..width], &mut best_k[..width]);
-                for i in 0..width {
-                    let lag = lag0 + i;
-                    if count[lag] == 0 {
-                        continue;
+                let counts = &count[lag0..lag0 + width];
+                // Branch-free so that the divisions vectorise; a lag no block reached stays 0.
+                for ((st, &b), &c) in stat[root][lag0..lag0 + width]
+                    .iter_mut()
+                    .zip(&best[..width])
+                    .zip(counts)
+                {
+                    let q = b / c as f32;
+                    *st = if c == 0 { 0.0 } else { q };
+                }
+                for ((ix, &k), &c) in cfo_index[root][lag0..lag0 + width]
+                    .iter_mut()
+                    .zip(&best_k[..width])
+                    .zip(counts)
+                {
+                    if c > 0 {
+                        *ix = self.coarse[k as usize] as u16;
                     }
-                    stat[root][lag] = best[i] / count[lag] as f32;
-                    cfo_index[root][lag] = self.coarse[best_k[i] as usize] as u16;
                 }
             }
         }
         // Noise-only E|Y_k|^2 = sigma^2 * BLOCK per bin, and E|c|^2 = sigma^2 * E_t * BLOCK^2 (an
         // unnormalised FFT pair); a capture shorter than a block falls back to its mean power.
-        let sigma2 = if full_blocks > 0 && !in_band.is_empty() {
-            (band_energy / (full_blocks * in_band.len() * BLOCK) as f64) as f32
+        let sigma2 = if full_blocks > 0 && n_in_band > 0 {
+            (band_energy / (full_blocks * n_in_band * BLOCK) as f64) as f32
         } else {
             y.iter().map(|v| v.norm_sqr()).sum::<f32>() / y.len().max(1) as f32
         };
@@ -458,12 +511,12 @@ impl PssSearcher {
                 *v /= norm;
             }
         }
-        // The median by selection: the same value as sorting, in linear time.
         let floor: [f64; 3] = std::array::from_fn(|root| {
-            let mut v = stat[root].clone();
-            let mid = v.len() / 2;
-            let (_, median, _) = v.select_nth_unstable_by(mid, f32::total_cmp);
-            f64::from(*median).max(1e-12)
+            if with_floor && wanted_root(root) {
+                f64::from(median(&stat[root])).max(1e-12)
+            } else {
+                1.0
+            }
         });
         if let Some(r) = &self.rescorer {
             let (stat_x, index_x) = self.rescore(r, y, &stat, &cfo_index, &count, noise);
@@ -546,6 +599,62 @@ fn filter_band(f_hz: f64) -> [std::ops::Range<usize>; 2] {
     [0..hi + 1, (BLOCK as i64 + lo) as usize..BLOCK]
 }
 
+/// `band` widened to whole quads of bins (the SIMD kernels' unit): the non-negative range's end
+/// rounded up, the negative range's start down. The bins added hold zeros in the filter.
+fn quad_aligned(band: &[std::ops::Range<usize>; 2]) -> [std::ops::Range<usize>; 2] {
+    let pos_end = band[0].end.next_multiple_of(4).min(BLOCK);
+    let neg_start = (band[1].start / 4 * 4).max(pos_end);
+    [0..pos_end, neg_start..BLOCK]
+}
+
+/// The FFT_BLOCK bins within +-`band_hz` of DC, as the non-negative and the negative frequencies'
+/// ranges (bin BLOCK / 2, at +-960 kHz, in neither).
+fn noise_band(band_hz: f64) -> [std::ops::Range<usize>; 2] {
+    let bin = SEARCH_RATE_HZ / BLOCK as f64;
+    let within = |k: usize| k as f64 * bin <= band_hz;
+    let pos = (0..BLOCK / 2).take_while(|&k| within(k)).count();
+    let neg = (1..BLOCK / 2).take_while(|&k| within(k)).count();
+    [0..pos, BLOCK - neg..BLOCK]
+}
+
+/// sum |x|^2 in f64, with four partial sums (one serial chain of f64 additions would bound it by
+/// their latency).
+fn band_power(x: &[Complex32]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (quads, rest) = x.as_chunks::<4>();
+    for q in quads {
+        for (a, v) in acc.iter_mut().zip(q) {
+            *a += f64::from(v.norm_sqr());
+        }
+    }
+    let tail: f64 = rest.iter().map(|v| f64::from(v.norm_sqr())).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// The key of `f32::total_cmp` as an unsigned integer: integers ordered as the values are.
+fn total_order_key(x: f32) -> u32 {
+    let b = x.to_bits();
+    // Negative values: all bits flipped (larger magnitude, smaller key); others: sign bit set.
+    if b >> 31 == 1 {
+        !b
+    } else {
+        b | 1 << 31
+    }
+}
+
+/// The median (element len / 2 in ascending order) of `v` by selection on integer keys: the value
+/// sorting by `f32::total_cmp` gives, in linear time.
+fn median(v: &[f32]) -> f32 {
+    let mut keys: Vec<u32> = v.iter().map(|&x| total_order_key(x)).collect();
+    if keys.is_empty() {
+        return 0.0;
+    }
+    let mid = keys.len() / 2;
+    let (_, &mut k, _) = keys.select_nth_unstable(mid);
+    let b = if k >> 31 == 1 { k & !(1 << 31) } else { !k };
+    f32::from_bits(b)
+}
+
 /// e^(j 2 pi f m / fs) at the search rate.
 fn turn(f_hz: f64, m: usize) -> Complex32 {
     let ph = 2.0 * std::f64::consts::PI * f_hz * m as f64 / SEARCH_RATE_HZ;
@@ -555,16 +664,25 @@ fn turn(f_hz: f64, m: usize) -> Complex32 {
 /// The indices of the `n` largest values of `v`, each at least `exclusion` + 1 (circularly) from a
 /// larger one taken before it.
 fn top_lags(v: &[f32], n: usize, exclusion: usize) -> Vec<usize> {
-    let mut order: Vec<usize> = (0..v.len()).collect();
+    // Keys that sort as the values do, largest first (ties by index), with the index in the low
+    // bits: selection and sorting then compare integers, not values looked up through indices.
+    let mut order: Vec<u64> = v
+        .iter()
+        .enumerate()
+        .map(|(i, &x)| (u64::from(!total_order_key(x)) << 32) | i as u64)
+        .collect();
     // Only the best few hundred can matter: partial selection first.
     let keep = (n * (2 * exclusion + 1) * 4).min(order.len());
     if keep > 0 && keep < order.len() {
-        order.select_nth_unstable_by(keep - 1, |&a, &b| v[b].total_cmp(&v[a]));
+        order.select_nth_unstable(keep - 1);
         order.truncate(keep);
     }
-    order.sort_by(|&a, &b| v[b].total_cmp(&v[a]));
+    order.sort_unstable();
     let mut out: Vec<usize> = Vec::with_capacity(n);
-    for i in order {
+    for i in order
+        .into_iter()
+        .map(|k| (k & u64::from(u32::MAX)) as usize)
+    {
         if out.len() >= n {
             break;
         }

@@ -61,13 +61,17 @@ fn decimate_once(x: &[Complex32], taps: &[f32]) -> Vec<Complex32> {
     let t = taps.len();
     let (pairs, rest) = x.as_chunks::<2>();
     let mut out: Vec<Complex32> = Vec::with_capacity(n_out);
-    out.extend(pairs.iter().map(|p| p[0] * 0.5));
-    out.extend(rest.iter().map(|&v| v * 0.5));
     // odd[i] = x[2 (m0 + i - t) + 1] for the block of outputs m0..m1: x[2m - n_j] = odd[m - m0 - j - 1
     // + t] and x[2m + n_j] = odd[m - m0 + j + t].
     let mut odd: Vec<Complex32> = Vec::with_capacity(TAP_BLOCK + 2 * t);
     for m0 in (0..n_out).step_by(TAP_BLOCK) {
         let m1 = (m0 + TAP_BLOCK).min(n_out);
+        // The centre tap's inputs block by block, with the odd ones below: the input is read
+        // from memory once, not in one pass for each (the capture is larger than the caches).
+        out.extend(pairs[m0..m1.min(pairs.len())].iter().map(|p| p[0] * 0.5));
+        if m1 > pairs.len() {
+            out.extend(rest.iter().map(|&v| v * 0.5));
+        }
         // Zeros before the first and after the last input, the odd inputs between.
         let len = m1 - m0 + 2 * t;
         let lead = t.saturating_sub(m0).min(len);
@@ -113,14 +117,42 @@ fn apply_taps_avx2(out: &mut [f32], odd: &[f32], taps: &[f32]) {
     apply_taps_body(out, odd, taps);
 }
 
+/// Floats of `out` per tile of `apply_taps_body`: four AVX registers, held there while every tap
+/// passes over them (a pass per tap over the whole block loads and stores each output once per
+/// tap, and that bounded the loop).
+const TILE: usize = 32;
+
 #[inline(always)]
 fn apply_taps_body(out: &mut [f32], odd: &[f32], taps: &[f32]) {
     let t = taps.len();
     let n = out.len();
+    let (tiles, rest) = out.as_chunks_mut::<TILE>();
+    for (ti, tile) in tiles.iter_mut().enumerate() {
+        let i0 = ti * TILE;
+        let mut acc = *tile;
+        // Per output the same operations in the same order as one pass per tap: the same values.
+        for (j, &h) in taps.iter().enumerate() {
+            let b0 = 2 * (t - j - 1) + i0;
+            let a0 = 2 * (t + j) + i0;
+            let (Some(before), Some(after)) = (
+                odd.get(b0..b0 + TILE)
+                    .and_then(|s| <&[f32; TILE]>::try_from(s).ok()),
+                odd.get(a0..a0 + TILE)
+                    .and_then(|s| <&[f32; TILE]>::try_from(s).ok()),
+            ) else {
+                continue;
+            };
+            for ((v, &a), &b) in acc.iter_mut().zip(before).zip(after) {
+                *v += (a + b) * h;
+            }
+        }
+        *tile = acc;
+    }
+    let i0 = n - rest.len();
     for (j, &h) in taps.iter().enumerate() {
-        let before = &odd[2 * (t - j - 1)..2 * (t - j - 1) + n];
-        let after = &odd[2 * (t + j)..2 * (t + j) + n];
-        for ((v, &a), &b) in out.iter_mut().zip(before).zip(after) {
+        let before = &odd[2 * (t - j - 1) + i0..2 * (t - j - 1) + n];
+        let after = &odd[2 * (t + j) + i0..2 * (t + j) + n];
+        for ((v, &a), &b) in rest.iter_mut().zip(before).zip(after) {
             *v += (a + b) * h;
         }
     }
