@@ -19,12 +19,10 @@ fn sum(runs: &[serde_json::Value], key: &str) -> u64 {
     runs.iter().map(|r| r[key].as_u64().unwrap()).sum()
 }
 
-#[test]
-fn brussels_planned_route_beats_the_street_level_shortest_route() {
-    let Some(_) = common::shared() else { return };
-    let scenario = common::workspace_root().join("scenarios/brussels.toml");
+/// Runs `cellnav replay SCENARIO --out DIR --runs RUNS --signal-runs 0` and returns its report.json.
+fn replay(scenario: &std::path::Path, runs: u32) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("bru");
+    let out = dir.path().join("out");
     let o = Command::new(env!("CARGO_BIN_EXE_cellnav"))
         .args([
             "replay",
@@ -32,12 +30,17 @@ fn brussels_planned_route_beats_the_street_level_shortest_route() {
             "--out",
             out.to_str().unwrap(),
         ])
-        .args(["--runs", "4", "--signal-runs", "0"])
+        .args(["--runs", &runs.to_string(), "--signal-runs", "0"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn brussels_planned_route_beats_the_street_level_shortest_route() {
+    let Some(_) = common::shared() else { return };
+    let v = replay(&common::workspace_root().join("scenarios/brussels.toml"), 4);
     let p = &v["paths"];
     let f = |r: &str, k: &str| p[r][k].as_f64().unwrap();
     println!(
@@ -94,20 +97,7 @@ fn delft(label: &str, text: &str) -> (serde_json::Value, u64, u64, u64) {
     let dir = tempfile::tempdir().unwrap();
     let scenario = dir.path().join("delft.toml");
     std::fs::write(&scenario, text).unwrap();
-    let out = dir.path().join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_cellnav"))
-        .args([
-            "replay",
-            scenario.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .args(["--runs", "20", "--signal-runs", "0"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let v = replay(&scenario, 20);
     let runs = planned_runs(&v);
     let (used, excluded, reinstated) = (
         sum(runs, "towers_used"),
