@@ -138,6 +138,46 @@ fn boundary_corners_sit_on_tau_max_and_clipped_rays_reach_the_bounds() {
     assert!(v.hull.bbox_min[0] <= -199.0, "{:?}", v.hull.bbox_min);
 }
 
+/// Regression (the replay's campus with the tower on a 45 m mast): a wall whose centre lies in another
+/// building's shadow but whose upper part the tower sees was called hidden, so it got no multipath volume,
+/// and the planned route flew 8 m off it through 6-16 m of real bias. A wholly shadowed wall stays hidden.
+#[test]
+fn a_wall_half_in_a_shadow_still_gets_its_volume() {
+    // The reflecting wall: x = 0, facing -x, 0-20 m tall. A screen at x = -32..-30, 14 m tall, between
+    // it and the tower at 14 m: the ray to the wall's centre (z = 10) passes the screen at z = 12.4-12.6,
+    // under its top; the ray to the wall's top (z = 20) at z = 16.2-16.4, over it.
+    let m = boxes(
+        r#"{"boxes": [{"min": [0, -10, 0], "max": [10, 10, 20]}, {"min": [-32, -40, 0], "max": [-30, 40, 14]}]}"#,
+    );
+    let idx = BuildingIndex::new(&m.buildings);
+    let faces = table::faces(&m.buildings);
+    let fi = faces
+        .iter()
+        .position(|f| f.normal == [-1.0, 0.0, 0.0] && f.corners.iter().all(|c| c[0] == 0.0))
+        .unwrap();
+    let bounds = ([-200.0, -200.0, 0.0], [200.0, 200.0, 100.0]);
+    let vol = |t: [f64; 3]| {
+        planner::multipath::volume(
+            &faces,
+            fi,
+            0,
+            t,
+            25.0,
+            bounds,
+            &m.buildings,
+            &idx,
+            &mut Scratch::default(),
+        )
+    };
+    let v = vol([-50.0, 0.0, 14.0]).unwrap();
+    assert!(v.hull.contains([-5.0, 0.0, 18.0], 1e-9));
+    // Tower at 8 m: the ray to the wall's top passes the screen at z = 12.1-12.8 < 14: none of it is seen.
+    assert!(matches!(
+        vol([-50.0, 0.0, 8.0]),
+        Err(planner::multipath::NoVolume::Hidden)
+    ));
+}
+
 #[test]
 fn tiny_tau_max_and_grazing_towers_do_not_panic() {
     let m = city();

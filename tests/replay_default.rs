@@ -107,6 +107,12 @@ fn signal_level_short_flight_agrees_with_measurement_level() {
     // 6 s: into the library wall's multipath volume, west of the hall's shadow.
     f.flight.start = [-115.0, 12.0, 20.0];
     f.flight.target = [-40.0, 12.0, 20.0];
+    // The target lies in the library wall's multipath volume under the calibrated window (since faces
+    // half behind the hall get their volumes) and a replay must plan both routes: this test grades the
+    // receiver, not the planner, so a narrow fixed window (tau <= 12 m: within ~6 m of the wall) keeps
+    // the flight the same. The channel is the tracer's whatever the planner's thresholds.
+    f.planner.thresholds = cellnav::replay::scenario::Thresholds::Fixed;
+    f.planner.tau_max_m = 12.0;
     f.runs.seed = 7;
     let s = Scenario::from_file(f, Path::new(".")).unwrap();
     let o = run(
@@ -149,4 +155,46 @@ fn signal_level_short_flight_agrees_with_measurement_level() {
         );
         assert!(a.is_finite() && b.is_finite());
     }
+}
+
+/// `scenarios/campus_ocxo.toml` (docs/replay.md, "The clock PSDs of Table I"): the default campus with an
+/// OCXO-class clock, the hall's shadow lit by the library wall's reflection and GNSS 1 m. The planned
+/// route must beat the shortest by at least the paper's Table II reductions (30.69% RMSE, 58.86% max;
+/// measured 60.2% / 65.8% over seeds 1-20, 62.2-66.4% / 66.3-73.4% over seeds 21-80 in batches of 20).
+/// The same flight under Table I's printed clock PSDs must not (measured 4.0% / 10.6%): that one tower's
+/// pseudorange goes into the clock state there, whatever its multipath, is what this scenario rests on.
+#[test]
+fn campus_with_an_ocxo_clock_reaches_the_papers_reductions_and_table_i_clock_does_not() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/campus_ocxo.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let fly = |text: &str| {
+        let f = parse(text, "campus_ocxo").unwrap();
+        let o = run(
+            Scenario::from_file(f, Path::new(".")).unwrap(),
+            &Options {
+                monte_carlo: Some(20),
+                signal: Some(0),
+            },
+            &quiet,
+        )
+        .unwrap();
+        let ratio = route(&o, Route::Planned).length_m / route(&o, Route::Shortest).length_m;
+        (reductions(&o, "measurement").unwrap(), ratio)
+    };
+    let ((r_rmse, r_max), ratio) = fly(&text);
+    println!("OCXO clock: 2-D RMSE -{r_rmse:.2}%, max -{r_max:.2}%, length ratio {ratio:.3}");
+    assert!(ratio <= 1.5, "length ratio {ratio}");
+    assert!(r_rmse >= 30.69, "2-D RMSE reduction {r_rmse:.2}%");
+    assert!(r_max >= 58.86, "max error reduction {r_max:.2}%");
+
+    let table_i = text
+        .replace("s_wdt_s = 4e-20", "s_wdt_s = 4e-16")
+        .replace("s_wdtdot_per_s = 7.89e-22", "s_wdtdot_per_s = 7.89e-18");
+    assert!(table_i.contains("s_wdt_s = 4e-16") && table_i.contains("7.89e-18"));
+    let ((t_rmse, t_max), _) = fly(&table_i);
+    println!("Table I clock: 2-D RMSE -{t_rmse:.2}%, max -{t_max:.2}%");
+    assert!(
+        t_rmse < 15.0 && t_max < 30.0,
+        "Table I's clock let one tower move the position: {t_rmse:.2}% / {t_max:.2}%"
+    );
 }

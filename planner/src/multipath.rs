@@ -60,12 +60,7 @@ pub fn volume(
     if a <= 0.0 {
         return Err(NoVolume::BackFacing);
     }
-    let n = face.corners.len() as f64;
-    let c = face
-        .corners
-        .iter()
-        .fold([0.0; 3], |acc, p| add(acc, scale(*p, 1.0 / n)));
-    if index.segment_blocked(buildings, t, add(c, scale(face.normal, FACE_PROBE_M)), s) {
+    if !face_seen(face, t, buildings, index, s) {
         return Err(NoVolume::Hidden);
     }
     let mut pts = face.corners.clone();
@@ -103,6 +98,46 @@ pub fn volume(
         hull,
         clipped,
     })
+}
+
+/// Fractions of the way from a face's centroid towards each corner and each edge's midpoint at which
+/// `face_seen` probes it: halfway, and near the rim (5% in, so the probe stays on the face).
+const FACE_SAMPLE_FRACTIONS: [f64; 2] = [0.5, 0.95];
+
+/// Whether any part of `face` is in line of sight from `t`: its centroid, or a point towards a corner or an
+/// edge's midpoint. A wall whose lower half lies in another building's shadow still reflects from its upper
+/// half; judged by its centroid alone it was called hidden and got no volume (found by the replay: the
+/// campus library wall, half behind the hall, reflecting into the hall's shadow with 6-16 m of bias).
+fn face_seen(
+    face: &Face,
+    t: V3,
+    buildings: &[Building],
+    index: &BuildingIndex,
+    s: &mut Scratch,
+) -> bool {
+    let n = face.corners.len();
+    let c = face
+        .corners
+        .iter()
+        .fold([0.0; 3], |acc, p| add(acc, scale(*p, 1.0 / n as f64)));
+    let clear = |q: V3, s: &mut Scratch| {
+        !index.segment_blocked(buildings, t, add(q, scale(face.normal, FACE_PROBE_M)), s)
+    };
+    if clear(c, s) {
+        return true;
+    }
+    let rims = (0..n).flat_map(|i| {
+        let (a, b) = (face.corners[i], face.corners[(i + 1) % n]);
+        [a, scale(add(a, b), 0.5)]
+    });
+    for r in rims {
+        for f in FACE_SAMPLE_FRACTIONS {
+            if clear(add(c, scale(sub(r, c), f)), s) {
+                return true;
+            }
+        }
+    }
+    false
 }
 
 /// The exact first-order test at `p`: the reflection of tower `t` off `face` reaches `p` through a point on
