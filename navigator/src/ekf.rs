@@ -60,6 +60,26 @@ pub struct TowerMeas {
     pub drho_m: f64,
 }
 
+/// The differenced pseudorange that tower measurement `m` predicts at state `x` (m): range to the tower
+/// minus the base's, plus the UAV's clock minus the base's. The EKF's measurement model, shared by its
+/// update and by the table's consistency check (`navigate::consistent_flagged`).
+pub fn predicted_drho(x: &State, m: &TowerMeas) -> f64 {
+    tower_geometry(x, m).2
+}
+
+/// Tower-to-UAV vector at `x`, its length (at least MIN_TOWER_RANGE_M) and [`predicted_drho`].
+fn tower_geometry(x: &State, m: &TowerMeas) -> ([f64; 3], f64, f64) {
+    let d = [
+        x[0] - m.tower_m[0],
+        x[1] - m.tower_m[1],
+        x[2] - m.tower_m[2],
+    ];
+    let range = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        .sqrt()
+        .max(MIN_TOWER_RANGE_M);
+    (d, range, range - m.base_range_m + x[CLK] - m.base_clock_m)
+}
+
 /// What the filter did with one epoch.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EpochReport {
@@ -230,20 +250,13 @@ impl Ekf {
 
     /// Geometry row and predicted value of a tower measurement about the current state.
     fn tower_row(&self, m: &TowerMeas) -> (SVector<f64, N>, f64) {
-        let d = [
-            self.x[0] - m.tower_m[0],
-            self.x[1] - m.tower_m[1],
-            self.x[2] - m.tower_m[2],
-        ];
-        let range = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-            .sqrt()
-            .max(MIN_TOWER_RANGE_M);
+        let (d, range, pred) = tower_geometry(&self.x, m);
         let mut h = SVector::<f64, N>::zeros();
         for i in 0..3 {
             h[i] = d[i] / range;
         }
         h[CLK] = 1.0;
-        (h, range - m.base_range_m + self.x[CLK] - m.base_clock_m)
+        (h, pred)
     }
 
     fn init_clock(&mut self, towers: &[TowerMeas]) {

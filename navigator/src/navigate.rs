@@ -4,9 +4,9 @@
 //! Off the table (no row within `table_radius_m`) the configured [`OffTablePolicy`] applies. Towers in the
 //! pseudoranges but not in the tower list are skipped and listed once each in [`Counters::unknown_towers`].
 
-use crate::ekf::{Ekf, GnssFix, TowerMeas};
+use crate::ekf::{predicted_drho, Ekf, GnssFix, TowerMeas};
 use crate::error::Result;
-use crate::model::{Cov, Model, OffTablePolicy, State, CLK, MAX_TOWERS, N};
+use crate::model::{Cov, Model, OffTablePolicy, State, MAX_TOWERS, N};
 use crate::pairing::{pair, PairStats, Paired};
 use crate::table::Table;
 use crate::track::TrackRow;
@@ -240,10 +240,7 @@ pub fn consistent_flagged(
     flagged: &[u16],
     b_max_m: f64,
 ) -> Vec<u16> {
-    let innovation = |m: &TowerMeas| {
-        let range = dist([x[0], x[1], x[2]], m.tower_m);
-        m.drho_m - (range - m.base_range_m + x[CLK] - m.base_clock_m)
-    };
+    let innovation = |m: &TowerMeas| m.drho_m - predicted_drho(x, m);
     let mut refs: Vec<f64> = towers
         .iter()
         .filter(|m| !flagged.contains(&m.pci))
@@ -386,6 +383,7 @@ pub(crate) fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
 #[allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 mod tests {
     use super::*;
+    use crate::model::CLK;
 
     /// Six towers around a UAV at `uav` whose state is exact but for a clock error `clk_err_m`, each
     /// measurement carrying `bias[i]` on top of the truth.
