@@ -322,6 +322,7 @@ fn mavlink_stream(
     .expect("json");
     let mut g = summary["gnss_live"].clone();
     g["mavlink_out"] = summary["mavlink"].clone();
+    g["pipeline"] = summary["pipeline"].clone();
     (read_nav(&d.join(out)), g, sent)
 }
 
@@ -426,6 +427,13 @@ fn signed_mavlink_gnss_refuses_the_attackers_frames() {
         "{s}"
     );
     assert_eq!(n(&s["stale"]), 0, "{s}");
+    // The live figures (the stats line's `gnss refused`) are the same refusals.
+    assert_eq!(
+        n(&g["pipeline"]["gnss_refused"]),
+        n(&s["unsigned"]) + n(&s["bad_signature"]) + n(&s["replayed"]),
+        "{}",
+        g["pipeline"]
+    );
     assert_eq!(n(&g["input"]["mavlink"]["frames"]), n(&s["accepted"]));
     assert_eq!(
         n(&g["input"]["mavlink"]["bad_frames"]),

@@ -2,8 +2,9 @@
 //! gpsd JSON or MAVLink), with what was malformed counted and the fixes' latency measured; and the
 //! transports it reads (UDP, TCP, serial, FIFO) with a read timeout, so that a stop is noticed.
 
+use super::gnss_tcp::{TcpCounts, TcpSource};
 use crate::flight::gnss_spec::GnssSpec;
-use crate::flight::gpsd::{GpsdCounts, GpsdParser, WATCH};
+use crate::flight::gpsd::{GpsdCounts, GpsdParser};
 use crate::flight::link::{is_timeout, Link, LinkSpec};
 use crate::flight::mavlink_in::{self, Framer, FramerCounts};
 use crate::flight::mavlink_sign::SigningKey;
@@ -11,7 +12,7 @@ use crate::{Error, Result};
 use geodesy::EnuFrame;
 use navigator::ekf::GnssFix;
 use navigator::nmea::{NmeaCounts, NmeaParser};
-use std::io::{Read, Write};
+use std::io::Read;
 use std::net::{TcpStream, ToSocketAddrs, UdpSocket};
 use std::time::Duration;
 
@@ -33,6 +34,9 @@ pub struct GnssInCounts {
     pub overlong_lines: u64,
     /// Bytes dropped because their peer was over its rate (`link_bounds::GNSS_MAX_BYTES_PER_S`).
     pub over_rate_bytes: u64,
+    /// A TCP or gpsd source: connections lost, dropped for silence, and dialled again.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tcp: Option<TcpCounts>,
 }
 
 /// A fix as it arrived: the fix, its satellites, and its latency (host clock at reception minus the
@@ -117,7 +121,14 @@ impl GnssReader {
             fixes: self.fixes,
             overlong_lines: self.overlong_lines,
             over_rate_bytes: self.over_rate_bytes,
+            tcp: None,
         }
+    }
+
+    /// Forgets a partial line (its connection was lost: the next bytes start a new stream).
+    pub fn restart_line(&mut self) {
+        self.line.clear();
+        self.overlong = false;
     }
 
     /// Counts `n` bytes dropped before parsing because their peer was over its rate.
@@ -189,7 +200,8 @@ impl GnssReader {
 pub enum Transport {
     /// A UDP socket and the sender of the last datagram read.
     Udp(UdpSocket, Option<std::net::SocketAddr>),
-    Tcp(TcpStream),
+    /// An NMEA server or gpsd, dialled again when lost or silent.
+    Tcp(TcpSource),
     File(std::fs::File),
     Link(Link),
 }
@@ -207,7 +219,8 @@ fn connect(hp: &str, what: &str) -> Result<TcpStream> {
 impl Transport {
     /// Opens the source (errors are one line naming it).
     pub fn open(spec: &GnssSpec) -> Result<Self> {
-        let timeout = Some(Duration::from_millis(READ_TIMEOUT_MS));
+        let read_timeout = Duration::from_millis(READ_TIMEOUT_MS);
+        let timeout = Some(read_timeout);
         let io = |what: String| move |e: std::io::Error| Error::io(what.clone(), e);
         match spec {
             GnssSpec::Udp(hp) => {
@@ -218,20 +231,14 @@ impl Transport {
                     .map_err(io(format!("udp://{hp}")))?;
                 Ok(Transport::Udp(sock, None))
             }
-            GnssSpec::Tcp(hp) => {
-                let s = connect(hp, "tcp://")?;
-                s.set_read_timeout(timeout)
-                    .map_err(io(format!("tcp://{hp}")))?;
-                Ok(Transport::Tcp(s))
-            }
-            GnssSpec::Gpsd(hp) => {
-                let mut s = connect(hp, "gpsd://")?;
-                s.set_read_timeout(timeout)
-                    .map_err(io(format!("gpsd://{hp}")))?;
-                s.write_all(WATCH.as_bytes())
-                    .map_err(io(format!("gpsd://{hp}")))?;
-                Ok(Transport::Tcp(s))
-            }
+            GnssSpec::Tcp(hp) => Ok(Transport::Tcp(
+                TcpSource::new(connect(hp, "tcp://")?, hp, false, read_timeout)
+                    .map_err(io(format!("tcp://{hp}")))?,
+            )),
+            GnssSpec::Gpsd(hp) => Ok(Transport::Tcp(
+                TcpSource::new(connect(hp, "gpsd://")?, hp, true, read_timeout)
+                    .map_err(io(format!("gpsd://{hp}")))?,
+            )),
             GnssSpec::Serial { device, baud } => {
                 let f = crate::flight::link::open_serial(
                     device,
@@ -269,38 +276,54 @@ impl Transport {
         }
     }
 
-    /// Bytes that came within the read timeout (empty: none); None when the source ended for good
-    /// (a TCP peer that closed). A FIFO whose writer went away is waited on, as a receiver restarts.
-    pub fn read(&mut self) -> Result<Option<Vec<u8>>> {
+    /// What a TCP source did to stay connected (None: not a TCP source).
+    pub fn tcp_counts(&self) -> Option<TcpCounts> {
+        match self {
+            Transport::Tcp(t) => Some(t.counts),
+            _ => None,
+        }
+    }
+
+    /// Whether the bytes read last came on a new connection (a partial line of the old one is void).
+    pub fn take_reconnected(&mut self) -> bool {
+        match self {
+            Transport::Tcp(t) => t.take_reconnected(),
+            _ => false,
+        }
+    }
+
+    /// Bytes that came within the read timeout (empty: none). A TCP source that closes, fails or
+    /// goes silent is dialled again ([`TcpSource`]); a FIFO whose writer went away is waited on, as a
+    /// receiver restarts. Errors end the source (a UDP socket or serial port that fails).
+    pub fn read(&mut self) -> Result<Vec<u8>> {
         let mut buf = vec![0u8; 4096];
         let r = match self {
             Transport::Udp(s, from) => s.recv_from(&mut buf).map(|(n, a)| {
                 *from = Some(a);
                 n
             }),
-            Transport::Tcp(s) => s.read(&mut buf),
+            Transport::Tcp(t) => Ok(t.read(&mut buf)),
             Transport::File(f) => f.read(&mut buf),
-            Transport::Link(l) => return l.recv().map(Some),
+            Transport::Link(l) => return l.recv(),
         };
         match r {
-            Ok(0) => match self {
-                Transport::Tcp(_) => Ok(None),
-                _ => {
+            Ok(0) => {
+                if !matches!(self, Transport::Tcp(_)) {
                     std::thread::sleep(Duration::from_millis(READ_TIMEOUT_MS / 4));
-                    Ok(Some(Vec::new()))
                 }
-            },
+                Ok(Vec::new())
+            }
             Ok(n) => {
                 buf.truncate(n);
-                Ok(Some(buf))
+                Ok(buf)
             }
             Err(e) if is_timeout(&e) => {
                 if matches!(self, Transport::File(_)) {
                     std::thread::sleep(Duration::from_millis(READ_TIMEOUT_MS / 4));
                 }
-                Ok(Some(Vec::new()))
+                Ok(Vec::new())
             }
-            Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => Ok(Some(Vec::new())),
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionRefused => Ok(Vec::new()),
             Err(e) => Err(Error::io("--gnss", e)),
         }
     }
@@ -362,5 +385,29 @@ mod tests {
         assert_eq!(fixes[0].satellites, Some(9));
         assert!((fixes[1].latency_s - 0.2).abs() < 1e-6);
         assert_eq!(r.counts().nmea.malformed, 1);
+    }
+
+    #[test]
+    fn half_a_sentence_from_a_lost_connection_is_not_joined_to_the_next_one() {
+        let frame = EnuFrame::new(Geodetic {
+            lat_deg: 48.1,
+            lon_deg: 11.5,
+            alt_m: 500.0,
+        });
+        let mut r = GnssReader::new(&GnssConfig {
+            spec: GnssSpec::Tcp("127.0.0.1:1".into()),
+            frame,
+            start_day: Some(navigator::nmea::day_start(2026, 12, 19)),
+            key: None,
+        })
+        .unwrap();
+        let t0 = navigator::nmea::day_start(2026, 12, 19) as f64 + 36_000.0;
+        let good = sentence("GPGGA,100001.00,4807.038,N,01131.000,E,1,09,0.8,545.4,M,46.9,M,,");
+        assert!(r.process(b"$GPGGA,100000.00,4807.0", t0).is_empty());
+        r.restart_line();
+        let fixes = r.process(good.as_bytes(), t0 + 1.1);
+        assert_eq!(fixes.len(), 1);
+        assert_eq!(r.counts().nmea.malformed, 0);
+        assert_eq!(r.counts().nmea.bad_checksum, 0);
     }
 }

@@ -17,6 +17,7 @@ pub mod base_link;
 pub mod base_subscriber;
 pub mod dial;
 pub mod gnss_in;
+pub mod gnss_tcp;
 pub mod link_bounds;
 pub mod mavlink_out;
 pub mod navigation;
@@ -360,7 +361,8 @@ pub fn run_with(
             let tx = nav_tx.clone();
             let d = done.clone();
             let st = stop.clone();
-            s.spawn(move || gnss_thread(transport, reader, tx, &d, &st))
+            let gs = stats.clone();
+            s.spawn(move || gnss_thread(transport, reader, tx, &d, &st, &gs))
         });
         drop(nav_tx);
         // Navigation.
@@ -832,35 +834,47 @@ fn cell_thread(
     let _ = tx.send(NavMsg::CellDone(i));
 }
 
-/// Reads the live GNSS source until the run is done or stopped; a source that fails or closes ends
-/// only this thread (the filter goes on with LTE, and says so). Returns what the parser counted.
+/// Reads the live GNSS source until the run is done or stopped; a TCP source that is lost is dialled
+/// again, a source that fails ends only this thread (the filter goes on with LTE, and says so).
+/// Returns what the parser and the transport counted; the live figures go to `stats` as they change.
 fn gnss_thread(
     mut transport: gnss_in::Transport,
     mut reader: gnss_in::GnssReader,
     tx: Sender<NavMsg>,
     done: &AtomicBool,
     stop: &AtomicBool,
+    stats: &Stats,
 ) -> gnss_in::GnssInCounts {
+    let counts = |reader: &gnss_in::GnssReader, transport: &gnss_in::Transport| {
+        let mut c = reader.counts();
+        c.tcp = transport.tcp_counts();
+        c
+    };
     let mut budgets = link_bounds::PeerBudgets::gnss();
     let mut rate_log = crate::rate_log::RateLog::default();
     let log_clock = Instant::now();
     while !done.load(Ordering::Relaxed) && !stop.load(Ordering::Relaxed) {
         let bytes = match transport.read() {
-            Ok(Some(b)) => b,
-            Ok(None) => {
-                tracing::warn!("GNSS: the source closed the connection");
-                break;
-            }
+            Ok(b) => b,
             Err(e) => {
                 tracing::warn!("GNSS: {e}: no more fixes from it");
                 break;
             }
         };
+        if transport.take_reconnected() {
+            reader.restart_line();
+        }
+        if let Some(t) = transport.tcp_counts() {
+            stats.gnss_redials.store(t.redials, Ordering::Relaxed);
+        }
         if bytes.is_empty() {
             continue;
         }
         if !budgets.admit(transport.peer(), bytes.len() as u64, Instant::now()) {
             reader.count_over_rate(bytes.len());
+            stats
+                .gnss_over_rate_bytes
+                .store(reader.counts().over_rate_bytes, Ordering::Relaxed);
             if rate_log.note(log_clock.elapsed().as_secs_f64()).is_some() {
                 tracing::warn!(
                     peer = ?transport.peer(),
@@ -874,13 +888,17 @@ fn gnss_thread(
         let now = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0.0, |d| d.as_secs_f64());
-        for f in reader.process(&bytes, now) {
+        let fixes = reader.process(&bytes, now);
+        if let Some(sc) = reader.counts().mavlink.signing {
+            stats.gnss_refused.store(sc.refused(), Ordering::Relaxed);
+        }
+        for f in fixes {
             if tx.send(NavMsg::Gnss(f)).is_err() {
-                return reader.counts();
+                return counts(&reader, &transport);
             }
         }
     }
-    reader.counts()
+    counts(&reader, &transport)
 }
 
 fn nav_thread(

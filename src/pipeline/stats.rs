@@ -42,6 +42,11 @@ pub struct Stats {
     pub base_missing: AtomicU64,
     pub base_oversize: AtomicU64,
     pub base_floods: AtomicU64,
+    /// Live GNSS: MAVLink frames refused by signature checking (unsigned, bad signature, replayed,
+    /// stale), bytes dropped over a sender's rate, and TCP/gpsd connections dialled again.
+    pub gnss_refused: AtomicU64,
+    pub gnss_over_rate_bytes: AtomicU64,
+    pub gnss_redials: AtomicU64,
     pub nav_epochs: AtomicU64,
     /// Latencies, s, with the arrival of the samples they measure from.
     latencies_s: Mutex<Vec<(f64, Instant)>>,
@@ -79,6 +84,9 @@ pub struct StatsSnapshot {
     pub base_missing: u64,
     pub base_oversize: u64,
     pub base_floods: u64,
+    pub gnss_refused: u64,
+    pub gnss_over_rate_bytes: u64,
+    pub gnss_redials: u64,
     pub nav_epochs: u64,
     pub latency_p50_s: Option<f64>,
     pub latency_p99_s: Option<f64>,
@@ -175,6 +183,9 @@ impl Stats {
             base_missing: g(&self.base_missing),
             base_oversize: g(&self.base_oversize),
             base_floods: g(&self.base_floods),
+            gnss_refused: g(&self.gnss_refused),
+            gnss_over_rate_bytes: g(&self.gnss_over_rate_bytes),
+            gnss_redials: g(&self.gnss_redials),
             nav_epochs: g(&self.nav_epochs),
             latency_p50_s: pct(0.5),
             latency_p99_s: pct(0.99),
@@ -191,11 +202,21 @@ impl Stats {
 }
 
 impl StatsSnapshot {
-    /// The live line: rates over `dt_s` since `prev`.
+    /// Base-link lines refused for security reasons (authentication, replay, staleness, length, rate).
+    pub fn base_refused(&self) -> u64 {
+        self.base_auth_failed
+            + self.base_replayed
+            + self.base_stale
+            + self.base_oversize
+            + self.base_floods
+    }
+
+    /// The live line: rates over `dt_s` since `prev`. What the links refused is appended only once
+    /// something was (a run without attackers keeps the short line), as running totals.
     pub fn line(&self, prev: &StatsSnapshot, dt_s: f64) -> String {
         let rate = (self.samples_in - prev.samples_in) as f64 / dt_s.max(1e-9);
         let ms = |v: Option<f64>| v.map_or("-".to_string(), |s| format!("{:.1}", s * 1e3));
-        format!(
+        let mut line = format!(
             "stats: in {:.2} Msamples ({:.2} Msps), dropped {} samples ({} chunks), cells locked {}/{}, \
              pseudoranges {}, epochs {}, latency p50 {} ms p99 {} ms",
             self.samples_in as f64 * 1e-6,
@@ -208,6 +229,54 @@ impl StatsSnapshot {
             self.nav_epochs,
             ms(self.latency_p50_s),
             ms(self.latency_p99_s),
-        )
+        );
+        if self.base_refused() > 0 {
+            line += &format!(
+                ", base refused {} (auth {}, replayed {}, stale {}, oversize {}, floods {})",
+                self.base_refused(),
+                self.base_auth_failed,
+                self.base_replayed,
+                self.base_stale,
+                self.base_oversize,
+                self.base_floods
+            );
+        }
+        if self.gnss_refused > 0 || self.gnss_over_rate_bytes > 0 {
+            line += &format!(
+                ", gnss refused {} frames, {} B over rate",
+                self.gnss_refused, self.gnss_over_rate_bytes
+            );
+        }
+        if self.gnss_redials > 0 {
+            line += &format!(", gnss re-dials {}", self.gnss_redials);
+        }
+        line
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_live_line_names_what_the_links_refused_once_they_refused_something() {
+        let quiet = StatsSnapshot::default();
+        let q = quiet.line(&quiet, 1.0);
+        assert!(!q.contains("refused") && !q.contains("re-dials"), "{q}");
+        let hit = StatsSnapshot {
+            base_auth_failed: 3,
+            base_replayed: 2,
+            gnss_refused: 7,
+            gnss_redials: 1,
+            ..StatsSnapshot::default()
+        };
+        let l = hit.line(&quiet, 1.0);
+        assert!(
+            l.contains("base refused 5 (auth 3, replayed 2, stale 0, oversize 0, floods 0)"),
+            "{l}"
+        );
+        assert!(l.contains("gnss refused 7 frames, 0 B over rate"), "{l}");
+        assert!(l.contains("gnss re-dials 1"), "{l}");
     }
 }
