@@ -33,7 +33,10 @@ struct Tally {
     trials: u32,
     found: u32,
     mib: u32,
+    /// Cells reported whose PCI is not on the air (noise only: any cell).
     false_cells: u32,
+    /// The cell on the air reported with its frame timing more than 1 sample off.
+    slips: u32,
 }
 
 fn trial(snr_db: Option<f64>, seed: u64) -> Tally {
@@ -91,12 +94,15 @@ fn trial(snr_db: Option<f64>, seed: u64) -> Tally {
             let e = if d > frame / 2.0 { d - frame } else { d };
             println!("timing: seed {seed} snr {snr} error {e:.3} samples");
         }
+        if c.pci == tc.pci && !ok {
+            t.slips += 1;
+        }
         if ok {
             t.found = 1;
             if c.mib.as_ref().is_some_and(|m| m.n_rb == 25 && m.ports == 1) {
                 t.mib = 1;
             }
-        } else {
+        } else if c.pci != tc.pci {
             t.false_cells += 1;
         }
     }
@@ -125,6 +131,7 @@ fn run_point(snr: Option<f64>, trials: u32, base_seed: u64) -> Tally {
                         acc.found += r.found;
                         acc.mib += r.mib;
                         acc.false_cells += r.false_cells;
+                        acc.slips += r.slips;
                         i += threads;
                     }
                     acc
@@ -140,6 +147,7 @@ fn run_point(snr: Option<f64>, trials: u32, base_seed: u64) -> Tally {
         found: a.found + b.found,
         mib: a.mib + b.mib,
         false_cells: a.false_cells + b.false_cells,
+        slips: a.slips + b.slips,
     })
 }
 
@@ -153,8 +161,8 @@ fn main() {
     }) {
         let t = trial(Some(snr), seed);
         println!(
-            "seed {seed} at {snr} dB: found {} MIB {} wrong {}",
-            t.found, t.mib, t.false_cells
+            "seed {seed} at {snr} dB: found {} MIB {} wrong PCI {} timing slips {}",
+            t.found, t.mib, t.false_cells, t.slips
         );
         return;
     }
@@ -173,8 +181,8 @@ fn main() {
         duration_ms()
     );
     println!(
-        "{:>8} {:>12} {:>10} {:>14}",
-        "SNR_dB", "P(PCI+time)", "P(MIB)", "wrong cells"
+        "{:>8} {:>12} {:>10} {:>10} {:>13}",
+        "SNR_dB", "P(PCI+time)", "P(MIB)", "wrong PCI", "timing slips"
     );
     let mut rows = Vec::new();
     let t0 = std::time::Instant::now();
@@ -184,7 +192,10 @@ fn main() {
         let r = run_point(Some(snr), trials, 1_000_000 * (point + 1));
         let pf = f64::from(r.found) / f64::from(r.trials.max(1));
         let pm = f64::from(r.mib) / f64::from(r.trials.max(1));
-        println!("{snr:8.1} {pf:12.3} {pm:10.3} {:14}", r.false_cells);
+        println!(
+            "{snr:8.1} {pf:12.3} {pm:10.3} {:10} {:13}",
+            r.false_cells, r.slips
+        );
         rows.push((snr, pf, pm));
     }
     let noise_trials: u32 = std::env::var("CELLNAV_NOISE_TRIALS")

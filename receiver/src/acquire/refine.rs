@@ -170,9 +170,23 @@ pub fn refine(y: &[Complex32], pci: u16, cp: CyclicPrefix, frame_start: f64) -> 
     }
     let (crs_slot_presence, crs_slots) =
         slot_presence(&pilots, &ls_symbols, num.fft_size as f64, dtau, dcfo);
+    // The timing again, now coherent over the symbols of a group (their phases aligned by the
+    // refined carrier offset), where that offset is good enough to keep a group coherent.
+    let span = timing_group_slots(sigma);
+    let dtau_fine = if span > 0 {
+        let grouped = coherent_groups(&pilots, &ls_symbols, dcfo, span);
+        ml_delay(
+            &grouped,
+            num.fft_size as f64,
+            CRS_DELAY_RANGE,
+            CRS_DELAY_STEP,
+        )
+    } else {
+        dtau
+    };
     Refined {
         dcfo_hz: dcfo,
-        dtau,
+        dtau: dtau_fine,
         cfo_sigma_hz: sigma,
         crs_presence,
         crs_groups,
@@ -234,6 +248,50 @@ pub fn sss_crs_cfo(y: &[Complex32], pci: u16, cp: CyclicPrefix, frame_start: f64
     }
     (z.norm() > 0.0)
         .then(|| f64::from(z.arg()) * SEARCH_RATE_HZ / (2.0 * std::f64::consts::PI * dt))
+}
+
+/// Slots of CRS symbols combined coherently for the final timing estimate, given the refined carrier
+/// offset's 1-sigma `sigma_hz` (0: none, keep the per-symbol estimate). A group stays coherent while
+/// the offset's error turns its phase by at most TIMING_PHASE_TURNS over the group.
+fn timing_group_slots(sigma_hz: f64) -> i64 {
+    let slot_s = 0.5e-3;
+    let mut span = 0;
+    for s in [1i64, 2, 4, 10] {
+        if sigma_hz.is_finite() && sigma_hz * s as f64 * slot_s <= TIMING_PHASE_TURNS {
+            span = s;
+        }
+    }
+    span
+}
+
+/// Largest phase turn, in cycles, the carrier offset's 1-sigma error may cause across one timing
+/// group: 0.05 cycles (18 degrees) costs under 1.5% of the group's coherent energy.
+const TIMING_PHASE_TURNS: f64 = 0.05;
+
+/// The pilots of `symbols` (with their `pilots`, in time order) merged into groups of `span` slots,
+/// each symbol turned back by the carrier offset `dcfo_hz` to the group's first symbol: one
+/// "symbol" per group for `ml_delay`, which then combines a group's pilots coherently.
+fn coherent_groups(
+    pilots: &[Pilot],
+    symbols: &[PilotSymbol],
+    dcfo_hz: f64,
+    span: i64,
+) -> Vec<PilotSymbol> {
+    let mut out: Vec<PilotSymbol> = Vec::new();
+    let mut i = 0;
+    while i < pilots.len() {
+        let group = pilots[i].slot.div_euclid(span);
+        let t0 = pilots[i].t;
+        let mut g: PilotSymbol = Vec::new();
+        while i < pilots.len() && pilots[i].slot.div_euclid(span) == group {
+            let turn = -2.0 * std::f64::consts::PI * dcfo_hz * (pilots[i].t - t0) / SEARCH_RATE_HZ;
+            let r = Complex32::from_polar(1.0, turn as f32);
+            g.extend(symbols[i].iter().map(|&(f, z)| (f, z * r)));
+            i += 1;
+        }
+        out.push(g);
+    }
+    out
 }
 
 /// The slot-wise CRS presence statistic of `symbols` (with their `pilots`, in time order), at the
