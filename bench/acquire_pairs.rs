@@ -5,6 +5,11 @@
 //! CELLNAV_SEPS="0.3,0.6" (us) and CELLNAV_DBS="0,3,6" (dB) select points; CELLNAV_SNR sets the
 //! stronger cell's per-RE SNR; CELLNAV_DF_HZ the spread of their carrier offsets (+-100 Hz); CELLNAV_LIST_MISSES=1 prints each trial that missed a cell;
 //! CELLNAV_SEED=<seed> runs that one trial (with CELLNAV_LOG=receiver=debug for its trace).
+//! CELLNAV_FIGURE=1 draws docs/figures/acquire_pairs.svg: 0.02-1.5 us, 0 and 6 dB apart, the stronger
+//! cell at 10, 0 and -4 dB per RE.
+
+#[path = "plot.rs"]
+mod plot;
 
 use rand::{Rng, SeedableRng};
 use receiver::acquire::{acquire, AcquireConfig};
@@ -165,17 +170,32 @@ fn main() {
     if let Ok(filter) = tracing_subscriber::EnvFilter::try_from_env("CELLNAV_LOG") {
         tracing_subscriber::fmt().with_env_filter(filter).init();
     }
-    let seps = list("CELLNAV_SEPS", &[0.3, 0.45, 0.6, 0.9, 1.2, 1.5]);
+    let figure = std::env::var_os("CELLNAV_FIGURE").is_some();
+    let seps = if figure {
+        vec![0.02, 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.9, 1.2, 1.5]
+    } else {
+        list("CELLNAV_SEPS", &[0.3, 0.45, 0.6, 0.9, 1.2, 1.5])
+    };
     let dbs = list("CELLNAV_DBS", &[0.0, 3.0, 6.0]);
+    // The figure: where the pair test gives out, at lower SNRs of the stronger cell, 0 and 6 dB apart.
+    let cases: Vec<(f64, f64)> = if figure {
+        [10.0, 0.0, -4.0]
+            .iter()
+            .flat_map(|&s| [(s, 0.0), (s, 6.0)])
+            .collect()
+    } else {
+        dbs.iter().map(|&d| (snr, d)).collect()
+    };
+    println!("pairs sharing N_ID_2: 25 PRB, 7.68 Msps, 40 ms, {trials} trials per point");
     println!(
-        "pairs sharing N_ID_2: 25 PRB, 7.68 Msps, 40 ms, stronger cell {snr} dB per RE, {trials} trials per point"
-    );
-    println!(
-        "{:>8} {:>8} {:>10} {:>10} {:>10} {:>8} {:>6}",
-        "sep_us", "diff_dB", "found", "stronger", "weaker", "neither", "wrong"
+        "{:>8} {:>8} {:>8} {:>10} {:>10} {:>10} {:>8} {:>6}",
+        "snr_dB", "sep_us", "diff_dB", "found", "stronger", "weaker", "neither", "wrong"
     );
     let t0 = std::time::Instant::now();
-    for &diff in &dbs {
+    let colors = ["#1f77b4", "#d62728", "#2ca02c"];
+    let mut curves: Vec<plot::Series> = Vec::new();
+    for (k, &(snr, diff)) in cases.iter().enumerate() {
+        let mut found = Vec::new();
         for &sep in &seps {
             let seed = 1_000_000 * (1 + (sep * 100.0).round() as u64) + 10_000 * diff as u64;
             let r = match std::env::var("CELLNAV_SEED")
@@ -187,13 +207,42 @@ fn main() {
             };
             let n = f64::from(r.trials.max(1));
             println!(
-                "{sep:8.2} {diff:8.1} {:10.3} {:10.3} {:10.3} {:8} {:6}",
+                "{snr:8.1} {sep:8.2} {diff:8.1} {:10.3} {:10.3} {:10.3} {:8} {:6}",
                 f64::from(r.found) / f64::from(r.cells.max(1)),
                 f64::from(r.stronger) / n,
                 f64::from(r.weaker) / n,
                 r.neither,
                 r.wrong
             );
+            found.push((sep, f64::from(r.found) / f64::from(r.cells.max(1))));
+        }
+        curves.push(plot::Series {
+            name: if diff > 0.0 {
+                format!("{snr} dB/RE, {diff} dB weaker")
+            } else {
+                format!("{snr} dB/RE, equal")
+            },
+            color: colors[(k / 2) % colors.len()],
+            dashed: diff > 0.0,
+            points_only: false,
+            xy: found,
+        });
+    }
+    if figure {
+        let chart = plot::Chart {
+            title: format!(
+                "Two cells sharing N_ID_2, 25 PRB, 40 ms; legend: the stronger cell's SNR, the other's ({trials} trials)"
+            ),
+            x_label: "delay separation (us)".into(),
+            y_label: "fraction of pair cells found (PCI, timing within 0.5 sample)".into(),
+            x: (0.0, 1.6, 0.2),
+            y: (0.0, 1.0, 0.2),
+        };
+        let out =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/figures/acquire_pairs.svg");
+        match std::fs::write(&out, plot::svg(&chart, &curves)) {
+            Ok(()) => println!("wrote {}", out.display()),
+            Err(e) => println!("{}: {e}", out.display()),
         }
     }
     println!("elapsed {:.1} s", t0.elapsed().as_secs_f64());

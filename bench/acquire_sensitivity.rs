@@ -6,14 +6,17 @@
 //! mode; no plot). CELLNAV_LIST_MISSES=1 prints each trial that missed its cell, with what was found.
 //! CELLNAV_MS=<ms> sets the capture length (default 40 ms), all of it searched; CELLNAV_NOISE_TRIALS
 //! the number of noise-only captures (default: CELLNAV_TRIALS). CELLNAV_SEED=<snr>:<seed> runs that
-//! one trial (with CELLNAV_LOG=receiver=debug for its trace).
+//! one trial (with CELLNAV_LOG=receiver=debug for its trace). CELLNAV_FIGURE=1 draws
+//! docs/figures/acquire_sensitivity.svg instead: 40 ms, 200 ms and 1 s captures (CELLNAV_TRIALS per
+//! point, a quarter of them at 1 s).
 
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use receiver::acquire::{acquire, AcquireConfig};
 use receiver::synth::{generate, CellSpec, SynthConfig};
 use receiver::Complex32;
-use std::fmt::Write as _;
+#[path = "plot.rs"]
+mod plot;
 
 const FS: f64 = 7.68e6;
 /// Capture length unless CELLNAV_MS says otherwise, ms: one BCH period.
@@ -39,10 +42,10 @@ struct Tally {
     slips: u32,
 }
 
-fn trial(snr_db: Option<f64>, seed: u64) -> Tally {
+fn trial(snr_db: Option<f64>, seed: u64, ms: f64) -> Tally {
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let cfg_acq = AcquireConfig {
-        max_window_ms: duration_ms(),
+        max_window_ms: ms,
         ..AcquireConfig::default()
     };
     let mut t = Tally {
@@ -50,7 +53,7 @@ fn trial(snr_db: Option<f64>, seed: u64) -> Tally {
         ..Tally::default()
     };
     let Some(snr) = snr_db else {
-        let n = (FS * duration_ms() * 1e-3) as usize;
+        let n = (FS * ms * 1e-3) as usize;
         let x: Vec<Complex32> = (0..n)
             .map(|_| {
                 Complex32::new(
@@ -69,7 +72,7 @@ fn trial(snr_db: Option<f64>, seed: u64) -> Tally {
     cell.sfn = rng.gen_range(0..1024u16);
     let cfg = SynthConfig {
         sample_rate: Some(FS),
-        duration_ms: duration_ms(),
+        duration_ms: ms,
         snr_db: Some(snr),
         seed,
         center_frequency: Some(1.955e9),
@@ -115,7 +118,7 @@ fn trial(snr_db: Option<f64>, seed: u64) -> Tally {
     t
 }
 
-fn run_point(snr: Option<f64>, trials: u32, base_seed: u64) -> Tally {
+fn run_point(snr: Option<f64>, trials: u32, base_seed: u64, ms: f64) -> Tally {
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
         .max(1) as u32;
@@ -126,7 +129,7 @@ fn run_point(snr: Option<f64>, trials: u32, base_seed: u64) -> Tally {
                     let mut acc = Tally::default();
                     let mut i = k;
                     while i < trials {
-                        let r = trial(snr, base_seed + u64::from(i));
+                        let r = trial(snr, base_seed + u64::from(i), ms);
                         acc.trials += r.trials;
                         acc.found += r.found;
                         acc.mib += r.mib;
@@ -159,7 +162,7 @@ fn main() {
         let (a, b) = v.split_once(':')?;
         Some((a.parse::<f64>().ok()?, b.parse::<u64>().ok()?))
     }) {
-        let t = trial(Some(snr), seed);
+        let t = trial(Some(snr), seed, duration_ms());
         println!(
             "seed {seed} at {snr} dB: found {} MIB {} wrong PCI {} timing slips {}",
             t.found, t.mib, t.false_cells, t.slips
@@ -170,6 +173,10 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(200);
+    if std::env::var_os("CELLNAV_FIGURE").is_some() {
+        figure(trials);
+        return;
+    }
     let quick: Option<Vec<f64>> = std::env::var("CELLNAV_SNRS")
         .ok()
         .map(|v| v.split(',').filter_map(|s| s.trim().parse().ok()).collect());
@@ -187,9 +194,7 @@ fn main() {
     let mut rows = Vec::new();
     let t0 = std::time::Instant::now();
     for &snr in &snrs {
-        // The seeds follow the SNR, not its position, so that a quick run repeats the full one's trials.
-        let point = ((snr + 16.0) / 2.0).round().max(0.0) as u64;
-        let r = run_point(Some(snr), trials, 1_000_000 * (point + 1));
+        let r = run_point(Some(snr), trials, seed_of(snr), duration_ms());
         let pf = f64::from(r.found) / f64::from(r.trials.max(1));
         let pm = f64::from(r.mib) / f64::from(r.trials.max(1));
         println!(
@@ -202,7 +207,7 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(trials);
-    let fa = run_point(None, noise_trials, 99_000_000);
+    let fa = run_point(None, noise_trials, 99_000_000, duration_ms());
     println!(
         "noise only: {} of {} captures gave a cell (false-alarm rate {:.3})",
         fa.false_cells,
@@ -213,46 +218,121 @@ fn main() {
     if quick.is_some() {
         return;
     }
-    let mut svg = String::new();
-    let (px, py, pw, ph) = (60.0, 30.0, 560.0, 300.0);
-    let _ = write!(svg, "<svg xmlns='http://www.w3.org/2000/svg' width='660' height='400' font-family='sans-serif' font-size='12'>");
-    let _ = write!(svg, "<text x='{px}' y='20'>Acquisition, 25 PRB, {} ms: P(PCI and timing) solid, P(MIB) dashed vs per-RE SNR (dB)</text>", duration_ms());
-    let _ = write!(
-        svg,
-        "<rect x='{px}' y='{py}' width='{pw}' height='{ph}' fill='none' stroke='black'/>"
-    );
-    for (k, s) in snrs.iter().enumerate().step_by(2) {
-        let x = px + k as f64 / (snrs.len() - 1) as f64 * pw;
-        let _ = write!(svg, "<text x='{x}' y='{}'>{s}</text>", py + ph + 15.0);
-    }
-    for (idx, dash) in [(1usize, ""), (2usize, " stroke-dasharray='6,4'")] {
-        let pts: Vec<String> = rows
-            .iter()
-            .enumerate()
-            .map(|(k, r)| {
-                let v = if idx == 1 { r.1 } else { r.2 };
-                format!(
-                    "{:.1},{:.1}",
-                    px + k as f64 / (rows.len() - 1) as f64 * pw,
-                    py + ph - v * ph
-                )
-            })
-            .collect();
-        let _ = write!(
-            svg,
-            "<polyline fill='none' stroke='#1f77b4' stroke-width='2'{dash} points='{}'/>",
-            pts.join(" ")
-        );
-    }
-    let _ = write!(
-        svg,
-        "<text x='10' y='{}'>1.0</text><text x='10' y='{}'>0.0</text></svg>",
-        py + 10.0,
-        py + ph
-    );
+    // The plain run's own picture (one duration); `CELLNAV_FIGURE=1` draws the docs' figure instead.
+    let chart = plot::Chart {
+        title: format!(
+            "Acquisition, 25 PRB, {} ms, {trials} trials per point",
+            duration_ms()
+        ),
+        x_label: "per-RE SNR (dB)".into(),
+        y_label: "fraction of trials".into(),
+        x: (-16.0, 0.0, 2.0),
+        y: (0.0, 1.0, 0.2),
+    };
+    let series = vec![
+        series(
+            "PCI and timing",
+            "#1f77b4",
+            false,
+            rows.iter().map(|r| (r.0, r.1)),
+        ),
+        series("MIB", "#1f77b4", true, rows.iter().map(|r| (r.0, r.2))),
+    ];
     let out =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/acquire_sensitivity.svg");
-    if std::fs::write(&out, svg).is_ok() {
+    if std::fs::write(&out, plot::svg(&chart, &series)).is_ok() {
         println!("wrote {}", out.display());
+    }
+}
+
+/// The seeds follow the SNR, not its position, so that a quick run repeats the full one's trials.
+fn seed_of(snr: f64) -> u64 {
+    let point = ((snr + 16.0) / 2.0).round().max(0.0) as u64;
+    1_000_000 * (point + 1)
+}
+
+fn series(
+    name: &str,
+    color: &'static str,
+    dashed: bool,
+    xy: impl Iterator<Item = (f64, f64)>,
+) -> plot::Series {
+    plot::Series {
+        name: name.into(),
+        color,
+        dashed,
+        points_only: false,
+        xy: xy.collect(),
+    }
+}
+
+/// docs/figures/acquire_sensitivity.svg: found and MIB against SNR from 40 ms, found from 200 ms and 1 s.
+fn figure(trials: u32) {
+    let mut all = Vec::new();
+    for (ms, snrs, color, mib) in [
+        (
+            40.0,
+            (-8..=0).map(|i| 2.0 * f64::from(i)).collect::<Vec<_>>(),
+            "#1f77b4",
+            true,
+        ),
+        (
+            200.0,
+            (-10..=-6).map(|i| 2.0 * f64::from(i)).collect(),
+            "#d62728",
+            false,
+        ),
+        (1000.0, vec![-22.0, -20.0, -18.0], "#2ca02c", false),
+    ] {
+        let n = if ms > 500.0 {
+            (trials / 4).max(10)
+        } else {
+            trials
+        };
+        let rows: Vec<(f64, Tally)> = snrs
+            .iter()
+            .map(|&snr| (snr, run_point(Some(snr), n, seed_of(snr), ms)))
+            .collect();
+        for (snr, r) in &rows {
+            println!(
+                "{ms:6} ms {snr:6.1} dB: found {:.3} MIB {:.3} wrong PCI {} slips {} ({} trials)",
+                f64::from(r.found) / f64::from(r.trials.max(1)),
+                f64::from(r.mib) / f64::from(r.trials.max(1)),
+                r.false_cells,
+                r.slips,
+                r.trials
+            );
+        }
+        let frac = |v: u32, r: &Tally| f64::from(v) / f64::from(r.trials.max(1));
+        all.push(series(
+            &format!("found, {ms} ms"),
+            color,
+            false,
+            rows.iter().map(|(s, r)| (*s, frac(r.found, r))),
+        ));
+        if mib {
+            all.push(series(
+                &format!("MIB, {ms} ms"),
+                color,
+                true,
+                rows.iter().map(|(s, r)| (*s, frac(r.mib, r))),
+            ));
+        }
+    }
+    let chart = plot::Chart {
+        title: format!(
+            "Blind acquisition, 25 PRB, 7.68 Msps, CFO +-20 kHz: PCI and timing (1 sample), MIB ({trials} trials; 1 s: {})",
+            (trials / 4).max(10)
+        ),
+        x_label: "per-RE SNR (dB)".into(),
+        y_label: "fraction of trials".into(),
+        x: (-22.0, 0.0, 2.0),
+        y: (0.0, 1.0, 0.2),
+    };
+    let out = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("docs/figures/acquire_sensitivity.svg");
+    match std::fs::write(&out, plot::svg(&chart, &all)) {
+        Ok(()) => println!("wrote {}", out.display()),
+        Err(e) => println!("{}: {e}", out.display()),
     }
 }

@@ -2,7 +2,7 @@
 //! must not become a flood of log lines, and the reader still learns how many there were.
 
 /// Shortest interval between two log lines of one kind, s: one a second keeps a log readable under
-/// a flood and still shows within a second that something is wrong (issue 22's "within a second").
+/// a flood and still shows within a second that something is wrong (docs/security.md: a wrong key shows within a second).
 pub const LOG_EVERY_S: f64 = 1.0;
 
 /// Counts one kind of event and says when to log it: the first at once, then at most every

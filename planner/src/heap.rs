@@ -2,7 +2,8 @@
 //! heap stays the size of the search frontier instead of collecting every stale duplicate.
 //!
 //! Why: with `std::collections::BinaryHeap` and lazy deletion, A* on the Delft benchmark spent 55% of
-//! its time in `pop` on a heap of stale entries far larger than the cache (perf, session 2).
+//! its time in `pop` on a heap of stale entries far larger than the cache (measured
+//! with perf).
 
 /// A heap entry: priority `f` (smaller first), ties to the larger `g` (deeper nodes first, which
 /// settles fewer nodes in A*). Equal (f, g) keep their heap order, which is deterministic.

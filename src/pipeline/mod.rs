@@ -68,7 +68,7 @@ use std::time::{Duration, Instant};
 use tracking::TrackingStage;
 
 /// Default chunk length, s of samples: 4 ms keeps the chunking's share of the latency small (target
-/// p99 <= 50 ms, issue 7) at a few hundred channel messages per second.
+/// p99 <= 50 ms, docs/pipeline.md) at a few hundred channel messages per second.
 pub const CHUNK_S: f64 = 0.004;
 /// Smallest chunk, samples (per-message overhead at low rates).
 pub const MIN_CHUNK_SAMPLES: usize = 4096;

@@ -1,4 +1,4 @@
-//! Test-only fault injection for the reliability tests that run the real binary (issue 9 item 3):
+//! Test-only fault injection for the reliability tests that run the real binary:
 //! environment variables read once, at the first pipeline run of the process. Unset, nothing changes.
 //!
 //! * `CELLNAV_TEST_SINK_STALL_MS=N`: the sink sleeps N ms before its first result (a stalled sink).

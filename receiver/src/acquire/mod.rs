@@ -34,14 +34,11 @@ const PEAK_EXCLUSION: usize = 4;
 /// the best of 336 hypotheses beats the runner-up by < 1.3 in 99% of trials (measured, 40 ms captures).
 const SSS_MIN_RATIO: f64 = 1.3;
 /// False-alarm probability of the CRS presence test (`refine::Refined::crs_presence`, Gamma(K, 1)/K
-/// without the cell's CRS) that every cell without a CRC-passing MIB must pass. A strong cell's PSS
-/// correlation sidelobes (its data and CP about the PSS, lags within a few hundred samples of its own)
-/// pass the noise-referenced PSS threshold over long windows, and the SSS of a sector-like hypothesis
-/// (another N_ID_2 at that timing) shares the strong cell's N_ID_1 structure enough to pass
-/// SSS_MIN_RATIO: measured, 9 phantom cells (PSR 1.8-4.3, no MIB) in 240 single-cell 200 ms captures at
-/// -10..+10 dB per RE; at 40 ms and -10..-6 dB, 1-2 wrong cells per 200 trials (Zadoff-Chu ghosts that
-/// then blocked the true cell by their carrier offset). Their CRS is absent; a real cell's is 1.45x its
-/// noise expectation at -10 dB per RE. 1e-4 per candidate leaves room for the delay search's maximum.
+/// without the cell's CRS) that every cell without a CRC-passing MIB must pass. It is needed because a
+/// strong cell's PSS sidelobes and Zadoff-Chu images pass the PSS threshold, and a sector-like SSS
+/// hypothesis at that timing can pass SSS_MIN_RATIO, but such a phantom has no CRS; a real cell's
+/// statistic is 1.45x its noise expectation at -10 dB per RE (measured: docs/acquisition.md, step 8).
+/// 1e-4 per candidate leaves room for the delay search's maximum.
 const CRS_FALSE_ALARM: f64 = 1e-4;
 
 /// All cells in one capture are seen through the same receiver oscillator, so their carrier offsets
@@ -73,14 +70,6 @@ const MAX_HALFBAND_PASS_HZ: f64 = 800e3;
 /// far; a round that finds nothing ends them. Three rounds reach a cell under three others, more
 /// than the cases (two cells of one N_ID_2, a cell 6 dB under another, three cells) need.
 const CANCEL_ROUNDS: usize = 3;
-/// Carrier offsets searched after cancellation, +- Hz about the strongest cell's: that one alone.
-/// The cells agree within CFO_COMMON_TOL_HZ (typically a few hundred Hz: eNodeB error and Doppler),
-/// and 2 kHz off costs |sinc(2 kHz * 66.7 us)|^2 = 0.25 dB, less than the 3 offsets over +-2 kHz
-/// cost in time (a third of the residual search each).
-const RESEARCH_CFO_MAX_HZ: f64 = 0.0;
-/// The grid step of that search (irrelevant with a single offset; the searcher needs one).
-const RESEARCH_CFO_STEP_HZ: f64 = 2_000.0;
-
 /// Lags per root rescored coherently over half-frames after the full search: the strongest of the
 /// non-coherent surface, where a cell that its threshold misses by a few tenths still ranks.
 const COHERENT_PER_ROOT: usize = 8;
@@ -342,12 +331,12 @@ fn surface_threshold(surface: &PssSurface, pfa: f64) -> f64 {
     grid_threshold(surface.half_frames, surface.cfos.len(), pfa)
 }
 
-/// The single-offset searcher of the search at a known common carrier offset.
+/// The searcher after cancellation, at the strongest cell's carrier offset alone: the cells agree
+/// within CFO_COMMON_TOL_HZ (typically a few hundred Hz: eNodeB error and Doppler), and 2 kHz off
+/// costs |sinc(2 kHz * 66.7 us)|^2 = 0.25 dB, less than three offsets over +-2 kHz would cost in
+/// time (a third of the residual search each).
 fn research_searcher() -> Result<std::sync::Arc<PssSearcher>> {
-    PssSearcher::shared(&PssSearchConfig {
-        cfo_max_hz: RESEARCH_CFO_MAX_HZ,
-        cfo_step_hz: RESEARCH_CFO_STEP_HZ,
-    })
+    PssSearcher::shared(&PssSearchConfig::single_offset())
 }
 
 /// The early search: the wide search over the first EARLY_HALF_FRAMES half-frames of `y` (without

@@ -71,6 +71,17 @@ pub struct PssSearchConfig {
     pub cfo_step_hz: f64,
 }
 
+impl PssSearchConfig {
+    /// One carrier offset only, the signal's own centre: the search once a common offset is known
+    /// and removed (the step is then unused; any valid one serves).
+    pub fn single_offset() -> Self {
+        PssSearchConfig {
+            cfo_max_hz: 0.0,
+            cfo_step_hz: 2_000.0,
+        }
+    }
+}
+
 impl Default for PssSearchConfig {
     fn default() -> Self {
         PssSearchConfig {
