@@ -283,26 +283,41 @@ fn sss_to_pss(cp: CyclicPrefix) -> usize {
 /// cells sharing the peak), strongest first, each with its ratio to the strongest N_ID_1 not
 /// returned. Empty if no half-frame fits.
 pub fn detect_sss(y: &[Complex32], n_id_2: u8, lag: usize, pair_ratio: f32) -> Vec<SyncResult> {
-    let mut best: Vec<SyncResult> = Vec::new();
-    let mut best_metric = 0.0;
+    // The CP is decided on the single-cell metric first, so that the pair search (the costly part)
+    // runs only for the CP that wins, never for the other hypothesis, whose SSS never stands out.
+    let mut best: Option<CpHypothesis> = None;
     for cp in [CyclicPrefix::Normal, CyclicPrefix::Extended] {
-        if let Some((r, m)) = detect_sss_cp(y, n_id_2, lag, cp, pair_ratio) {
-            if m > best_metric {
-                best_metric = m;
-                best = r;
+        if let Some(h) = sss_hypothesis(y, n_id_2, lag, cp) {
+            if h.metric > best.as_ref().map_or(0.0, |b| b.metric) {
+                best = Some(h);
             }
         }
     }
-    best
+    best.map(|h| h.decide(n_id_2, pair_ratio))
+        .unwrap_or_default()
 }
 
-fn detect_sss_cp(
+/// One CP hypothesis of a PSS peak: its half-frames after the fractional timing, the per-N_ID_1
+/// coherent SSS metrics, and its score for the CP decision.
+struct CpHypothesis {
+    num: Numerology,
+    cp: CyclicPrefix,
+    occ: Vec<Occurrence>,
+    back: usize,
+    tau: f64,
+    snr: f64,
+    /// Per N_ID_1: the larger parity's magnitude and both parities' metrics.
+    per_id: Vec<(f32, [Complex32; 2])>,
+    /// The best N_ID_1's metric over the channel energy: the CP decision's score.
+    metric: f64,
+}
+
+fn sss_hypothesis(
     y: &[Complex32],
     n_id_2: u8,
     lag: usize,
     cp: CyclicPrefix,
-    pair_ratio: f32,
-) -> Option<(Vec<SyncResult>, f64)> {
+) -> Option<CpHypothesis> {
     let num = Numerology::central_6rb(cp);
     let mut demod = OfdmDemodulator::new(&num);
     let p = pss_sequence(n_id_2);
@@ -396,62 +411,94 @@ fn detect_sss_cp(
         })
         .collect();
     let coherent: Vec<f32> = per_id.iter().map(|p| p.0).collect();
-    // A runner-up is always a different N_ID_1: the same one at the other parity is the same cell
-    // seen with a swapped subframe hypothesis.
-    let [c0, c1, _] = top3(&coherent)?;
-    let dt = back as f64 / SEARCH_RATE_HZ;
-    let frame_len = (2 * HALF_FRAME) as f64;
-    let result = |i: usize, parity: usize, delay: f64, ratio: f32, shared_peak: bool| {
-        let c = per_id[i].1[parity];
-        let cfo_residual_hz = -f64::from(c.arg()) / (2.0 * std::f64::consts::PI * dt);
-        // Occurrence j is subframe 0 when (j + parity) is even: with parity 1 the first occurrence
-        // is subframe 5 and subframe 0's PSS lay one half-frame earlier.
-        let pss_body0 = occ[0].pss_body as f64 - (parity * HALF_FRAME) as f64 + tau + delay;
-        let frame_start = (pss_body0 - num.symbol_body_start(pss_symbol_in_slot(cp)) as f64)
-            .rem_euclid(frame_len);
-        SyncResult {
-            n_id_1: i as u16,
-            n_id_2,
+    let [c0, _, _] = top3(&coherent)?;
+    // Normalise the metric by the channel energy so that the two CP hypotheses compare fairly.
+    let energy: f32 = occ.iter().map(|o| o.h.norm()).sum::<f32>().max(1e-30);
+    let metric = f64::from(coherent[c0] / energy);
+    Some(CpHypothesis {
+        num,
+        cp,
+        occ,
+        back,
+        tau,
+        snr,
+        per_id,
+        metric,
+    })
+}
+
+impl CpHypothesis {
+    /// The best N_ID_1, and the two strongest when no N_ID_1 stands out against the PSS channel but
+    /// two stand out without it (see [`detect_sss`]).
+    fn decide(self, n_id_2: u8, pair_ratio: f32) -> Vec<SyncResult> {
+        let CpHypothesis {
+            num,
             cp,
-            frame_start,
-            cfo_residual_hz,
-            sss_ratio: f64::from(ratio),
-            snr_db: 10.0 * snr.log10(),
-            occurrences: occ.len(),
-            shared_peak,
-        }
-    };
-    let better_parity = |i: usize| usize::from(per_id[i].1[1].norm() > per_id[i].1[0].norm());
-    let ratio = |a: f32, b: f32| a / b.max(1e-30);
-    let mut found = Vec::with_capacity(2);
-    if ratio(coherent[c0], coherent[c1]) >= pair_ratio {
-        found.push(result(
-            c0,
-            better_parity(c0),
-            0.0,
-            ratio(coherent[c0], coherent[c1]),
-            false,
-        ));
-    } else {
-        // No N_ID_1 stands out against the PSS's channel: perhaps two cells of this N_ID_2 share
-        // the PSS peak (`pair_decision`).
-        match pair_decision(&num, &occ, table, pair_ratio) {
-            Some(pair) => {
-                for (id, parity, delay, r) in pair {
-                    found.push(result(id, parity, delay, r, true));
-                }
+            occ,
+            back,
+            tau,
+            snr,
+            per_id,
+            ..
+        } = self;
+        let table = sss_table(n_id_2);
+        let coherent: Vec<f32> = per_id.iter().map(|p| p.0).collect();
+        // A runner-up is always a different N_ID_1: the same one at the other parity is the same cell
+        // seen with a swapped subframe hypothesis.
+        let Some([c0, c1, _]) = top3(&coherent) else {
+            return Vec::new();
+        };
+        let dt = back as f64 / SEARCH_RATE_HZ;
+        let frame_len = (2 * HALF_FRAME) as f64;
+        let result = |i: usize, parity: usize, delay: f64, ratio: f32, shared_peak: bool| {
+            let c = per_id[i].1[parity];
+            let cfo_residual_hz = -f64::from(c.arg()) / (2.0 * std::f64::consts::PI * dt);
+            // Occurrence j is subframe 0 when (j + parity) is even: with parity 1 the first occurrence
+            // is subframe 5 and subframe 0's PSS lay one half-frame earlier.
+            let pss_body0 = occ[0].pss_body as f64 - (parity * HALF_FRAME) as f64 + tau + delay;
+            let frame_start = (pss_body0 - num.symbol_body_start(pss_symbol_in_slot(cp)) as f64)
+                .rem_euclid(frame_len);
+            SyncResult {
+                n_id_1: i as u16,
+                n_id_2,
+                cp,
+                frame_start,
+                cfo_residual_hz,
+                sss_ratio: f64::from(ratio),
+                snr_db: 10.0 * snr.log10(),
+                occurrences: occ.len(),
+                shared_peak,
             }
-            None => found.push(result(
+        };
+        let better_parity = |i: usize| usize::from(per_id[i].1[1].norm() > per_id[i].1[0].norm());
+        let ratio = |a: f32, b: f32| a / b.max(1e-30);
+        let mut found = Vec::with_capacity(2);
+        if ratio(coherent[c0], coherent[c1]) >= pair_ratio {
+            found.push(result(
                 c0,
                 better_parity(c0),
                 0.0,
                 ratio(coherent[c0], coherent[c1]),
                 false,
-            )),
+            ));
+        } else {
+            // No N_ID_1 stands out against the PSS's channel: perhaps two cells of this N_ID_2 share
+            // the PSS peak (`pair_decision`).
+            match pair_decision(&num, &occ, table, pair_ratio) {
+                Some(pair) => {
+                    for (id, parity, delay, r) in pair {
+                        found.push(result(id, parity, delay, r, true));
+                    }
+                }
+                None => found.push(result(
+                    c0,
+                    better_parity(c0),
+                    0.0,
+                    ratio(coherent[c0], coherent[c1]),
+                    false,
+                )),
+            }
         }
+        found
     }
-    let m0 = coherent[c0];
-    // Normalise the metric by the channel energy so that the two CP hypotheses compare fairly.
-    let energy: f32 = occ.iter().map(|o| o.h.norm()).sum::<f32>().max(1e-30);
-    Some((found, f64::from(m0 / energy)))
 }
