@@ -2,6 +2,7 @@
 //! table, lambda_max feasibility, and the constrained shortest path over a 3-D grid.
 
 pub mod building;
+pub mod city_gen;
 pub mod error;
 pub mod map;
 mod map_boxes;
@@ -20,6 +21,7 @@ pub mod grid;
 pub mod heap;
 pub mod hull;
 pub mod index;
+pub mod lazy;
 pub mod multipath;
 pub mod planner;
 pub mod render;

@@ -102,14 +102,14 @@ pub fn request_warnings(
     out
 }
 
-fn describe(p: V3) -> String {
+pub(crate) fn describe(p: V3) -> String {
     format!("({:.1}, {:.1}, {:.1})", p[0], p[1], p[2])
 }
 
-fn pcis(t: &Table, mask: u32) -> String {
-    let v: Vec<String> = (0..t.towers.len())
+fn pcis(towers: &[Tower], mask: u32) -> String {
+    let v: Vec<String> = (0..towers.len())
         .filter(|m| mask & (1 << m) != 0)
-        .map(|m| t.towers[m].pci.to_string())
+        .map(|m| towers[m].pci.to_string())
         .collect();
     if v.is_empty() {
         "none".into()
@@ -120,12 +120,22 @@ fn pcis(t: &Table, mask: u32) -> String {
 
 /// Why a point cannot be used: names the flagged towers and lambda_max there.
 pub fn explain_point(t: &Table, idx: usize, cfg: &PlannerConfig) -> String {
-    let p = t.grid.point(idx);
-    let clean = t.clean(idx);
-    let towers: Vec<V3> = t.towers.iter().map(|x| x.pos).collect();
+    explain_flags(t.grid.point(idx), &t.towers, t.flags[idx], cfg)
+}
+
+/// [`explain_point`] from a point's position and flags (bit m NLOS, bit 32 + m multipath).
+pub fn explain_flags(p: V3, towers: &[Tower], flags: u64, cfg: &PlannerConfig) -> String {
+    let all = if towers.len() == 32 {
+        u32::MAX
+    } else {
+        (1u32 << towers.len()) - 1
+    };
+    let (nlos, multipath) = (flags as u32, (flags >> 32) as u32);
+    let clean = !(nlos | multipath) & all;
+    let pos: Vec<V3> = towers.iter().map(|x| x.pos).collect();
     let j = feasibility::information(
         p,
-        &towers,
+        &pos,
         clean,
         cfg.gnss_sigma_h_m,
         cfg.gnss_sigma_v_m,
@@ -140,13 +150,13 @@ pub fn explain_point(t: &Table, idx: usize, cfg: &PlannerConfig) -> String {
     };
     format!(
         "towers NLOS there: {}; towers in a multipath volume there: {}; clean: {}; {lam}",
-        pcis(t, t.nlos(idx)),
-        pcis(t, t.multipath(idx)),
-        pcis(t, clean)
+        pcis(towers, nlos),
+        pcis(towers, multipath),
+        pcis(towers, clean)
     )
 }
 
-fn locate(name: &str, p: V3, grid: &Grid, map: &Map) -> Result<usize> {
+pub(crate) fn locate(name: &str, p: V3, grid: &Grid, map: &Map) -> Result<usize> {
     if let Some(b) = map.building_at(p) {
         return Err(Error::Infeasible(format!(
             "{name} {} is inside building {}",

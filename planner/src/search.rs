@@ -5,6 +5,7 @@ use crate::building::{norm, sub, Building, V3};
 use crate::grid::Grid;
 use crate::heap::IndexedHeap;
 use crate::index::{BuildingIndex, Scratch};
+use rayon::prelude::*;
 
 /// The result of a search.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,12 +35,13 @@ impl<'a> Space<'a> {
         buildings: &'a [Building],
         index: &'a BuildingIndex,
     ) -> Space<'a> {
-        let mut cand = Vec::new();
+        // In parallel: one index query per column, a million of them over 2 x 2 km at 2 m.
         let near_top = (0..grid.columns())
-            .map(|c| {
+            .into_par_iter()
+            .map_init(Vec::new, |cand, c| {
                 let xy = grid.column_xy(c);
                 let r = grid.res;
-                index.candidates([xy[0] - r, xy[1] - r, xy[0] + r, xy[1] + r], &mut cand);
+                index.candidates([xy[0] - r, xy[1] - r, xy[0] + r, xy[1] + r], cand);
                 // Only buildings whose box reaches the square a step from this column can sweep through.
                 cand.iter()
                     .filter(|&&b| {
@@ -109,17 +111,57 @@ impl Heuristic {
     }
 }
 
+/// Node state in a search: not asked yet (lazy labelling), usable and not settled, settled or unusable.
+const UNKNOWN: u8 = 0;
+const OPEN: u8 = 1;
+const CLOSED: u8 = 2;
+
 /// Dijkstra (`Heuristic::Zero`) or A* from `start` to `goal` over usable nodes.
 pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: Heuristic) -> Option<Path> {
+    let open = space
+        .usable
+        .iter()
+        .map(|&u| if u { OPEN } else { CLOSED })
+        .collect();
+    // Every node's state is known up front, so the oracle is never asked.
+    search(space, start, goal, heuristic, open, |v| space.usable[v])
+}
+
+/// As [`shortest`], with `usable(node)` asked the first time the search reaches a node instead of
+/// `space.usable` (which is ignored): the lazy table labels only what is reached. Same answers, same order of
+/// expansion, hence the same path as [`shortest`] over the same usable set.
+pub fn shortest_lazy(
+    space: &Space,
+    start: usize,
+    goal: usize,
+    heuristic: Heuristic,
+    usable: impl FnMut(usize) -> bool,
+) -> Option<Path> {
+    search(
+        space,
+        start,
+        goal,
+        heuristic,
+        vec![UNKNOWN; space.grid.len()],
+        usable,
+    )
+}
+
+fn search(
+    space: &Space,
+    start: usize,
+    goal: usize,
+    heuristic: Heuristic,
+    mut open: Vec<u8>,
+    mut usable: impl FnMut(usize) -> bool,
+) -> Option<Path> {
     let g = space.grid;
     let n = g.len();
-    if start >= n || goal >= n || !space.usable[start] || !space.usable[goal] {
+    if start >= n || goal >= n || !usable(start) || !usable(goal) {
         return None;
     }
     let mut dist = vec![f64::INFINITY; n];
     let mut parent = vec![u32::MAX; n];
-    // Usable and not yet settled: one load per neighbour instead of two.
-    let mut open: Vec<bool> = space.usable.to_vec();
     let mut heap = IndexedHeap::new(n);
     let goal_p = g.point(goal);
     let h = |p: V3| heuristic.estimate(p, goal_p);
@@ -138,7 +180,7 @@ pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: Heuristic) 
         .collect();
     let mut settled_goal = false;
     while let Some((u, _, gu)) = heap.pop() {
-        open[u] = false;
+        open[u] = CLOSED;
         settled += 1;
         if u == goal {
             settled_goal = true;
@@ -156,7 +198,10 @@ pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: Heuristic) 
             }
             // In range: interior, or checked just above.
             let v = u.wrapping_add_signed(off);
-            if !open[v] {
+            if open[v] == UNKNOWN {
+                open[v] = if usable(v) { OPEN } else { CLOSED };
+            }
+            if open[v] != OPEN {
                 continue;
             }
             let nd = gu + len;
@@ -190,6 +235,15 @@ pub fn shortest(space: &Space, start: usize, goal: usize, heuristic: Heuristic) 
 
 /// Nodes reachable from `start` (for the "unreachable" explanation).
 pub fn reachable_count(space: &Space, start: usize) -> usize {
+    reachable_count_by(space, start, |v| space.usable[v])
+}
+
+/// As [`reachable_count`], asking `usable(node)` instead of reading `space.usable` (lazy labelling).
+pub fn reachable_count_by(
+    space: &Space,
+    start: usize,
+    mut usable: impl FnMut(usize) -> bool,
+) -> usize {
     let g = space.grid;
     let mut seen = vec![false; g.len()];
     let mut stack = vec![start];
@@ -199,7 +253,7 @@ pub fn reachable_count(space: &Space, start: usize) -> usize {
     while let Some(u) = stack.pop() {
         count += 1;
         for (v, _) in g.neighbours(u) {
-            if !seen[v] && space.usable[v] && space.step_clear(u, v, &mut s) {
+            if !seen[v] && usable(v) && space.step_clear(u, v, &mut s) {
                 seen[v] = true;
                 stack.push(v);
             }

@@ -213,7 +213,202 @@ fn keep_in_hull(
     true
 }
 
-/// Populates the table: inside-building points, NLOS (exact), multipath (hulls + refinements), feasibility.
+/// Per-thread scratch for [`Labeller::label_column`].
+#[derive(Debug, Default)]
+pub struct ColumnScratch {
+    s: Scratch,
+    cand: Vec<usize>,
+    cross: Vec<(u16, f64)>,
+    inside: Vec<[f64; 2]>,
+}
+
+/// Everything the labelling of one column needs, prepared once for the whole grid: the faces, the (tower,
+/// face) volumes binned by grid column, the towers. The eager [`build`] and the lazy table both label
+/// columns through it, so their labels are the same by construction.
+#[derive(Debug)]
+pub struct Labeller<'a> {
+    buildings: &'a [Building],
+    index: &'a BuildingIndex,
+    pub grid: Grid,
+    pub towers: Vec<Tower>,
+    tower_pos: Vec<V3>,
+    cfg: PlannerConfig,
+    faces: Vec<Face>,
+    vols: Vec<Volume>,
+    bins: Vec<Vec<u32>>,
+    /// Bins along y (bins are `BIN_COLS` x `BIN_COLS` columns).
+    by: usize,
+    refined: bool,
+    pub stats: VolumeStats,
+}
+
+impl<'a> Labeller<'a> {
+    /// Validates the configuration and towers, builds every volume and bins the hulls by column.
+    pub fn new(
+        buildings: &'a [Building],
+        index: &'a BuildingIndex,
+        grid: Grid,
+        towers: &[Tower],
+        cfg: &PlannerConfig,
+    ) -> Result<Labeller<'a>> {
+        cfg.validate()?;
+        check_towers(towers, buildings)?;
+        let faces = faces(buildings);
+        let (vols, stats) = volumes(buildings, index, &faces, towers, &grid, cfg.tau_max_m);
+        // Bin the hulls by grid column.
+        let (bx, by) = (grid.n[0].div_ceil(BIN_COLS), grid.n[1].div_ceil(BIN_COLS));
+        let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bx * by];
+        let col_of = |x: f64, k: usize| {
+            ((x - grid.min[k]) / grid.res)
+                .floor()
+                .clamp(0.0, (grid.n[k] - 1) as f64) as usize
+        };
+        for (vi, v) in vols.iter().enumerate() {
+            let (h0, h1) = (v.hull.bbox_min, v.hull.bbox_max);
+            if h1[0] < grid.min[0]
+                || h1[1] < grid.min[1]
+                || h0[0] > grid.max()[0] + grid.res
+                || h0[1] > grid.max()[1] + grid.res
+            {
+                continue;
+            }
+            let (i0, i1) = (
+                col_of(h0[0], 0) / BIN_COLS,
+                (col_of(h1[0], 0) + 1).min(grid.n[0] - 1) / BIN_COLS,
+            );
+            let (j0, j1) = (
+                col_of(h0[1], 1) / BIN_COLS,
+                (col_of(h1[1], 1) + 1).min(grid.n[1] - 1) / BIN_COLS,
+            );
+            for bi in i0..=i1 {
+                for bj in j0..=j1 {
+                    bins[bi * by + bj].push(vi as u32);
+                }
+            }
+        }
+        let refined = cfg.tau_min_m.is_some()
+            || cfg.multipath == MultipathMode::HullExact
+            || cfg.blocked_reflections;
+        Ok(Labeller {
+            buildings,
+            index,
+            grid,
+            towers: towers.to_vec(),
+            tower_pos: towers.iter().map(|t| t.pos).collect(),
+            cfg: cfg.clone(),
+            faces,
+            vols,
+            bins,
+            by,
+            refined,
+            stats,
+        })
+    }
+
+    /// Labels column `col` into its `nz` flags and states (both zeroed by the caller): inside-building
+    /// points, NLOS (exact), multipath (hulls + refinements), feasibility.
+    pub fn label_column(&self, col: usize, fl: &mut [u64], st: &mut [u8], cs: &mut ColumnScratch) {
+        let grid = &self.grid;
+        let (buildings, index, towers, cfg) = (self.buildings, self.index, &self.towers, &self.cfg);
+        let nz = grid.n[2];
+        let ColumnScratch {
+            s,
+            cand,
+            cross,
+            inside,
+        } = cs;
+        let xy = grid.column_xy(col);
+        // Inside buildings.
+        index.candidates([xy[0], xy[1], xy[0], xy[1]], cand);
+        for &b in cand.iter() {
+            buildings[b].column_inside(xy, cross, inside);
+            for iv in inside.iter() {
+                for k in grid.k_range(iv[0], iv[1]) {
+                    st[k] |= INSIDE;
+                }
+            }
+        }
+        // Obstructed LOS, exact.
+        for (m, t) in towers.iter().enumerate() {
+            index.column_shadow(buildings, xy, grid.min[2], t.pos, s, |lo, hi| {
+                for k in grid.k_range(lo, hi) {
+                    fl[k] |= 1u64 << m;
+                }
+            });
+        }
+        // Multipath volumes.
+        let (i, j) = (col / grid.n[1], col % grid.n[1]);
+        let (z_lo, z_hi) = (grid.min[2] - grid.res, grid.min[2] + grid.res * nz as f64);
+        // A tower whose multipath bit is already set over the whole column needs no more hulls.
+        let mut full = 0u32;
+        for &vi in &self.bins[(i / BIN_COLS) * self.by + j / BIN_COLS] {
+            let v = &self.vols[vi as usize];
+            if full & (1 << v.tower) != 0 {
+                continue;
+            }
+            let Some((lo, hi)) = v
+                .hull
+                .z_interval_within(xy[0], xy[1], HULL_TOL_M, z_lo, z_hi)
+            else {
+                continue;
+            };
+            if !self.refined && grid.k_range(lo, hi) == (0..nz) {
+                full |= 1 << v.tower;
+            }
+            let face = &self.faces[v.face];
+            let t = towers[v.tower].pos;
+            let bit = 1u64 << (32 + v.tower);
+            for k in grid.k_range(lo, hi) {
+                if fl[k] & bit != 0 || st[k] & INSIDE != 0 {
+                    continue;
+                }
+                let p = [xy[0], xy[1], grid.min[2] + grid.res * k as f64];
+                if keep_in_hull(
+                    cfg,
+                    v,
+                    face,
+                    &buildings[face.building],
+                    t,
+                    p,
+                    buildings,
+                    index,
+                    s,
+                ) {
+                    fl[k] |= bit;
+                }
+            }
+        }
+        // Feasibility.
+        let all = if towers.len() == 32 {
+            u32::MAX
+        } else {
+            (1u32 << towers.len()) - 1
+        };
+        for k in 0..nz {
+            if st[k] & INSIDE != 0 {
+                continue;
+            }
+            let clean = !((fl[k] as u32) | ((fl[k] >> 32) as u32)) & all;
+            if clean == 0 {
+                continue;
+            }
+            let p = [xy[0], xy[1], grid.min[2] + grid.res * k as f64];
+            let j = feasibility::information(
+                p,
+                &self.tower_pos,
+                clean,
+                cfg.gnss_sigma_h_m,
+                cfg.gnss_sigma_v_m,
+                cfg.sigma_cell2_m2,
+            );
+            if feasibility::feasible(&j, cfg.lambda_bar_m2) {
+                st[k] |= FEASIBLE;
+            }
+        }
+    }
+}
+
+/// Populates the whole table: every column labelled, in parallel.
 pub fn build(
     buildings: &[Building],
     index: &BuildingIndex,
@@ -221,150 +416,22 @@ pub fn build(
     towers: &[Tower],
     cfg: &PlannerConfig,
 ) -> Result<Table> {
-    cfg.validate()?;
-    check_towers(towers, buildings)?;
-    let faces = faces(buildings);
-    let (vols, stats) = volumes(buildings, index, &faces, towers, &grid, cfg.tau_max_m);
-    // Bin the hulls by grid column.
-    let (bx, by) = (grid.n[0].div_ceil(BIN_COLS), grid.n[1].div_ceil(BIN_COLS));
-    let mut bins: Vec<Vec<u32>> = vec![Vec::new(); bx * by];
-    let col_of = |x: f64, k: usize| {
-        ((x - grid.min[k]) / grid.res)
-            .floor()
-            .clamp(0.0, (grid.n[k] - 1) as f64) as usize
-    };
-    for (vi, v) in vols.iter().enumerate() {
-        let (h0, h1) = (v.hull.bbox_min, v.hull.bbox_max);
-        if h1[0] < grid.min[0]
-            || h1[1] < grid.min[1]
-            || h0[0] > grid.max()[0] + grid.res
-            || h0[1] > grid.max()[1] + grid.res
-        {
-            continue;
-        }
-        let (i0, i1) = (
-            col_of(h0[0], 0) / BIN_COLS,
-            (col_of(h1[0], 0) + 1).min(grid.n[0] - 1) / BIN_COLS,
-        );
-        let (j0, j1) = (
-            col_of(h0[1], 1) / BIN_COLS,
-            (col_of(h1[1], 1) + 1).min(grid.n[1] - 1) / BIN_COLS,
-        );
-        for bi in i0..=i1 {
-            for bj in j0..=j1 {
-                bins[bi * by + bj].push(vi as u32);
-            }
-        }
-    }
+    let lab = Labeller::new(buildings, index, grid, towers, cfg)?;
     let nz = grid.n[2];
     let mut flags = vec![0u64; grid.len()];
     let mut state = vec![0u8; grid.len()];
-    let tower_pos: Vec<V3> = towers.iter().map(|t| t.pos).collect();
-    let refined = cfg.tau_min_m.is_some()
-        || cfg.multipath == MultipathMode::HullExact
-        || cfg.blocked_reflections;
     flags
         .par_chunks_mut(nz)
         .zip(state.par_chunks_mut(nz))
         .enumerate()
-        .for_each_init(
-            || (Scratch::default(), Vec::new(), Vec::new(), Vec::new()),
-            |(s, cand, cross, inside), (col, (fl, st))| {
-                let xy = grid.column_xy(col);
-                // Inside buildings.
-                index.candidates([xy[0], xy[1], xy[0], xy[1]], cand);
-                for &b in cand.iter() {
-                    buildings[b].column_inside(xy, cross, inside);
-                    for iv in inside.iter() {
-                        for k in grid.k_range(iv[0], iv[1]) {
-                            st[k] |= INSIDE;
-                        }
-                    }
-                }
-                // Obstructed LOS, exact.
-                for (m, t) in towers.iter().enumerate() {
-                    index.column_shadow(buildings, xy, grid.min[2], t.pos, s, |lo, hi| {
-                        for k in grid.k_range(lo, hi) {
-                            fl[k] |= 1u64 << m;
-                        }
-                    });
-                }
-                // Multipath volumes.
-                let (i, j) = (col / grid.n[1], col % grid.n[1]);
-                let (z_lo, z_hi) = (grid.min[2] - grid.res, grid.min[2] + grid.res * nz as f64);
-                // A tower whose multipath bit is already set over the whole column needs no more hulls.
-                let mut full = 0u32;
-                for &vi in &bins[(i / BIN_COLS) * by + j / BIN_COLS] {
-                    let v = &vols[vi as usize];
-                    if full & (1 << v.tower) != 0 {
-                        continue;
-                    }
-                    let Some((lo, hi)) = v
-                        .hull
-                        .z_interval_within(xy[0], xy[1], HULL_TOL_M, z_lo, z_hi)
-                    else {
-                        continue;
-                    };
-                    if !refined && grid.k_range(lo, hi) == (0..nz) {
-                        full |= 1 << v.tower;
-                    }
-                    let face = &faces[v.face];
-                    let t = towers[v.tower].pos;
-                    let bit = 1u64 << (32 + v.tower);
-                    for k in grid.k_range(lo, hi) {
-                        if fl[k] & bit != 0 || st[k] & INSIDE != 0 {
-                            continue;
-                        }
-                        let p = [xy[0], xy[1], grid.min[2] + grid.res * k as f64];
-                        if keep_in_hull(
-                            cfg,
-                            v,
-                            face,
-                            &buildings[face.building],
-                            t,
-                            p,
-                            buildings,
-                            index,
-                            s,
-                        ) {
-                            fl[k] |= bit;
-                        }
-                    }
-                }
-                // Feasibility.
-                let all = if towers.len() == 32 {
-                    u32::MAX
-                } else {
-                    (1u32 << towers.len()) - 1
-                };
-                for k in 0..nz {
-                    if st[k] & INSIDE != 0 {
-                        continue;
-                    }
-                    let clean = !((fl[k] as u32) | ((fl[k] >> 32) as u32)) & all;
-                    if clean == 0 {
-                        continue;
-                    }
-                    let p = [xy[0], xy[1], grid.min[2] + grid.res * k as f64];
-                    let j = feasibility::information(
-                        p,
-                        &tower_pos,
-                        clean,
-                        cfg.gnss_sigma_h_m,
-                        cfg.gnss_sigma_v_m,
-                        cfg.sigma_cell2_m2,
-                    );
-                    if feasibility::feasible(&j, cfg.lambda_bar_m2) {
-                        st[k] |= FEASIBLE;
-                    }
-                }
-            },
-        );
+        .for_each_init(ColumnScratch::default, |cs, (col, (fl, st))| {
+            lab.label_column(col, fl, st, cs)
+        });
     Ok(Table {
         grid,
         towers: towers.to_vec(),
         flags,
         state,
-        stats,
+        stats: lab.stats,
     })
 }
