@@ -1,7 +1,8 @@
 //! City-scale planner benchmark (prints, no criterion): point-tower labels per second of the eager table on
 //! Munich and on the generated LoD2 city, and the lazy plan's time and peak RSS across the generated city for
 //! 0.25 / 1 / 4 km^2 and 1 / 5 / 10 towers, each case in a child process so that every peak is its own.
-//! `CELLNAV_BENCH_AREAS=0.25,1` and `CELLNAV_BENCH_TOWERS=1,5` choose the plan cases.
+//! `CELLNAV_BENCH_AREAS=0.25,1` and `CELLNAV_BENCH_TOWERS=1,5` choose the plan cases (`CELLNAV_BENCH_AREAS=,`
+//! none), `CELLNAV_BENCH_LABELS=munich` the label-rate cases.
 
 use planner::building::V3;
 use planner::city_gen::{self, CityParams};
@@ -94,7 +95,12 @@ fn labels_rate(name: &str, map: &Map, towers: &[Tower], grid: Grid) {
 
 /// A feasible free grid point near `corner`, found along the diagonal towards the centre, as low as
 /// [`END_HEIGHTS_M`] allows.
-fn feasible_end(table: &mut LazyTable, map: &Map, corner: [f64; 2], towards: [f64; 2]) -> Option<V3> {
+fn feasible_end(
+    table: &mut LazyTable,
+    map: &Map,
+    corner: [f64; 2],
+    towards: [f64; 2],
+) -> Option<V3> {
     let g = *table.grid();
     for step in 0..100 {
         let f = step as f64 * 0.01;
@@ -184,8 +190,10 @@ fn main() {
         return;
     }
     println!("threads: {}", rayon::current_num_threads());
+    let rates = list("CELLNAV_BENCH_LABELS", "munich,generated");
     let shared = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/maps");
     match Map::load(&shared.join("munich_lod2.city.json"), None) {
+        _ if !rates.iter().any(|r| r == "munich") => {}
         Ok(m) => {
             let g = m.ground_m();
             let e = m.extent();
@@ -207,15 +215,19 @@ fn main() {
         Err(_) => println!("skipped: ../shared not found"),
     }
     // The generated city's labels per second: a 0.25 km^2 piece with the full density and 10 towers.
-    let (map, towers, side) = city_map(0.25, 10);
-    let h = side / 2.0;
-    let grid = Grid::new([-h, -h, 0.0, h, h, TOP_M], RES_M).expect("grid");
-    labels_rate("generated 0.25 km^2, 0..100 m", &map, &towers, grid);
-    drop(map);
+    if rates.iter().any(|r| r == "generated") {
+        let (map, towers, side) = city_map(0.25, 10);
+        let h = side / 2.0;
+        let grid = Grid::new([-h, -h, 0.0, h, h, TOP_M], RES_M).expect("grid");
+        labels_rate("generated 0.25 km^2, 0..100 m", &map, &towers, grid);
+    }
     let exe = std::env::current_exe().expect("own path");
     for km2 in list("CELLNAV_BENCH_AREAS", "0.25,1,4") {
         for k in list("CELLNAV_BENCH_TOWERS", "1,5,10") {
-            match Command::new(&exe).env(CASE_ENV, format!("{km2},{k}")).output() {
+            match Command::new(&exe)
+                .env(CASE_ENV, format!("{km2},{k}"))
+                .output()
+            {
                 Ok(o) => print!("{}", String::from_utf8_lossy(&o.stdout)),
                 Err(e) => println!("plan | {km2} km^2 | {k} towers | child failed: {e}"),
             }

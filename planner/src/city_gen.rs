@@ -279,7 +279,8 @@ fn building(rng: &mut Rng, c: [f64; 2], pitch: f64, i: usize) -> Result<(Buildin
     } else {
         Roof::Hipped
     };
-    let to_world = |x: f64, y: f64, z: f64| -> V3 { [c[0] + cs * x - sn * y, c[1] + sn * x + cs * y, z] };
+    let to_world =
+        |x: f64, y: f64, z: f64| -> V3 { [c[0] + cs * x - sn * y, c[1] + sn * x + cs * y, z] };
     let corners2 = [[-a, -b], [a, -b], [a, b], [-a, b]];
     let ring2: Vec<[f64; 2]> = corners2
         .iter()
@@ -429,7 +430,11 @@ mod tests {
         let city = generate(&params(3)).unwrap();
         assert_eq!(city.buildings.len(), 400);
         for b in &city.buildings {
-            assert!(b.z_max >= MIN_HEIGHT_M && b.z_max <= MAX_HEIGHT_M, "{}", b.z_max);
+            assert!(
+                b.z_max >= MIN_HEIGHT_M && b.z_max <= MAX_HEIGHT_M,
+                "{}",
+                b.z_max
+            );
         }
         for r in [Roof::Flat, Roof::Gabled, Roof::Hipped] {
             assert!(city.roofs.contains(&r), "no {r:?} roof");
@@ -455,7 +460,8 @@ mod tests {
                     continue;
                 }
                 let o = city.buildings[j].bbox2();
-                let overlap = o[0] < bb[2] + g && o[2] > bb[0] - g && o[1] < bb[3] + g && o[3] > bb[1] - g;
+                let overlap =
+                    o[0] < bb[2] + g && o[2] > bb[0] - g && o[1] < bb[3] + g && o[3] > bb[1] - g;
                 assert!(!overlap, "buildings {i} and {j} closer than a street");
             }
         }
@@ -471,7 +477,10 @@ mod tests {
     fn bad_parameters_are_named() {
         let mut p = params(1);
         p.buildings = 0;
-        assert!(generate(&p).unwrap_err().to_string().contains("--buildings"));
+        assert!(generate(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("--buildings"));
         let mut p = params(1);
         p.towers = 33;
         assert!(generate(&p).unwrap_err().to_string().contains("--towers"));
@@ -480,6 +489,9 @@ mod tests {
         assert!(generate(&p).unwrap_err().to_string().contains("--size-km"));
         let mut p = params(1);
         p.buildings = 100_000;
-        assert!(generate(&p).unwrap_err().to_string().contains("--buildings"));
+        assert!(generate(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("--buildings"));
     }
 }

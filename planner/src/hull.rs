@@ -13,6 +13,9 @@ pub struct ConvexHull {
     pub planes: Vec<(V3, f64)>,
     pub bbox_min: V3,
     pub bbox_max: V3,
+    /// The points it was built from (its vertices and maybe interior points): the table bins a hull by
+    /// the outline of their ground projection instead of its bounding box.
+    pub points: Vec<V3>,
 }
 
 impl ConvexHull {
@@ -112,6 +115,7 @@ impl ConvexHull {
             planes,
             bbox_min: lo,
             bbox_max: hi,
+            points: pts.to_vec(),
         })
     }
 

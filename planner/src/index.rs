@@ -32,6 +32,31 @@ impl Scratch {
     }
 }
 
+/// The parameter range `[s0, s1]` of `a + s (b - a)`, `s` in [0, 1], inside the box `[x0, y0, x1, y1]`
+/// (closed), if the segment meets it.
+fn clip_to_box(a: [f64; 2], b: [f64; 2], bb: [f64; 4]) -> Option<(f64, f64)> {
+    let (mut s0, mut s1) = (0.0f64, 1.0f64);
+    for k in 0..2 {
+        let d = b[k] - a[k];
+        if d == 0.0 {
+            if a[k] < bb[k] || a[k] > bb[k + 2] {
+                return None;
+            }
+            continue;
+        }
+        let (mut u, mut v) = ((bb[k] - a[k]) / d, (bb[k + 2] - a[k]) / d);
+        if u > v {
+            std::mem::swap(&mut u, &mut v);
+        }
+        s0 = s0.max(u);
+        s1 = s1.min(v);
+        if s0 > s1 {
+            return None;
+        }
+    }
+    Some((s0, s1))
+}
+
 /// The index.
 #[derive(Debug, Clone)]
 pub struct BuildingIndex {
@@ -257,6 +282,18 @@ impl BuildingIndex {
                 }
                 stamp[bi] = gen;
                 let bl = &buildings[bi];
+                // The lowest ray is above this building's top over the whole stretch where the 2-D segment
+                // crosses its box (or never crosses it): every shadow it casts is below z_floor.
+                match clip_to_box(xy, [t[0], t[1]], bl.bbox2()) {
+                    None => continue,
+                    Some((s0, s1)) => {
+                        let low =
+                            (z_floor * (1.0 - s0) + s0 * tz).min(z_floor * (1.0 - s1) + s1 * tz);
+                        if low > bl.z_max {
+                            continue;
+                        }
+                    }
+                }
                 if let Shape::Mesh(m) = &bl.shape {
                     mesh_iv.clear();
                     m.column_shadow(xy, t, mesh_iv);

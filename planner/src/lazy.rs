@@ -44,10 +44,7 @@ impl<'a> LazyTable<'a> {
         cfg: &PlannerConfig,
     ) -> Result<LazyTable<'a>> {
         let lab = Labeller::new(buildings, index, grid, towers, cfg)?;
-        let tiles = [
-            grid.n[0].div_ceil(TILE_COLS),
-            grid.n[1].div_ceil(TILE_COLS),
-        ];
+        let tiles = [grid.n[0].div_ceil(TILE_COLS), grid.n[1].div_ceil(TILE_COLS)];
         let workers = rayon::current_num_threads().max(1);
         Ok(LazyTable {
             lab,
@@ -142,7 +139,10 @@ impl<'a> LazyTable<'a> {
         let (tile, off) = self.locate_node(idx);
         let slot = self.ensure(tile);
         let block = TILE_COLS * TILE_COLS * self.lab.grid.n[2];
-        (self.flags[slot * block + off], self.state[slot * block + off])
+        (
+            self.flags[slot * block + off],
+            self.state[slot * block + off],
+        )
     }
 
     /// The labels if the node's tile has been labelled, without labelling it.
@@ -255,13 +255,10 @@ pub fn plan_on<'a>(
         }
     }
     let t1 = Instant::now();
-    let shortest =
-        search::shortest_lazy(&space, si, ti, Heuristic::Grid26, |v| table.is_free(v))
-            .ok_or_else(|| {
-                Error::Infeasible(
-                    "start and target are not connected even ignoring the constraints".into(),
-                )
-            })?;
+    let shortest = search::shortest_lazy(&space, si, ti, Heuristic::Grid26, |v| table.is_free(v))
+        .ok_or_else(|| {
+        Error::Infeasible("start and target are not connected even ignoring the constraints".into())
+    })?;
     timings.push(("shortest".to_string(), t1.elapsed().as_secs_f64()));
     let t2 = Instant::now();
     let heuristic = match cfg.algorithm {

@@ -492,19 +492,38 @@ impl Mesh {
         if l2 == 0.0 {
             return;
         }
-        let seg_bb = [
-            xy[0].min(t[0]),
-            xy[1].min(t[1]),
-            xy[0].max(t[0]),
-            xy[1].max(t[1]),
-        ];
-        if seg_bb[2] < self.bbox[0]
-            || seg_bb[0] > self.bbox[3]
-            || seg_bb[3] < self.bbox[1]
-            || seg_bb[1] > self.bbox[4]
-        {
+        // Only the stretch of the 2-D segment over the mesh's box can meet a triangle: its box prunes the
+        // triangles far tighter than the whole segment's box on a long diagonal ray.
+        let (mut s0, mut s1) = (0.0f64, 1.0f64);
+        for k in 0..2 {
+            let d = t[k] - xy[k];
+            if d == 0.0 {
+                if xy[k] < self.bbox[k] || xy[k] > self.bbox[k + 3] {
+                    return;
+                }
+                continue;
+            }
+            let (mut a, mut b) = ((self.bbox[k] - xy[k]) / d, (self.bbox[k + 3] - xy[k]) / d);
+            if a > b {
+                std::mem::swap(&mut a, &mut b);
+            }
+            s0 = s0.max(a);
+            s1 = s1.min(b);
+        }
+        if s0 > s1 {
             return;
         }
+        let (p0, p1) = (
+            [xy[0] + s0 * u[0], xy[1] + s0 * u[1]],
+            [xy[0] + s1 * u[0], xy[1] + s1 * u[1]],
+        );
+        // Widened by a millimetre: rounding in the clip must not drop a triangle touching the box's edge.
+        let seg_bb = [
+            p0[0].min(p1[0]) - 1e-3,
+            p0[1].min(p1[1]) - 1e-3,
+            p0[0].max(p1[0]) + 1e-3,
+            p0[1].max(p1[1]) + 1e-3,
+        ];
         let start = out.len();
         for tr in &self.tris {
             if tr.bb[2] < seg_bb[0]

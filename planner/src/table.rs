@@ -213,6 +213,59 @@ fn keep_in_hull(
     true
 }
 
+/// The convex outline (counter-clockwise, Andrew's monotone chain) of the points' ground projection, into
+/// `out`: one point, a segment there and back, or a polygon.
+fn convex_outline(pts: &[V3], out: &mut Vec<[f64; 2]>) {
+    let mut p: Vec<[f64; 2]> = pts.iter().map(|q| [q[0], q[1]]).collect();
+    p.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    p.dedup();
+    out.clear();
+    if p.len() < 3 {
+        out.extend(p);
+        return;
+    }
+    let turn = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    for pass in 0..2 {
+        let start = out.len();
+        let iter: Box<dyn Iterator<Item = &[f64; 2]>> = if pass == 0 {
+            Box::new(p.iter())
+        } else {
+            Box::new(p.iter().rev())
+        };
+        for &q in iter {
+            while out.len() >= start + 2 && turn(out[out.len() - 2], out[out.len() - 1], q) <= 0.0 {
+                out.pop();
+            }
+            out.push(q);
+        }
+        // The last point of each chain is the first of the next.
+        out.pop();
+    }
+}
+
+/// The x extent of the convex outline within the strip `y_lo <= y <= y_hi`, if they meet.
+fn strip_extent(outline: &[[f64; 2]], y_lo: f64, y_hi: f64) -> Option<(f64, f64)> {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let n = outline.len();
+    for i in 0..n {
+        let (a, b) = (outline[i], outline[(i + 1) % n]);
+        if (y_lo..=y_hi).contains(&a[1]) {
+            lo = lo.min(a[0]);
+            hi = hi.max(a[0]);
+        }
+        for y in [y_lo, y_hi] {
+            if (a[1] - y) * (b[1] - y) < 0.0 {
+                let x = a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]);
+                lo = lo.min(x);
+                hi = hi.max(x);
+            }
+        }
+    }
+    (lo <= hi).then_some((lo, hi))
+}
+
 /// Per-thread scratch for [`Labeller::label_column`].
 #[derive(Debug, Default)]
 pub struct ColumnScratch {
@@ -263,6 +316,7 @@ impl<'a> Labeller<'a> {
                 .floor()
                 .clamp(0.0, (grid.n[k] - 1) as f64) as usize
         };
+        let mut outline = Vec::new();
         for (vi, v) in vols.iter().enumerate() {
             let (h0, h1) = (v.hull.bbox_min, v.hull.bbox_max);
             if h1[0] < grid.min[0]
@@ -272,16 +326,22 @@ impl<'a> Labeller<'a> {
             {
                 continue;
             }
-            let (i0, i1) = (
-                col_of(h0[0], 0) / BIN_COLS,
-                (col_of(h1[0], 0) + 1).min(grid.n[0] - 1) / BIN_COLS,
-            );
             let (j0, j1) = (
                 col_of(h0[1], 1) / BIN_COLS,
                 (col_of(h1[1], 1) + 1).min(grid.n[1] - 1) / BIN_COLS,
             );
-            for bi in i0..=i1 {
-                for bj in j0..=j1 {
+            convex_outline(&v.hull.points, &mut outline);
+            for bj in j0..=j1 {
+                // The bin's y strip, one grid step wider on each side than its columns, and the outline's x
+                // extent within it (also widened by a step): a superset of the columns the hull can meet.
+                let y_lo = grid.min[1] + grid.res * ((bj * BIN_COLS) as f64 - 1.0);
+                let y_hi = grid.min[1] + grid.res * ((bj * BIN_COLS + BIN_COLS - 1) as f64 + 1.0);
+                let Some((x_lo, x_hi)) = strip_extent(&outline, y_lo, y_hi) else {
+                    continue;
+                };
+                let i0 = col_of(x_lo - grid.res, 0) / BIN_COLS;
+                let i1 = (col_of(x_hi + grid.res, 0) + 1).min(grid.n[0] - 1) / BIN_COLS;
+                for bi in i0..=i1 {
                     bins[bi * by + bj].push(vi as u32);
                 }
             }

@@ -33,8 +33,14 @@ fn generated_city_table_agrees_with_the_closed_form() {
     let c = city(300.0, 225, 10, 5);
     let grid = Grid::new([-150.0, -150.0, 0.0, 150.0, 150.0, 70.0], 2.0).expect("grid");
     let index = BuildingIndex::new(&c.buildings);
-    let t = table::build(&c.buildings, &index, grid, &c.towers, &PlannerConfig::default())
-        .expect("table");
+    let t = table::build(
+        &c.buildings,
+        &index,
+        grid,
+        &c.towers,
+        &PlannerConfig::default(),
+    )
+    .expect("table");
     let (mut free, mut free_inside, mut given_away) = (0usize, 0usize, 0usize);
     let (mut checked, mut agree, mut nlos) = (0usize, 0usize, 0usize);
     let mut near = Vec::new();
@@ -71,7 +77,10 @@ fn generated_city_table_agrees_with_the_closed_form() {
     assert!(given_away as f64 <= 0.02 * free as f64, "{given_away}");
     assert!(rate >= 0.98, "{rate}");
     // Not degenerate: both LOS and NLOS occur, some points are inside, some feasible.
-    assert!(nlos > checked / 20 && nlos < checked - checked / 20, "{nlos}/{checked}");
+    assert!(
+        nlos > checked / 20 && nlos < checked - checked / 20,
+        "{nlos}/{checked}"
+    );
     assert!(free < grid.len() && t.feasible_points() > 0);
 }
 
@@ -116,8 +125,8 @@ fn lazy_plan_equals_eager_plan_on_small_generated_cities() {
             panic!("seed {seed}: no feasible ends");
         };
         let eager = plan(&m, &c.towers, a, b, bounds, 2.0, &cfg).expect("eager plan");
-        let mut lz = lazy::plan_lazy(&m, &index, &c.towers, a, b, bounds, 2.0, &cfg)
-            .expect("lazy plan");
+        let mut lz =
+            lazy::plan_lazy(&m, &index, &c.towers, a, b, bounds, 2.0, &cfg).expect("lazy plan");
         assert_eq!(lz.length_m, eager.length_m, "seed {seed}");
         assert_eq!(lz.waypoint_nodes, eager.waypoint_nodes, "seed {seed}");
         assert_eq!(lz.shortest_length_m, eager.shortest_length_m, "seed {seed}");
