@@ -164,7 +164,15 @@ fn plan_case(km2: f64, k: usize) {
                 100.0 * cols as f64 / grid.columns() as f64,
             );
         }
-        Err(e) => println!("plan | {km2} km^2 | {k} towers | {e}"),
+        Err(e) => println!(
+            "plan | {km2} km^2 | {} buildings | {k} towers | {} points | {:.2} s wall | {:.2} s CPU | {:.0} MiB | \
+             no route: {e} | {volumes} volumes in {tv:.2} s",
+            map.buildings.len(),
+            grid.len(),
+            w0.elapsed().as_secs_f64(),
+            cpu_s() - c0,
+            peak_mib()
+        ),
     }
 }
 

@@ -668,3 +668,61 @@ fn cityjson_loads_are_identical_from_one_load_to_the_next() {
         }
     }
 }
+
+/// `[map] lod` in a scenario picks the CityJSON LoD as `cellnav plan --lod` does; a LoD the file lacks is an
+/// error naming the key.
+#[test]
+fn scenario_map_lod_chooses_the_cityjson_lod() {
+    let city = tmp("lod_city.json", &city_json("2.0").to_string());
+    let scenario = |lod: &str| {
+        format!(
+            r#"name = "lod"
+[map]
+file = "{}"
+{lod}
+
+[[towers]]
+pci = 1
+position = [0.0, 60.0, 530.0]
+
+[base]
+position = [-30.0, 40.0, 512.0]
+
+[flight]
+start = [-50.0, -30.0, 505.0]
+target = [50.0, 30.0, 505.0]
+altitude_m = [500.0, 530.0]
+speed_mps = 10.0
+
+[grid]
+resolution_m = 2.0
+bounds_xy = [-60.0, -40.0, 60.0, 40.0]
+"#,
+            city.display()
+        )
+    };
+    let load = |name: &str, lod: &str| {
+        cellnav::replay::scenario::Scenario::load(&tmp(name, &scenario(lod)))
+    };
+    // Above the sloped LoD2 roof, under the LoD1 box; the local frame is centred on the buildings read (LoD1:
+    // house A alone, 14 x 8 m; LoD2: A and the courtyard block, 70 x 30 m).
+    let house = |s: &cellnav::replay::scenario::Scenario, centre: [f64; 2]| {
+        let probe = [5.0 - centre[0], 1.0 - centre[1], 508.5];
+        s.map
+            .buildings
+            .iter()
+            .find(|b| b.id == "A")
+            .unwrap()
+            .contains(probe)
+    };
+    let lod1 = load("lod1.toml", "lod = \"1\"").unwrap();
+    assert_eq!(lod1.map.buildings.len(), 1);
+    assert!(house(&lod1, [7.0, 4.0]), "LoD1 box");
+    let lod2 = load("lod2.toml", "lod = \"2\"").unwrap();
+    assert!(!house(&lod2, [35.0, 15.0]), "LoD2 roof");
+    let default = load("lod_default.toml", "").unwrap();
+    assert_eq!(default.map.buildings.len(), 2);
+    assert!(!house(&default, [35.0, 15.0]), "highest LoD by default");
+    let e = load("lod3.toml", "lod = \"3\"").unwrap_err().to_string();
+    assert!(e.contains("map.file"), "{e}");
+}

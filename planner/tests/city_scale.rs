@@ -184,3 +184,43 @@ fn lazy_plan_refuses_smoothing_and_names_bad_ends() {
     .expect_err("outside");
     assert!(e.to_string().contains("start"), "{e}");
 }
+
+/// The table's multipath bits equal a brute-force pass over every volume's hull (no binning), so binning the
+/// hulls by their outline loses none of the columns they meet.
+#[test]
+fn multipath_bits_equal_every_hull_tested_directly() {
+    let c = city(200.0, 100, 5, 11);
+    let grid = Grid::new([-100.0, -100.0, 0.0, 100.0, 100.0, 60.0], 2.0).expect("grid");
+    let index = BuildingIndex::new(&c.buildings);
+    let cfg = PlannerConfig::default();
+    let t = table::build(&c.buildings, &index, grid, &c.towers, &cfg).expect("table");
+    let faces = table::faces(&c.buildings);
+    let (vols, _) = table::volumes(
+        &c.buildings,
+        &index,
+        &faces,
+        &c.towers,
+        &grid,
+        cfg.tau_max_m,
+    );
+    let (mut checked, mut differ, mut set) = (0usize, 0usize, 0usize);
+    for idx in (0..grid.len()).step_by(5) {
+        if !t.is_free(idx) {
+            continue;
+        }
+        let p = grid.point(idx);
+        let mut want = 0u32;
+        for v in &vols {
+            if want & (1 << v.tower) == 0 && v.hull.contains(p, 1e-9) {
+                want |= 1 << v.tower;
+            }
+        }
+        checked += 1;
+        set += usize::from(want != 0);
+        differ += usize::from(want != t.multipath(idx));
+    }
+    eprintln!("multipath: {differ} of {checked} points differ from the direct hull tests ({set} in a hull)");
+    assert!(set > checked / 20 && set < checked, "{set}/{checked}");
+    // Points on a hull's surface may round either way; nothing more.
+    assert!(differ as f64 <= 1e-4 * checked as f64, "{differ}");
+}

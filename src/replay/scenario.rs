@@ -97,6 +97,10 @@ pub struct MapSpec {
     /// Material given to every building of `file` (default: what the file says, else brick).
     #[serde(default)]
     pub material: Option<Material>,
+    /// CityJSON LoD of `file` to use ("1", "2", "2.2"), as `cellnav plan --lod` (default: each building's
+    /// highest).
+    #[serde(default)]
+    pub lod: Option<String>,
     #[serde(default)]
     pub buildings: Vec<BuildingSpec>,
 }
@@ -512,7 +516,11 @@ fn load_map(spec: &MapSpec, dir: &Path) -> Result<Map> {
                 }
                 None => None,
             };
-            let mut m = Map::load(&path, origin)
+            let opts = planner::map::LoadOptions {
+                origin,
+                lod: spec.lod.clone(),
+            };
+            let mut m = Map::load_with(&path, &opts)
                 .map_err(|e| Error::Invalid(format!("scenario key `map.file`: {e}")))?;
             if let Some(mat) = spec.material {
                 for b in &mut m.buildings {
