@@ -66,7 +66,7 @@ pub struct Lot {
 }
 
 impl Lot {
-    fn to_local(&self, p: V3) -> V3 {
+    fn local(&self, p: V3) -> V3 {
         let (c, s) = (self.angle_rad.cos(), self.angle_rad.sin());
         let (dx, dy) = (p[0] - self.centre[0], p[1] - self.centre[1]);
         [c * dx + s * dy, -s * dx + c * dy, p[2]]
@@ -100,7 +100,7 @@ impl Lot {
 
     /// True if `p` is inside the solid by more than `margin_m` from every face.
     pub fn contains(&self, p: V3, margin_m: f64) -> bool {
-        let q = self.to_local(p);
+        let q = self.local(p);
         self.planes().iter().all(|(n, d)| {
             let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
             n[0] * q[0] + n[1] * q[1] + n[2] * q[2] < d - margin_m * len
@@ -110,7 +110,7 @@ impl Lot {
     /// True if the segment a -> b passes through the solid's interior (clipped against every half-space:
     /// a part of positive length remains); grazing a face or an edge does not count.
     pub fn segment_hits(&self, a: V3, b: V3) -> bool {
-        let (qa, qb) = (self.to_local(a), self.to_local(b));
+        let (qa, qb) = (self.local(a), self.local(b));
         let d = [qb[0] - qa[0], qb[1] - qa[1], qb[2] - qa[2]];
         let (mut t0, mut t1) = (0.0f64, 1.0f64);
         for (n, off) in self.planes() {

@@ -16,6 +16,8 @@ use std::time::Instant;
 /// Side of a labelling tile, in grid columns: 4 x 4 columns (8 m at 2 m) give each of two cores 8 columns
 /// per batch, while the search's frontier, a few cells wide, wastes little beyond what it reaches.
 pub const TILE_COLS: usize = 4;
+/// One column to label: its index and its flags and states in the tile's block.
+type ColumnJob<'b> = (usize, &'b mut [u64], &'b mut [u8]);
 /// No tile slot yet.
 const NONE: u32 = u32::MAX;
 
@@ -107,8 +109,7 @@ impl<'a> LazyTable<'a> {
         let per = count.div_ceil(workers).max(1);
         let lab = &self.lab;
         // Each worker gets a run of the tile's columns (disjoint slices of the block).
-        let mut jobs: Vec<Vec<(usize, &mut [u64], &mut [u8])>> =
-            (0..workers).map(|_| Vec::new()).collect();
+        let mut jobs: Vec<Vec<ColumnJob>> = (0..workers).map(|_| Vec::new()).collect();
         let mut n = 0;
         let cols = self.flags[base..]
             .chunks_mut(nz)
