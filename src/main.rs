@@ -34,6 +34,8 @@ enum Command {
     Navigate(cli::navigate::Args),
     /// Plan a route that keeps the towers it uses in line of sight and clear of strong multipath.
     Plan(cli::plan::Args),
+    /// Write a deterministic synthetic LoD2 city (CityJSON) and its towers (CSV) for planning at scale.
+    GenCity(cli::gen_city::Args),
     /// Calibrate tau_min/tau_max from the receiver's own multipath bias (paper Section III.B).
     Calibrate(cli::calibrate::Args),
     /// Trace every path from one transmitter to a file of receivers (LOS, reflections, diffraction, ground).
@@ -154,6 +156,7 @@ fn main() -> ExitCode {
         Command::Track(a) => cli::track::run(a),
         Command::Navigate(a) => cli::navigate::run(a),
         Command::Plan(a) => cli::plan::run(a),
+        Command::GenCity(a) => cli::gen_city::run(a),
         Command::Calibrate(a) => cli::calibrate::run(a),
         Command::Trace(a) => cli::trace::run(a),
         Command::Replay(a) => cli::replay::run(a),

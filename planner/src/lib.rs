@@ -3,6 +3,7 @@
 
 pub mod building;
 pub mod city_gen;
+pub mod city_json_out;
 pub mod error;
 pub mod map;
 mod map_boxes;

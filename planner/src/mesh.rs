@@ -386,8 +386,17 @@ impl Mesh {
             let area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
             let (b, c) = if area < 0.0 { (c, b) } else { (b, c) };
             let inside_edge = |p: V3, q: V3| {
+                // Evaluated from the edge's lexicographically smaller end, so that the two triangles sharing
+                // it get exactly opposite values and a column on it (rounding included) falls in exactly one.
+                // From each triangle's own start vertex, a column through a generated city's ridge and floor
+                // diagonal fell in neither, and a point inside the building came out free.
+                let (a, b, sign) = if (p[0], p[1]) <= (q[0], q[1]) {
+                    (p, q, 1.0)
+                } else {
+                    (q, p, -1.0)
+                };
+                let e = sign * ((b[0] - a[0]) * (xy[1] - a[1]) - (b[1] - a[1]) * (xy[0] - a[0]));
                 let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
-                let e = dx * (xy[1] - p[1]) - dy * (xy[0] - p[0]);
                 e > 0.0 || (e == 0.0 && (dy < 0.0 || (dy == 0.0 && dx > 0.0)))
             };
             if inside_edge(a, b) && inside_edge(b, c) && inside_edge(c, a) {

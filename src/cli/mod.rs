@@ -6,6 +6,7 @@ pub mod calibrate;
 pub mod capture;
 pub mod demo;
 pub mod flight_args;
+pub mod gen_city;
 pub mod info;
 pub mod mission;
 pub mod navigate;

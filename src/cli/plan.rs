@@ -4,7 +4,7 @@ use anyhow::Context;
 use geodesy::Geodetic;
 use planner::config::{Algorithm, MultipathMode, PlannerConfig};
 use planner::map::Map;
-use planner::table::Table;
+use planner::table::{Table, Tower};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -69,6 +69,11 @@ pub struct Args {
     /// Also write every grid point's table row (table.csv form) to this file.
     #[arg(long)]
     dump_grid: Option<PathBuf>,
+    /// Label only the grid nodes the searches reach (city-scale grids: a 2 x 2 km x 100 m grid at 2 m in
+    /// seconds): the same route; no plan.png, --dump-grid or --smooth, and summary.json's grid_points and
+    /// feasible_points are null (labelled_columns says how much was labelled).
+    #[arg(long)]
+    lazy: bool,
     /// Output directory.
     #[arg(long)]
     out: PathBuf,
@@ -119,27 +124,46 @@ fn floats<const N: usize>(s: &str, flag: &str) -> anyhow::Result<[f64; N]> {
         .map_err(|_| anyhow::anyhow!("{flag} {s:?}: need exactly {N} comma-separated numbers"))
 }
 
-fn header(t: &Table) -> String {
+fn header(towers: &[Tower]) -> String {
     let mut h = "i,x_m,y_m,z_m".to_string();
-    for tw in &t.towers {
+    for tw in towers {
         let _ = write!(h, ",nlos_{}", tw.pci);
     }
-    for tw in &t.towers {
+    for tw in towers {
         let _ = write!(h, ",multipath_{}", tw.pci);
     }
     h.push('\n');
     h
 }
 
-fn row(out: &mut String, i: usize, p: [f64; 3], t: &Table, idx: usize) {
+/// One table.csv row from a node's flags (bit m NLOS for tower m, bit 32 + m multipath).
+fn row(out: &mut String, i: usize, p: [f64; 3], towers: usize, flags: u64) {
     let _ = write!(out, "{i},{:.3},{:.3},{:.3}", p[0], p[1], p[2]);
-    for m in 0..t.towers.len() {
-        let _ = write!(out, ",{}", (t.nlos(idx) >> m) & 1);
+    for m in 0..towers {
+        let _ = write!(out, ",{}", (flags >> m) & 1);
     }
-    for m in 0..t.towers.len() {
-        let _ = write!(out, ",{}", (t.multipath(idx) >> m) & 1);
+    for m in 0..towers {
+        let _ = write!(out, ",{}", (flags >> (32 + m)) & 1);
     }
     out.push('\n');
+}
+
+/// What the outputs need from either plan (eager with its whole table, or lazy).
+struct Outcome<'t> {
+    waypoints: Vec<[f64; 3]>,
+    /// Each waypoint's flags.
+    flags: Vec<u64>,
+    shortest: Vec<[f64; 3]>,
+    length_m: f64,
+    grid_length_m: f64,
+    shortest_length_m: f64,
+    settled: usize,
+    timings_s: Vec<(String, f64)>,
+    warnings: Vec<String>,
+    volumes: planner::table::VolumeStats,
+    /// The whole table (eager plans only).
+    table: Option<&'t Table>,
+    labelled_columns: Option<usize>,
 }
 
 fn write(path: &Path, s: &str) -> anyhow::Result<()> {
@@ -223,55 +247,110 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         a.resolution
     ));
     spinner.enable_steady_tick(std::time::Duration::from_millis(120));
-    let plan = planner::planner::plan(&map, &towers, start, target, bounds, a.resolution, &cfg);
-    spinner.finish_and_clear();
-    let plan = plan?;
-    for w in &plan.warnings {
+    let eager;
+    let o = if a.lazy {
+        if a.dump_grid.is_some() {
+            spinner.finish_and_clear();
+            anyhow::bail!("--dump-grid needs the whole table; not available with --lazy");
+        }
+        let index = planner::index::BuildingIndex::new(&map.buildings);
+        let p = planner::lazy::plan_lazy(
+            &map,
+            &index,
+            &towers,
+            start,
+            target,
+            bounds,
+            a.resolution,
+            &cfg,
+        );
+        spinner.finish_and_clear();
+        let mut p = p?;
+        let flags = p
+            .waypoint_nodes
+            .iter()
+            .map(|&n| p.table.labels(n).0)
+            .collect();
+        Outcome {
+            flags,
+            shortest: p.shortest,
+            length_m: p.length_m,
+            grid_length_m: p.length_m,
+            shortest_length_m: p.shortest_length_m,
+            settled: p.settled,
+            timings_s: p.timings_s,
+            warnings: p.warnings,
+            volumes: p.table.stats().clone(),
+            table: None,
+            labelled_columns: Some(p.table.labelled_columns()),
+            waypoints: p.waypoints,
+        }
+    } else {
+        let plan = planner::planner::plan(&map, &towers, start, target, bounds, a.resolution, &cfg);
+        spinner.finish_and_clear();
+        eager = plan?;
+        let t = &eager.table;
+        Outcome {
+            waypoints: eager.waypoints.clone(),
+            flags: eager.waypoint_nodes.iter().map(|&n| t.flags[n]).collect(),
+            shortest: eager.shortest.clone(),
+            length_m: eager.length_m,
+            grid_length_m: eager.grid_length_m,
+            shortest_length_m: eager.shortest_length_m,
+            settled: eager.settled,
+            timings_s: eager.timings_s.clone(),
+            warnings: eager.warnings.clone(),
+            volumes: t.stats.clone(),
+            table: Some(t),
+            labelled_columns: None,
+        }
+    };
+    for w in &o.warnings {
         eprintln!("warning: {w}");
     }
-    let t = &plan.table;
     let mut wp = "i,x_m,y_m,z_m\n".to_string();
-    let mut tb = header(t);
-    for (i, (p, &n)) in plan.waypoints.iter().zip(&plan.waypoint_nodes).enumerate() {
+    let mut tb = header(&towers);
+    for (i, (p, &f)) in o.waypoints.iter().zip(&o.flags).enumerate() {
         let _ = writeln!(wp, "{i},{:.3},{:.3},{:.3}", p[0], p[1], p[2]);
-        row(&mut tb, i, *p, t, n);
+        row(&mut tb, i, *p, towers.len(), f);
     }
     write(&a.out.join("waypoints.csv"), &wp)?;
     write(&a.out.join("table.csv"), &tb)?;
-    if let Some(d) = &a.dump_grid {
-        let mut s = header(t);
+    if let (Some(d), Some(t)) = (&a.dump_grid, o.table) {
+        let mut s = header(&t.towers);
         let mut i = 0;
         for idx in 0..t.grid.len() {
             if t.is_free(idx) {
-                row(&mut s, i, t.grid.point(idx), t, idx);
+                row(&mut s, i, t.grid.point(idx), t.towers.len(), t.flags[idx]);
                 i += 1;
             }
         }
         write(d, &s)?;
     }
-    let timings: serde_json::Map<String, serde_json::Value> = plan
+    let timings: serde_json::Map<String, serde_json::Value> = o
         .timings_s
         .iter()
         .map(|(k, v)| (k.clone(), serde_json::json!(v)))
         .collect();
     let summary = serde_json::json!({
-        "length_m": plan.length_m,
-        "grid_length_m": plan.grid_length_m,
-        "waypoints": plan.waypoints.len(),
-        "grid_points": t.free_points(),
-        "feasible_points": t.feasible_points(),
-        "shortest_length_m": plan.shortest_length_m,
+        "length_m": o.length_m,
+        "grid_length_m": o.grid_length_m,
+        "waypoints": o.waypoints.len(),
+        "grid_points": o.table.map(|t| t.free_points()),
+        "feasible_points": o.table.map(|t| t.feasible_points()),
+        "labelled_columns": o.labelled_columns,
+        "shortest_length_m": o.shortest_length_m,
         "algorithm": serde_json::to_value(cfg.algorithm)?,
-        "settled_nodes": plan.settled,
+        "settled_nodes": o.settled,
         "timings_s": timings,
         "config": cfg,
-        "volumes": t.stats,
+        "volumes": o.volumes,
         "map_skipped": map.skipped,
         "frame": map.frame.world_crs(),
         "vertical_reference": map.vertical_reference(),
         "ground_m": map.ground_m(),
         "bounds": bounds,
-        "warnings": plan.warnings,
+        "warnings": o.warnings,
         "origin": origin_json(&map.frame),
     });
     write(
@@ -279,8 +358,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &serde_json::to_string_pretty(&summary)?,
     )?;
     let mut feats = vec![
-        line_feature(&map, "planned", &plan.waypoints),
-        line_feature(&map, "shortest", &plan.shortest),
+        line_feature(&map, "planned", &o.waypoints),
+        line_feature(&map, "shortest", &o.shortest),
     ];
     for tw in &towers {
         feats.push(
@@ -298,7 +377,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let wrote = cellnav::flight::mission::write_files(
         &a.out,
         &map.frame,
-        &plan.waypoints,
+        &o.waypoints,
         a.mission_speed,
         mission_alt,
     )?;
@@ -308,22 +387,33 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             map.frame.world_crs()
         );
     }
-    let alt = plan.waypoints.iter().map(|p| p[2]).sum::<f64>() / plan.waypoints.len() as f64;
-    planner::render::write_png(
-        &a.out.join("plan.png"),
-        &map,
-        t,
-        alt,
-        &plan.shortest,
-        &plan.waypoints,
-    )?;
-    tracing::info!(
-        "planned {:.1} m ({} waypoints; shortest {:.1} m) over {} feasible of {} points",
-        plan.length_m,
-        plan.waypoints.len(),
-        plan.shortest_length_m,
-        t.feasible_points(),
-        t.free_points()
-    );
+    let alt = o.waypoints.iter().map(|p| p[2]).sum::<f64>() / o.waypoints.len() as f64;
+    match o.table {
+        Some(t) => {
+            planner::render::write_png(
+                &a.out.join("plan.png"),
+                &map,
+                t,
+                alt,
+                &o.shortest,
+                &o.waypoints,
+            )?;
+            tracing::info!(
+                "planned {:.1} m ({} waypoints; shortest {:.1} m) over {} feasible of {} points",
+                o.length_m,
+                o.waypoints.len(),
+                o.shortest_length_m,
+                t.feasible_points(),
+                t.free_points()
+            );
+        }
+        None => tracing::info!(
+            "planned {:.1} m ({} waypoints; shortest {:.1} m), {} columns labelled (no plan.png with --lazy)",
+            o.length_m,
+            o.waypoints.len(),
+            o.shortest_length_m,
+            o.labelled_columns.unwrap_or(0)
+        ),
+    }
     Ok(())
 }
