@@ -28,6 +28,8 @@ enum Command {
     Synth(cli::synth::Args),
     /// Blind search for every LTE cell in a capture, with its MIB.
     Acquire(cli::acquire::Args),
+    /// The LTE carriers in a wideband capture, each acquired: EARFCN, band, PCI, RSRP/RSRQ, ppm.
+    Survey(cli::survey::Args),
     /// Track cells and write their pseudoranges (one row per cell per frame).
     Track(cli::track::Args),
     /// EKF over GNSS fixes and base-differenced LTE pseudoranges.
@@ -151,6 +153,7 @@ fn main() -> ExitCode {
         Command::Info(a) => cli::info::run(a),
         Command::Synth(a) => cli::synth::run(a),
         Command::Acquire(a) => cli::acquire::run(a),
+        Command::Survey(a) => cli::survey::run(a),
         Command::Track(a) => cli::track::run(a),
         Command::Navigate(a) => cli::navigate::run(a),
         Command::Plan(a) => cli::plan::run(a),

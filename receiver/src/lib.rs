@@ -10,6 +10,7 @@ pub mod error;
 pub mod iq;
 pub mod lte;
 pub mod source;
+pub mod survey;
 pub mod synth;
 pub mod time;
 pub mod track;

@@ -13,6 +13,7 @@ pub mod plan;
 pub mod replay;
 pub mod serve;
 pub mod stream;
+pub mod survey;
 pub mod synth;
 pub mod trace;
 pub mod track;

@@ -38,7 +38,7 @@ fn halfband_taps(pass: f64) -> Vec<f32> {
 }
 
 /// Modified Bessel function of the first kind, order 0, by its power series (converges for all x).
-fn bessel_i0(x: f64) -> f64 {
+pub(crate) fn bessel_i0(x: f64) -> f64 {
     let mut sum = 1.0;
     let mut term = 1.0;
     let q = x * x / 4.0;

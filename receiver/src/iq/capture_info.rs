@@ -73,6 +73,10 @@ pub struct CaptureInfo {
     pub non_finite: Option<u64>,
     /// SigMF `core:description`, if any.
     pub description: Option<String>,
+    /// The receive chain's conversion gain, dB (dBFS minus dBm at the antenna port): a `core:gain`
+    /// number in the SigMF global object or first capture segment (not a SigMF core field; some
+    /// recorders write it), if any.
+    pub gain_db: Option<f64>,
 }
 
 impl CaptureInfo {

@@ -71,5 +71,6 @@ pub(crate) fn open_raw(path: &Path, opts: &RawOptions) -> Result<CaptureInfo> {
             Some(0)
         },
         description: None,
+        gain_db: None,
     })
 }

@@ -206,7 +206,21 @@ pub(crate) fn open_sigmf(
         segments,
         non_finite: if datatype.is_float() { None } else { Some(0) },
         description,
+        gain_db: gain_db(&root),
     })
+}
+
+/// `core:gain` (dB) from the global object, else from the first capture segment.
+fn gain_db(root: &Value) -> Option<f64> {
+    let first = root
+        .get("captures")
+        .and_then(Value::as_array)
+        .and_then(|c| c.first());
+    [root.get("global"), first]
+        .into_iter()
+        .flatten()
+        .find_map(|o| o.get("core:gain").and_then(Value::as_f64))
+        .filter(|g| g.is_finite())
 }
 
 fn check_annotations(root: &Value, samples: u64, meta_path: &Path, data_path: &Path) -> Result<()> {

@@ -84,6 +84,7 @@ pub(crate) fn open_wav(path: &Path) -> Result<(CaptureInfo, WavSource)> {
         }],
         non_finite: if float { None } else { Some(0) },
         description: None,
+        gain_db: None,
     };
     Ok((info, WavSource { reader, float }))
 }
