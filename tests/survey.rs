@@ -3,13 +3,13 @@
 
 mod common;
 
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
 use receiver::dsp::resample::resample_fft;
 use receiver::dsp::rotate::rotate_in_place;
 use receiver::iq::read_capture;
 use receiver::survey::{SurveyConfig, SurveyReport, Surveyor, Wideband};
 use receiver::Complex32;
-use rand::{Rng, SeedableRng};
-use rand_distr::StandardNormal;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -21,12 +21,53 @@ const CENTRE_HZ: f64 = 1842.5e6;
 /// The receiver's oscillator error: every carrier appears shifted by f_c x this.
 const PPM: f64 = 3.0;
 
-/// (vector, its own carrier offset from the truth file, carrier centre Hz, EARFCN, PCI, N_RB,
-/// ports, relative power dB).
-const CARRIERS: [(&str, f64, f64, u32, u16, u16, u8, f64); 3] = [
-    ("srsran_pci123_n25_clean", 0.0, 1835.0e6, 1500, 123, 25, 1, 0.0),
-    ("srsran_pci301_n15_2ports", 0.0, 1846.3e6, 1613, 301, 15, 2, -3.0),
-    ("srsran_pci0_n6_snr0", 1500.0, 1851.7e6, 1667, 0, 6, 1, -3.0),
+/// One carrier of the built capture and what the survey must report for it.
+struct Carrier {
+    /// The srsRAN vector (in ../shared/vectors/lte).
+    name: &'static str,
+    /// The vector's own carrier offset, from its truth file, Hz.
+    own_cfo: f64,
+    /// Carrier centre, Hz, and its EARFCN (band 3).
+    f_c: f64,
+    earfcn: u32,
+    pci: u16,
+    n_rb: u16,
+    ports: u8,
+    /// Total power relative to the 25 PRB carrier, dB.
+    level_db: f64,
+}
+
+const CARRIERS: [Carrier; 3] = [
+    Carrier {
+        name: "srsran_pci123_n25_clean",
+        own_cfo: 0.0,
+        f_c: 1835.0e6,
+        earfcn: 1500,
+        pci: 123,
+        n_rb: 25,
+        ports: 1,
+        level_db: 0.0,
+    },
+    Carrier {
+        name: "srsran_pci301_n15_2ports",
+        own_cfo: 0.0,
+        f_c: 1846.3e6,
+        earfcn: 1613,
+        pci: 301,
+        n_rb: 15,
+        ports: 2,
+        level_db: -3.0,
+    },
+    Carrier {
+        name: "srsran_pci0_n6_snr0",
+        own_cfo: 1500.0,
+        f_c: 1851.7e6,
+        earfcn: 1667,
+        pci: 0,
+        n_rb: 6,
+        ports: 1,
+        level_db: -3.0,
+    },
 ];
 
 /// The three carriers at 30.72 Msps, each resampled from its vector, its own offset removed,
@@ -35,7 +76,8 @@ const CARRIERS: [(&str, f64, f64, u32, u16, u16, u8, f64); 3] = [
 /// with zeros.
 fn build(shared: &Path) -> Vec<Complex32> {
     let mut sum = vec![Complex32::default(); SAMPLES];
-    for &(name, own_cfo, f_c, _, _, _, _, level_db) in &CARRIERS {
+    for k in &CARRIERS {
+        let (name, own_cfo, f_c, level_db) = (k.name, k.own_cfo, k.f_c, k.level_db);
         let path = shared.join(format!("vectors/lte/{name}.sigmf-meta"));
         let (info, mut x) = read_capture(&path).expect("srsRAN vector reads");
         rotate_in_place(&mut x, -own_cfo, info.sample_rate, 0.0);
@@ -98,7 +140,9 @@ fn three_srsran_carriers_at_30_72_msps_with_a_common_ppm_error() {
         "{:?}",
         r.cells.iter().map(|c| c.pci).collect::<Vec<_>>()
     );
-    for &(name, _, f_c, earfcn, pci, n_rb, ports, _) in &CARRIERS {
+    for k in &CARRIERS {
+        let (name, f_c, earfcn, pci, n_rb, ports) =
+            (k.name, k.f_c, k.earfcn, k.pci, k.n_rb, k.ports);
         let c = r
             .cells
             .iter()
@@ -122,14 +166,18 @@ fn three_srsran_carriers_at_30_72_msps_with_a_common_ppm_error() {
     let mut pcis: Vec<u16> = moved.cells.iter().map(|c| c.pci).collect();
     pcis.sort_unstable();
     assert_eq!(pcis, vec![0, 123, 301]);
-    assert!(moved.cells.iter().all(|c| c.earfcn.is_none() && c.band.is_none()));
+    assert!(moved
+        .cells
+        .iter()
+        .all(|c| c.earfcn.is_none() && c.band.is_none()));
     assert_eq!(moved.out_of_band_hz.len(), 3);
 }
 
 /// RSRP tracks the carriers' levels: the 15 PRB carrier at -3 dB total power spreads it over 180
 /// subcarriers, the 25 PRB one at 0 dB over 300, so per RE the 15 PRB carrier is 10 log10(300 /
-/// 180) - 3 = -0.78 dB from it, if both are fully loaded; the SINR is above 0 dB for both (10 dB
-/// noise margin per subcarrier at 0 dB).
+/// 180) - 3 = -0.78 dB from it when both load every RE alike (srsRAN's pdsch_enodeb fills the
+/// grid); within 1.5 dB. The 25 PRB carrier's per-RE SINR is the 10 dB the noise was set to,
+/// within 3 dB.
 #[test]
 fn rsrp_follows_the_power_per_subcarrier() {
     let Some(shared) = common::shared() else {
@@ -139,10 +187,18 @@ fn rsrp_follows_the_power_per_subcarrier() {
     let of = |pci: u16| r.cells.iter().find(|c| c.pci == pci).expect("cell found");
     let (a, b) = (of(123), of(301));
     let (ra, rb) = (a.rsrp_dbfs.expect("rsrp"), b.rsrp_dbfs.expect("rsrp"));
-    println!("RSRP 123 {ra:.2} 301 {rb:.2} SINR {:?} {:?}", a.sinr_db, b.sinr_db);
-    assert!(a.sinr_db.expect("sinr") > 0.0 && b.sinr_db.expect("sinr") > 0.0);
-    // The srsRAN vectors' load is not known here, so only the order and a loose bound.
-    assert!((rb - ra).abs() < 6.0, "RSRP {ra} vs {rb}");
+    let sinr = a.sinr_db.expect("sinr");
+    println!(
+        "RSRP 123 {ra:.2} 301 {rb:.2} SINR {sinr:.2} {:?}",
+        b.sinr_db
+    );
+    let expected = 10.0 * (300.0f64 / 180.0).log10() - 3.0;
+    assert!(
+        (rb - ra - expected).abs() < 1.5,
+        "RSRP difference {} vs {expected}",
+        rb - ra
+    );
+    assert!((sinr - 10.0).abs() < 3.0, "SINR {sinr}");
 }
 
 /// White noise alone: no carrier, no error.
@@ -200,12 +256,22 @@ fn cli_no_carrier_out_of_band_and_bad_input() {
     let f = noise_file(dir.path(), (3.84e6 * 0.03) as usize);
     let out = dir.path().join("s.json");
     let o = cellnav(&[
-        "survey", &f, "--format", "fc32", "--rate", "3.84e6", "--freq", "1842.5e6", "--out",
+        "survey",
+        &f,
+        "--format",
+        "fc32",
+        "--rate",
+        "3.84e6",
+        "--freq",
+        "1842.5e6",
+        "--out",
         out.to_str().expect("path"),
     ]);
     assert_eq!(o.status.code(), Some(0), "{:?}", stderr_lines(&o));
     assert!(
-        stderr_lines(&o).iter().any(|l| l.contains("no LTE carrier found")),
+        stderr_lines(&o)
+            .iter()
+            .any(|l| l.contains("no LTE carrier found")),
         "{:?}",
         stderr_lines(&o)
     );
@@ -217,7 +283,9 @@ fn cli_no_carrier_out_of_band_and_bad_input() {
         "survey", &f, "--format", "fc32", "--rate", "3.84e6", "--freq", "1000.5e6",
     ]);
     assert_eq!(o.status.code(), Some(0));
-    assert!(stderr_lines(&o).iter().any(|l| l.contains("outside every LTE band")));
+    assert!(stderr_lines(&o)
+        .iter()
+        .any(|l| l.contains("outside every LTE band")));
 
     for args in [
         vec!["--format", "fc32", "--rate", "1.0e6", "--freq", "1842.5e6"],
@@ -230,5 +298,32 @@ fn cli_no_carrier_out_of_band_and_bad_input() {
         assert_eq!(o.status.code(), Some(2), "{args:?}: {lines:?}");
         assert_eq!(lines.len(), 1, "{args:?}: {lines:?}");
         assert!(lines[0].contains("noise.cf32"), "{lines:?}");
+    }
+}
+
+/// The gain for dBm: a SigMF `core:gain` is reported as the survey's gain, and `--gain-db`
+/// overrides it.
+#[test]
+fn cli_gain_from_sigmf_and_flag() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let raw = noise_file(dir.path(), (3.84e6 * 0.03) as usize);
+    let data = dir.path().join("g.sigmf-data");
+    std::fs::rename(&raw, &data).expect("rename");
+    let meta = dir.path().join("g.sigmf-meta");
+    let text = serde_json::json!({
+        "global": {"core:datatype": "cf32_le", "core:sample_rate": 3.84e6, "core:version": "1.2.0",
+                   "core:gain": 31.5},
+        "captures": [{"core:sample_start": 0, "core:frequency": 1842.5e6}],
+        "annotations": []
+    });
+    std::fs::write(&meta, text.to_string()).expect("meta");
+    let m = meta.to_str().expect("path");
+    for (extra, want) in [(vec![], 31.5), (vec!["--gain-db", "-12"], -12.0)] {
+        let mut a = vec!["survey", m, "--json"];
+        a.extend(extra.iter().copied());
+        let o = cellnav(&a);
+        assert_eq!(o.status.code(), Some(0), "{:?}", stderr_lines(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("json on stdout");
+        assert_eq!(v["gain_db"].as_f64(), Some(want), "{extra:?}");
     }
 }

@@ -16,7 +16,7 @@ const FIR_MAX_TAPS: usize = 4095;
 /// The ratio fs / 1.92 Msps as 2^k, if it is a power of two (k >= 1).
 fn pow2_stages(ratio: f64) -> Option<u32> {
     let r = ratio.round();
-    ((ratio - r).abs() < 1e-9 && r >= 2.0 && r <= 64.0 && (r as u32).is_power_of_two())
+    ((ratio - r).abs() < 1e-9 && (2.0..=64.0).contains(&r) && (r as u32).is_power_of_two())
         .then(|| (r as u32).trailing_zeros())
 }
 
