@@ -327,3 +327,97 @@ fn cli_gain_from_sigmf_and_flag() {
         assert_eq!(v["gain_db"].as_f64(), Some(want), "{extra:?}");
     }
 }
+
+/// Generator-made (no ../shared needed): a 19.2 Msps capture (the FIR channeliser) centred at
+/// 1815.3 MHz holding two 25 PRB carriers 5 MHz apart (1812.5 and 1817.5 MHz: their occupied
+/// bands 0.5 MHz apart, one occupied span) and a 6 PRB carrier at 1807.0 MHz, all seen through a
+/// -5 ppm oscillator: the span is split at the first carrier found and all three carriers come out
+/// with EARFCN, PCI, N_RB and the ppm within 0.03.
+#[test]
+fn adjacent_carriers_at_19_2_msps_from_the_generator() {
+    use receiver::synth::{generate, CellSpec, SynthConfig};
+    let fs = 19.2e6;
+    let centre = 1815.3e6;
+    let ppm = -5.0;
+    // (PCI, N_RB, centre Hz, EARFCN, power dB)
+    let carriers = [
+        (77u16, 25u16, 1812.5e6, 1275u32, 0.0),
+        (250, 25, 1817.5e6, 1325, -2.0),
+        (11, 6, 1807.0e6, 1220, -3.0),
+    ];
+    let mut sum: Vec<Complex32> = Vec::new();
+    for (i, &(pci, n_rb, f_c, _, power_db)) in carriers.iter().enumerate() {
+        let mut cell = CellSpec::new(pci, n_rb);
+        cell.sfn = 10 * i as u16;
+        let cfg = SynthConfig {
+            sample_rate: Some(fs),
+            duration_ms: 40.0,
+            snr_db: None,
+            seed: 1 + i as u64,
+            center_frequency: Some(f_c),
+            datetime: None,
+            start_offset: 777 * i as u64,
+            datatype: Default::default(),
+            carrier_phase: false,
+            cells: vec![cell],
+        };
+        let (mut x, _) = generate(&cfg, "survey_adjacent").expect("synth");
+        let p = x.iter().map(|v| f64::from(v.norm_sqr())).sum::<f64>() / x.len() as f64;
+        let g = (10f64.powf(power_db / 10.0) / p).sqrt() as f32;
+        rotate_in_place(&mut x, f_c - centre + f_c * ppm * 1e-6, fs, 0.0);
+        if sum.is_empty() {
+            sum = vec![Complex32::default(); x.len()];
+        }
+        for (s, v) in sum.iter_mut().zip(&x) {
+            *s += v * g;
+        }
+    }
+    // 10 dB under the first carrier per subcarrier (1280-point FFT at 19.2 Msps, 300 subcarriers).
+    let sd = (1280.0 / 300.0 / 10.0 / 2.0f64).sqrt() as f32;
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(41);
+    for s in &mut sum {
+        *s += Complex32::new(
+            rng.sample::<f32, _>(StandardNormal) * sd,
+            rng.sample::<f32, _>(StandardNormal) * sd,
+        );
+    }
+    let r = Surveyor::new(&SurveyConfig::default())
+        .expect("config")
+        .process(Wideband {
+            samples: &sum,
+            sample_rate: fs,
+            center_frequency_hz: centre,
+        })
+        .expect("survey runs");
+    for c in &r.cells {
+        println!(
+            "EARFCN {:?} {:.1} MHz PCI {} N_RB {:?} ppm {:.4}",
+            c.earfcn,
+            c.frequency_hz / 1e6,
+            c.pci,
+            c.n_rb,
+            c.ppm
+        );
+    }
+    println!("{} acquisitions, occupied {:?}", r.acquisitions, r.occupied);
+    assert_eq!(
+        r.cells.len(),
+        3,
+        "{:?}",
+        r.cells.iter().map(|c| c.pci).collect::<Vec<_>>()
+    );
+    for &(pci, n_rb, f_c, earfcn, _) in &carriers {
+        let c = r
+            .cells
+            .iter()
+            .find(|c| c.pci == pci)
+            .unwrap_or_else(|| panic!("PCI {pci} not found"));
+        assert_eq!(
+            (c.earfcn, c.band, c.n_rb),
+            (Some(earfcn), Some(3), Some(n_rb)),
+            "PCI {pci}"
+        );
+        assert_eq!(c.frequency_hz, f_c, "PCI {pci}");
+        assert!((c.ppm - ppm).abs() < 0.03, "PCI {pci}: {} ppm", c.ppm);
+    }
+}

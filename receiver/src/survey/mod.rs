@@ -13,7 +13,7 @@ pub mod raster;
 
 use crate::acquire::pss_search::SEARCH_RATE_HZ;
 use crate::acquire::{acquire, kernels, AcquireConfig, CellReport, CFO_COMMON_TOL_HZ};
-use crate::lte::numerology::CyclicPrefix;
+use crate::lte::numerology::{CyclicPrefix, STANDARD_N_RB};
 use crate::{Complex32, Error, Result};
 use band::RASTER_HZ;
 use serde::{Deserialize, Serialize};
@@ -32,6 +32,11 @@ const MIN_LEFTOVER_POINTS: u32 = 11;
 const DC_SUBCARRIER_HZ: f64 = 15e3;
 /// Resource-block width, Hz (12 subcarriers of 15 kHz).
 const RB_HZ: f64 = 180e3;
+/// How far outside a carrier's band its occupied run starts, Hz: the +-540 kHz occupancy window
+/// (`raster`) passes its threshold (1.5 dB) once it overlaps a carrier at ~10 dB per RE by ~4%, about
+/// 50 kHz, so a run begins ~490 kHz before the band edge. An error of +-100 kHz is absorbed by the
+/// acquisition's search; beyond it the scan finds the centre later.
+const EDGE_INSET_HZ: f64 = 490e3;
 
 /// Settings of the survey.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -404,23 +409,34 @@ fn reject_inconsistent(carriers: &mut Vec<(u32, Vec<SurveyCell>)>) -> usize {
     rejected
 }
 
-/// The channeliser centres tried in `run`: `start` (default its middle), then outwards every
-/// SCAN_STEP points.
+/// The channeliser centres tried in `run`, each once: `start` (the capture's centre, if given and
+/// inside), the run's middle (an isolated carrier's centre), the edge-fitted centres (for each
+/// standard bandwidth, the centre of a carrier whose band begins at the run's first point or ends
+/// at its last: carriers packed side by side make one run), then every SCAN_STEP points from the
+/// middle outwards.
 fn scan_order(run: raster::Run, start: Option<u32>) -> Vec<u32> {
-    let mid = start
-        .filter(|s| (run.first..=run.last).contains(s))
-        .unwrap_or(run.first + (run.last - run.first) / 2);
-    let mut out = vec![mid];
+    let mid = run.first + (run.last - run.first) / 2;
+    let inside = |p: u32| (run.first..=run.last).contains(&p);
+    let mut out: Vec<u32> = start.filter(|&s| inside(s)).into_iter().collect();
+    out.push(mid);
+    for n_rb in STANDARD_N_RB {
+        let half_hz = 0.5 * (f64::from(n_rb) * RB_HZ + DC_SUBCARRIER_HZ);
+        let d = ((EDGE_INSET_HZ + half_hz) / RASTER_HZ).round() as u32;
+        out.push(run.first + d);
+        if let Some(p) = run.last.checked_sub(d) {
+            out.push(p);
+        }
+    }
     let mut d = SCAN_STEP;
     while mid + d <= run.last || mid >= run.first + d {
-        if mid + d <= run.last {
-            out.push(mid + d);
-        }
-        if mid >= run.first + d {
-            out.push(mid - d);
+        out.push(mid + d);
+        if let Some(p) = mid.checked_sub(d) {
+            out.push(p);
         }
         d += SCAN_STEP;
     }
+    let mut seen = std::collections::HashSet::new();
+    out.retain(|&p| inside(p) && seen.insert(p));
     out
 }
 
@@ -431,13 +447,31 @@ mod tests {
 
     #[test]
     fn scan_order_covers_the_run_from_its_middle() {
+        // A run of 1.1 MHz: only the 6 PRB edge fits (10 points in from either end).
         let run = raster::Run {
             first: 100,
             last: 110,
         };
-        assert_eq!(scan_order(run, None), vec![105, 107, 103, 109, 101]);
-        assert_eq!(scan_order(run, Some(109)), vec![109, 107, 105, 103, 101]);
+        assert_eq!(
+            scan_order(run, None),
+            vec![105, 110, 100, 107, 103, 109, 101]
+        );
+        assert_eq!(scan_order(run, Some(109))[..2], [109, 105]);
         let one = raster::Run { first: 7, last: 7 };
         assert_eq!(scan_order(one, None), vec![7]);
+        // Every point of a wide run is within 100 kHz of one tried, each tried once.
+        let wide = raster::Run {
+            first: 18098,
+            last: 18202,
+        };
+        let order = scan_order(wide, Some(18153));
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        assert_eq!(sorted.len(), order.len());
+        assert!((wide.first..=wide.last).all(|p| order.iter().any(|&q| p.abs_diff(q) <= 1)));
+        // The 25 PRB centre 27 points in from either end comes before the scan reaches it.
+        let at = |p: u32| order.iter().position(|&q| q == p).unwrap();
+        assert!(at(18125) < 10 && at(18175) < 10, "{order:?}");
     }
 }
