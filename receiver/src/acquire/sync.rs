@@ -224,22 +224,37 @@ fn noncoherent_sss(
     table: &[[[f32; SYNC_LEN]; 2]],
 ) -> Vec<(f32, usize, f64)> {
     let mut best = vec![(0.0f32, 0usize, 0.0f64); table.len()];
-    let mut turned = vec![[Complex32::default(); SYNC_LEN]; occ.len()];
+    // Real and imaginary parts apart, padded to whole lanes: the dot products below are then
+    // plain f32 multiply-adds over fixed-size arrays, which the compiler vectorises (the pair
+    // search runs them 168 x 2 x 16 x 11 times per PSS peak it examines).
+    let mut turned = vec![([0.0f32; PAD_LEN], [0.0f32; PAD_LEN]); occ.len()];
+    let weights: Vec<[[f32; PAD_LEN]; 2]> = table
+        .iter()
+        .map(|pair| {
+            let mut w = [[0.0f32; PAD_LEN]; 2];
+            for (wp, sp) in w.iter_mut().zip(pair) {
+                wp[..SYNC_LEN].copy_from_slice(sp);
+            }
+            w
+        })
+        .collect();
     for i in -PAIR_DELAY_STEPS..=PAIR_DELAY_STEPS {
         let d = f64::from(i) * PAIR_DELAY_STEP;
-        for (t, o) in turned.iter_mut().zip(occ) {
-            for (n, (v, &y)) in t.iter_mut().zip(&o.sss).enumerate() {
+        for ((re, im), o) in turned.iter_mut().zip(occ) {
+            for (n, &y) in o.sss.iter().enumerate() {
                 let ph = 2.0 * std::f64::consts::PI * sync_freq(num, n) * d / num.fft_size as f64;
-                *v = y * Complex32::from_polar(1.0, ph as f32);
+                let v = y * Complex32::from_polar(1.0, ph as f32);
+                re[n] = v.re;
+                im[n] = v.im;
             }
         }
-        for (b, pair) in best.iter_mut().zip(table) {
+        for (b, pair) in best.iter_mut().zip(&weights) {
             let mut e = [0.0f32; 2];
-            for (j, t) in turned.iter().enumerate() {
+            for (j, (re, im)) in turned.iter().enumerate() {
                 for (parity, ej) in e.iter_mut().enumerate() {
-                    let s = &pair[(j + parity) % 2];
-                    let c: Complex32 = s.iter().zip(t).map(|(&w, &v)| v * w).sum();
-                    *ej += c.norm_sqr();
+                    let w = &pair[(j + parity) % 2];
+                    let (cr, ci) = lane_dot(w, re, im);
+                    *ej += cr * cr + ci * ci;
                 }
             }
             for (parity, &ej) in e.iter().enumerate() {
@@ -250,6 +265,27 @@ fn noncoherent_sss(
         }
     }
     best
+}
+
+/// SYNC_LEN rounded up to whole 8-lane groups.
+const PAD_LEN: usize = 64;
+
+/// (sum_n w[n] re[n], sum_n w[n] im[n]) in eight lanes each, summed at the end.
+#[inline]
+fn lane_dot(w: &[f32; PAD_LEN], re: &[f32; PAD_LEN], im: &[f32; PAD_LEN]) -> (f32, f32) {
+    let mut ar = [0.0f32; 8];
+    let mut ai = [0.0f32; 8];
+    for ((wc, rc), ic) in w
+        .chunks_exact(8)
+        .zip(re.chunks_exact(8))
+        .zip(im.chunks_exact(8))
+    {
+        for k in 0..8 {
+            ar[k] += wc[k] * rc[k];
+            ai[k] += wc[k] * ic[k];
+        }
+    }
+    (ar.iter().sum(), ai.iter().sum())
 }
 
 /// The frequency index (in subcarrier spacings, DC excluded) of PSS/SSS element n.
