@@ -16,32 +16,9 @@ use std::time::Instant;
 /// The 40 ms of the speed target: one BCH period.
 const DURATION_MS: f64 = 40.0;
 
-/// CPU time of the calling thread, ns, from `clock_gettime(CLOCK_THREAD_CPUTIME_ID)`: the kernel's
-/// precise per-thread account (ns resolution). /proc/thread-self/schedstat, used before, is
-/// tick-quantised on this VM (4 ms steps) and reported 4.00 ms for a 5.3 ms wall-time case.
-#[cfg(unix)]
-#[allow(unsafe_code)]
-fn thread_cpu_ns() -> Option<u64> {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec for the call's duration; the clock id is a constant
-    // the C library defines.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc != 0 {
-        return None;
-    }
-    let s = u64::try_from(ts.tv_sec).ok()?;
-    let ns = u64::try_from(ts.tv_nsec).ok()?;
-    Some(s * 1_000_000_000 + ns)
-}
-
-/// No per-thread CPU clock elsewhere: the wall time is reported instead.
-#[cfg(not(unix))]
-fn thread_cpu_ns() -> Option<u64> {
-    None
-}
+#[path = "thread_clock.rs"]
+mod thread_clock;
+use thread_clock::thread_cpu_ns;
 
 fn capture(fs: f64, n_rb: u16, two_cells: bool, snr_db: f64) -> Vec<Complex32> {
     let mut a = CellSpec::new(17, n_rb);

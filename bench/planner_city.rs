@@ -29,28 +29,9 @@ const END_HEIGHTS_M: [f64; 7] = [10.0, 20.0, 30.0, 50.0, 70.0, 90.0, 98.0];
 /// Child-process switch: `km2,towers`.
 const CASE_ENV: &str = "CELLNAV_CITY_CASE";
 
-/// Process CPU time (user + system), seconds, from /proc/self/stat (clock ticks of 1/100 s).
-fn cpu_s() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let f: Vec<&str> = s
-        .rsplit(')')
-        .next()
-        .unwrap_or("")
-        .split_whitespace()
-        .collect();
-    let t = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
-    (t(11) + t(12)) / 100.0
-}
-
-/// Peak resident memory, MiB (VmHWM).
-fn peak_mib() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .unwrap_or_default()
-        .lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
-        .map_or(0.0, |kb| kb / 1024.0)
-}
+#[path = "proc_usage.rs"]
+mod proc_usage;
+use proc_usage::{cpu_s, peak_mib};
 
 fn city_map(km2: f64, towers: usize) -> (Map, Vec<Tower>, f64) {
     let side = (km2 * 1e6_f64).sqrt();

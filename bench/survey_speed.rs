@@ -24,26 +24,9 @@ const CARRIERS: [(u16, u16, f64, f64); 3] = [
     (7, 6, 1851.7e6, -3.0),
 ];
 
-#[cfg(unix)]
-#[allow(unsafe_code)]
-fn thread_cpu_ns() -> Option<u64> {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid, writable timespec for the call's duration; the clock id is a constant
-    // the C library defines.
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    if rc != 0 {
-        return None;
-    }
-    Some(u64::try_from(ts.tv_sec).ok()? * 1_000_000_000 + u64::try_from(ts.tv_nsec).ok()?)
-}
-
-#[cfg(not(unix))]
-fn thread_cpu_ns() -> Option<u64> {
-    None
-}
+#[path = "thread_clock.rs"]
+mod thread_clock;
+use thread_clock::thread_cpu_ns;
 
 /// The three carriers, each generated alone at 30.72 Msps without noise, shifted to its place plus
 /// f_c x PPM, summed, with white noise `snr_db` under the 25 PRB carrier per subcarrier.

@@ -195,12 +195,7 @@ pub fn plan_lazy<'a>(
     res: f64,
     cfg: &PlannerConfig,
 ) -> Result<LazyPlan<'a>> {
-    if cfg.smooth {
-        return Err(Error::invalid(
-            "--smooth",
-            "smoothing needs the whole table; not available with lazy labelling",
-        ));
-    }
+    refuse_smoothing(cfg)?;
     let mut timings = Vec::new();
     let t0 = Instant::now();
     let warnings = request_warnings(map, towers, &[("start", start), ("target", target)], bounds);
@@ -216,6 +211,17 @@ pub fn plan_lazy<'a>(
     Ok(p)
 }
 
+/// Smoothing needs labels along arbitrary segments, so the whole table: refused with lazy labelling.
+fn refuse_smoothing(cfg: &PlannerConfig) -> Result<()> {
+    if cfg.smooth {
+        return Err(Error::invalid(
+            "--smooth",
+            "smoothing needs the whole table; not available with lazy labelling",
+        ));
+    }
+    Ok(())
+}
+
 /// The searches of [`plan_lazy`] over a lazy table already made (its grid, towers and configuration; `cfg`
 /// gives the algorithm). Labels already made are reused.
 pub fn plan_on<'a>(
@@ -226,12 +232,7 @@ pub fn plan_on<'a>(
     target: V3,
     cfg: &PlannerConfig,
 ) -> Result<LazyPlan<'a>> {
-    if cfg.smooth {
-        return Err(Error::invalid(
-            "--smooth",
-            "smoothing needs the whole table; not available with lazy labelling",
-        ));
-    }
+    refuse_smoothing(cfg)?;
     let mut timings = Vec::new();
     let grid = *table.grid();
     let si = locate("start", start, &grid, map)?;

@@ -82,3 +82,34 @@ impl CaptureArgs {
         Ok(iq::open(&self.capture, raw.as_ref())?)
     }
 }
+
+/// Reads the first `want` samples of `reader` (fewer if the capture is shorter) into one buffer;
+/// NaN/Inf samples, read as 0, are counted and named in one warning.
+pub fn read_window(
+    reader: &mut CaptureReader,
+    want: u64,
+    name: &str,
+) -> anyhow::Result<Vec<receiver::Complex32>> {
+    let mut x = Vec::with_capacity(usize::try_from(want).unwrap_or(0));
+    let mut non_finite = 0u64;
+    while (x.len() as u64) < want {
+        let left = usize::try_from(want - x.len() as u64).unwrap_or(usize::MAX);
+        let Some(chunk) = reader.next_chunk(left.min(1 << 20))? else {
+            break;
+        };
+        non_finite += chunk.non_finite;
+        x.extend_from_slice(&chunk.samples);
+    }
+    if non_finite > 0 {
+        tracing::warn!("{name}: {non_finite} NaN/Inf samples (read as 0)");
+    }
+    Ok(x)
+}
+
+/// `--max-ms`, the window searched: at least one half-frame (5 ms), the PSS period.
+pub fn check_window_ms(ms: f64) -> anyhow::Result<()> {
+    if !(ms.is_finite() && ms >= 5.0) {
+        anyhow::bail!("--max-ms {ms}: must be at least 5 (one half-frame)");
+    }
+    Ok(())
+}

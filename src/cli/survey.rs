@@ -40,12 +40,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let name = args.capture.capture.display().to_string();
-    if !(args.max_ms.is_finite() && args.max_ms >= 5.0) {
-        anyhow::bail!(
-            "--max-ms {}: must be at least 5 (one half-frame)",
-            args.max_ms
-        );
-    }
+    super::capture::check_window_ms(args.max_ms)?;
     let mut reader = args.capture.open()?;
     let info = args.capture.info(&reader)?;
     let Some(fc) = info.center_frequency else {
@@ -76,19 +71,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let mut surveyor = Surveyor::new(&cfg).with_context(|| name.clone())?;
     let want = ((args.max_ms * 1e-3 * info.sample_rate).ceil() as u64).min(info.samples);
-    let mut x = Vec::with_capacity(usize::try_from(want).unwrap_or(0));
-    let mut non_finite = 0u64;
-    while (x.len() as u64) < want {
-        let left = usize::try_from(want - x.len() as u64).unwrap_or(usize::MAX);
-        let Some(chunk) = reader.next_chunk(left.min(1 << 20))? else {
-            break;
-        };
-        non_finite += chunk.non_finite;
-        x.extend_from_slice(&chunk.samples);
-    }
-    if non_finite > 0 {
-        tracing::warn!("{name}: {non_finite} NaN/Inf samples (read as 0)");
-    }
+    let x = super::capture::read_window(&mut reader, want, &name)?;
     let t0 = Instant::now();
     let report = surveyor
         .process(Wideband {

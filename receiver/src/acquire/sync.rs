@@ -509,14 +509,17 @@ impl CpHypothesis {
         let better_parity = |i: usize| usize::from(per_id[i].1[1].norm() > per_id[i].1[0].norm());
         let ratio = |a: f32, b: f32| a / b.max(1e-30);
         let mut found = Vec::with_capacity(2);
-        if ratio(coherent[c0], coherent[c1]) >= pair_ratio {
-            found.push(result(
+        let single = || {
+            result(
                 c0,
                 better_parity(c0),
                 0.0,
                 ratio(coherent[c0], coherent[c1]),
                 false,
-            ));
+            )
+        };
+        if ratio(coherent[c0], coherent[c1]) >= pair_ratio {
+            found.push(single());
         } else {
             // No N_ID_1 stands out against the PSS's channel: perhaps two cells of this N_ID_2 share
             // the PSS peak (`pair_decision`).
@@ -526,13 +529,7 @@ impl CpHypothesis {
                         found.push(result(id, parity, delay, r, true));
                     }
                 }
-                None => found.push(result(
-                    c0,
-                    better_parity(c0),
-                    0.0,
-                    ratio(coherent[c0], coherent[c1]),
-                    false,
-                )),
+                None => found.push(single()),
             }
         }
         found
