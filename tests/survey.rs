@@ -301,6 +301,41 @@ fn cli_no_carrier_out_of_band_and_bad_input() {
     }
 }
 
+/// The USRP sweep's bad requests, each one line and exit 2 before any radio is touched: no EARFCN
+/// list, an EARFCN of no band, `--earfcn` with a capture file; and (built without `uhd`) the
+/// source itself.
+#[test]
+fn cli_uhd_sweep_bad_requests() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let f = noise_file(dir.path(), 10_000);
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["survey", "uhd:type=b200"], "--earfcn"),
+        (
+            vec!["survey", "uhd:type=b200", "--earfcn", "1300,99999"],
+            "--earfcn 99999",
+        ),
+        (
+            vec![
+                "survey", &f, "--format", "fc32", "--rate", "3.84e6", "--earfcn", "1300",
+            ],
+            "only with a USRP",
+        ),
+    ];
+    for (args, want) in cases {
+        let o = cellnav(&args);
+        let lines = stderr_lines(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {lines:?}");
+        assert_eq!(lines.len(), 1, "{args:?}: {lines:?}");
+        assert!(lines[0].contains(want), "{args:?}: {lines:?}");
+    }
+    if !cfg!(feature = "uhd") {
+        let o = cellnav(&["survey", "uhd:type=b200", "--earfcn", "1300"]);
+        let lines = stderr_lines(&o);
+        assert_eq!(o.status.code(), Some(2), "{lines:?}");
+        assert!(lines[0].contains("without USRP support"), "{lines:?}");
+    }
+}
+
 /// The gain for dBm: a SigMF `core:gain` is reported as the survey's gain, and `--gain-db`
 /// overrides it.
 #[test]

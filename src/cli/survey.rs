@@ -36,11 +36,33 @@ pub struct Args {
     /// At most this many channel centres are acquired.
     #[arg(long, default_value_t = SurveyConfig::default().max_acquisitions)]
     pub max_acquisitions: usize,
+    /// With CAPTURE = uhd:ARGS (a USRP, feature `uhd`): the downlink EARFCNs to tune to in turn,
+    /// comma-separated; each is captured for --max-ms at --rate (default 30.72 Msps) and surveyed.
+    #[arg(long, value_delimiter = ',')]
+    pub earfcn: Vec<u32>,
+    /// With uhd:ARGS: the radio's receive gain, dB.
+    #[arg(long)]
+    pub uhd_gain: Option<f64>,
+    /// With uhd:ARGS: the antenna port (e.g. RX2).
+    #[arg(long)]
+    pub antenna: Option<String>,
 }
+
+/// Default rate of a USRP sweep, Hz: 30.72 Msps holds a 20 MHz carrier and its neighbours' edges.
+#[cfg(feature = "uhd")]
+const SWEEP_RATE_HZ: f64 = 30.72e6;
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     let name = args.capture.capture.display().to_string();
     super::capture::check_window_ms(args.max_ms)?;
+    if let Some(dev) = name.strip_prefix("uhd:") {
+        return sweep(&args, dev);
+    }
+    if !args.earfcn.is_empty() {
+        anyhow::bail!(
+            "--earfcn: only with a USRP (CAPTURE = uhd:ARGS); a capture file has its own centre"
+        );
+    }
     let mut reader = args.capture.open()?;
     let info = args.capture.info(&reader)?;
     let Some(fc) = info.center_frequency else {
@@ -60,15 +82,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             fc / 1e6
         );
     }
-    let cfg = SurveyConfig {
-        acquire: AcquireConfig {
-            cfo_max_hz: args.cfo_max,
-            max_window_ms: args.max_ms,
-            ..SurveyConfig::default().acquire
-        },
-        max_acquisitions: args.max_acquisitions,
-        gain_db: args.gain_db.or(info.gain_db),
-    };
+    let cfg = survey_config(&args, info.gain_db);
     let mut surveyor = Surveyor::new(&cfg).with_context(|| name.clone())?;
     let want = ((args.max_ms * 1e-3 * info.sample_rate).ceil() as u64).min(info.samples);
     let x = super::capture::read_window(&mut reader, want, &name)?;
@@ -124,6 +138,101 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         print_table(&report, duration, elapsed);
     }
     Ok(())
+}
+
+/// The survey's configuration from the command line (`gain_db`: the capture's own, if any).
+fn survey_config(args: &Args, gain_db: Option<f64>) -> SurveyConfig {
+    SurveyConfig {
+        acquire: AcquireConfig {
+            cfo_max_hz: args.cfo_max,
+            max_window_ms: args.max_ms,
+            ..SurveyConfig::default().acquire
+        },
+        max_acquisitions: args.max_acquisitions,
+        gain_db: args.gain_db.or(gain_db),
+    }
+}
+
+/// The EARFCN list, each with its downlink frequency; an EARFCN outside every band is an error.
+fn sweep_plan(earfcns: &[u32]) -> anyhow::Result<Vec<(u32, f64)>> {
+    if earfcns.is_empty() {
+        anyhow::bail!("uhd: a USRP survey needs --earfcn LIST (downlink EARFCNs to tune to)");
+    }
+    earfcns
+        .iter()
+        .map(|&n| match band::frequency_of(n) {
+            Some((_, f)) => Ok((n, f)),
+            None => anyhow::bail!("--earfcn {n}: not a downlink EARFCN of any band in the table"),
+        })
+        .collect()
+}
+
+/// `survey uhd:ARGS --earfcn LIST`: each EARFCN tuned, captured and surveyed in turn; one JSON
+/// document per EARFCN (an array), and the tables one after another.
+#[cfg(feature = "uhd")]
+fn sweep(args: &Args, dev: &str) -> anyhow::Result<()> {
+    let plan = sweep_plan(&args.earfcn)?;
+    let rate = args.capture.rate.unwrap_or(SWEEP_RATE_HZ);
+    let mut radio = receiver::source::uhd_sweep::UhdSweep::open(
+        dev,
+        rate,
+        args.uhd_gain,
+        args.antenna.as_deref(),
+    )?;
+    let cfg = survey_config(args, None);
+    let mut surveyor = Surveyor::new(&cfg)?;
+    let mut docs = Vec::new();
+    for (earfcn, f) in plan {
+        let n = (args.max_ms * 1e-3 * rate).ceil() as usize;
+        let cap = radio.capture(f, n)?;
+        let t0 = Instant::now();
+        let report = surveyor.process(Wideband {
+            samples: &cap.samples,
+            sample_rate: cap.sample_rate,
+            center_frequency_hz: cap.center_frequency_hz,
+        })?;
+        let elapsed = t0.elapsed().as_secs_f64();
+        let duration = cap.samples.len() as f64 / cap.sample_rate;
+        if !args.json {
+            println!(
+                "EARFCN {earfcn} ({:.1} MHz, tuned {:.4} MHz, {:.2} Msps):",
+                f / 1e6,
+                cap.center_frequency_hz / 1e6,
+                cap.sample_rate / 1e6
+            );
+            print_table(&report, duration, elapsed);
+        }
+        docs.push(serde_json::json!({
+            "earfcn": earfcn,
+            "tuned_hz": cap.center_frequency_hz,
+            "sample_rate": cap.sample_rate,
+            "surveyed_s": duration,
+            "gain_db": report.gain_db,
+            "carriers": report.carriers,
+            "cells": report.cells,
+            "occupied": report.occupied,
+            "acquisitions": report.acquisitions,
+            "truncated": report.truncated,
+            "elapsed_s": elapsed,
+        }));
+    }
+    let text = serde_json::to_string_pretty(&docs)?;
+    if let Some(path) = &args.out {
+        std::fs::write(path, format!("{text}\n"))
+            .with_context(|| format!("--out {}", path.display()))?;
+    }
+    if args.json {
+        println!("{text}");
+    }
+    Ok(())
+}
+
+#[cfg(not(feature = "uhd"))]
+fn sweep(args: &Args, dev: &str) -> anyhow::Result<()> {
+    sweep_plan(&args.earfcn)?;
+    anyhow::bail!(
+        "uhd:{dev}: this cellnav was built without USRP support (build with --features uhd)"
+    )
 }
 
 fn opt<T: std::fmt::Display>(v: Option<T>, width: usize) -> String {

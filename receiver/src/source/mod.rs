@@ -11,6 +11,8 @@ pub mod spec;
 pub mod tcp;
 #[cfg(feature = "uhd")]
 pub mod uhd;
+#[cfg(feature = "uhd")]
+pub mod uhd_sweep;
 
 pub use bytes::ByteStream;
 pub use file::FileSource;
