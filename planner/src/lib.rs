@@ -19,7 +19,7 @@ pub mod exact;
 pub mod feasibility;
 pub mod font;
 pub mod grid;
-pub mod heap;
+pub(crate) mod heap;
 pub mod hull;
 pub mod index;
 pub mod lazy;

@@ -8,9 +8,9 @@
 pub mod cancel;
 pub mod delay;
 pub mod demod;
-pub mod kernels;
+pub(crate) mod kernels;
 pub mod mib;
-pub mod pss_search;
+pub(crate) mod pss_search;
 pub mod refine;
 pub mod sync;
 pub mod threshold;

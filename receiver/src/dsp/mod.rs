@@ -4,7 +4,7 @@
 pub mod halfband;
 pub mod resample;
 pub mod rotate;
-pub mod simd;
+pub(crate) mod simd;
 
 /// A unit complex tone of frequency `f` at rate `fs`, for the resampler and decimator tests.
 #[cfg(test)]

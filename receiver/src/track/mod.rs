@@ -5,7 +5,7 @@
 pub mod bias;
 pub mod buffer;
 mod front;
-pub mod paths;
+pub(crate) mod paths;
 pub mod pseudorange;
 pub mod reacquire;
 
