@@ -2,7 +2,8 @@
 //! Munich and on the generated LoD2 city, and the lazy plan's time and peak RSS across the generated city for
 //! 0.25 / 1 / 4 km^2 and 1 / 5 / 10 towers, each case in a child process so that every peak is its own.
 //! `CELLNAV_BENCH_AREAS=0.25,1` and `CELLNAV_BENCH_TOWERS=1,5` choose the plan cases (`CELLNAV_BENCH_AREAS=,`
-//! none), `CELLNAV_BENCH_LABELS=munich` the label-rate cases.
+//! none), `CELLNAV_BENCH_LABELS=munich` the label-rate cases, `CELLNAV_BENCH_REPEAT=20` how often each
+//! label-rate table is built (median and best wall rate).
 
 use planner::building::V3;
 use planner::city_gen::{self, CityParams};
@@ -26,6 +27,8 @@ const SEED: u64 = 17;
 /// Heights tried for the route's ends, metres, lowest first: street level between the buildings, so the
 /// route has to climb over or thread through the city instead of flying a straight line above it.
 const END_HEIGHTS_M: [f64; 7] = [10.0, 20.0, 30.0, 50.0, 70.0, 90.0, 98.0];
+/// How many times each label-rate case is built (`CELLNAV_BENCH_REPEAT`, default 1).
+const REPEAT_ENV: &str = "CELLNAV_BENCH_REPEAT";
 /// Child-process switch: `km2,towers`.
 const CASE_ENV: &str = "CELLNAV_CITY_CASE";
 
@@ -50,28 +53,58 @@ fn city_map(km2: f64, towers: usize) -> (Map, Vec<Tower>, f64) {
     (map, city.towers, side)
 }
 
-/// Eager table labels per second (wall and CPU) over `grid`.
+/// Eager table labels per second (wall and CPU) over `grid`, from `CELLNAV_BENCH_REPEAT` builds (default 1):
+/// the median and best wall rates, and the CPU rate over all of them (one build of Munich takes a few
+/// /proc clock ticks, too coarse alone).
 fn labels_rate(name: &str, map: &Map, towers: &[Tower], grid: Grid) {
     let idx = BuildingIndex::new(&map.buildings);
     let cfg = PlannerConfig::default();
-    let (w0, c0) = (Instant::now(), cpu_s());
-    let Ok(t) = table::build(&map.buildings, &idx, grid, towers, &cfg) else {
-        println!("{name}: table failed");
-        return;
-    };
-    let (dw, dc) = (w0.elapsed().as_secs_f64(), cpu_s() - c0);
+    let repeat: usize = std::env::var(REPEAT_ENV)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1)
+        .max(1);
+    let mut walls = Vec::with_capacity(repeat);
+    let c0 = cpu_s();
+    let (mut volumes, mut hash) = (0, 0);
+    for _ in 0..repeat {
+        let w0 = Instant::now();
+        let Ok(t) = table::build(&map.buildings, &idx, grid, towers, &cfg) else {
+            println!("{name}: table failed");
+            return;
+        };
+        walls.push(w0.elapsed().as_secs_f64());
+        volumes = t.stats.volumes;
+        hash = labels_hash(&t);
+    }
+    let dc = cpu_s() - c0;
+    walls.sort_by(f64::total_cmp);
+    let dw = walls[walls.len() / 2];
     let labels = (grid.len() * towers.len()) as f64;
     println!(
-        "labels | {name} | {} buildings | {} towers | {} points | {dw:.2} s wall | {dc:.2} s CPU | \
-         {:.1} M labels/s wall | {:.1} M labels/CPU-s | {} volumes | {:.0} MiB",
+        "labels | {name} | {} buildings | {} towers | {} points | {dw:.3} s wall (median of {repeat}) | \
+         {:.3} s CPU per build | {:.1} M labels/s wall (best {:.1}) | {:.1} M labels/CPU-s | {volumes} volumes | \
+         {:.0} MiB | labels hash {hash:016x}",
         map.buildings.len(),
         towers.len(),
         grid.len(),
+        dc / repeat as f64,
         labels / dw / 1e6,
-        labels / dc.max(1e-9) / 1e6,
-        t.stats.volumes,
+        labels / walls[0] / 1e6,
+        labels * repeat as f64 / dc.max(1e-9) / 1e6,
         peak_mib()
     );
+}
+
+/// FNV-1a over every point's flags and state: equal hashes from two builds mean the same labels.
+fn labels_hash(t: &table::Table) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for (f, s) in t.flags.iter().zip(&t.state) {
+        for b in f.to_le_bytes().into_iter().chain([*s]) {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
 }
 
 /// A feasible free grid point near `corner`, found along the diagonal towards the centre, as low as

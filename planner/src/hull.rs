@@ -111,6 +111,10 @@ impl ConvexHull {
             let n = [n[0] / l, n[1] / l, n[2] / l];
             planes.push((n, dot(n, pts[f[0]])));
         }
+        // Steepest planes first: the column tests end at the first plane that pushes the column's z range
+        // empty, and a steep plane a column lies outside of does so alone (its bound is far off the
+        // column's range). The tests' results do not depend on the order (a max and a min over the planes).
+        planes.sort_by(|a, b| a.0[2].abs().total_cmp(&b.0[2].abs()));
         Some(ConvexHull {
             planes,
             bbox_min: lo,

@@ -543,16 +543,18 @@ impl Mesh {
                 continue;
             }
             let mut d = [0.0; 3];
-            let mut s = [0.0; 3];
+            let mut w = [[0.0; 2]; 3];
             for k in 0..3 {
-                let w = [tr.v[k][0] - xy[0], tr.v[k][1] - xy[1]];
-                d[k] = u[0] * w[1] - u[1] * w[0];
-                s[k] = (u[0] * w[0] + u[1] * w[1]) / l2;
+                w[k] = [tr.v[k][0] - xy[0], tr.v[k][1] - xy[1]];
+                d[k] = u[0] * w[k][1] - u[1] * w[k][0];
             }
             let pos = d.map(|x| x >= 0.0);
             if pos[0] == pos[1] && pos[1] == pos[2] {
                 continue;
             }
+            // Only a triangle the column's vertical plane cuts needs its vertices' places along the segment
+            // (same values as before: the division is merely skipped for the others).
+            let s = w.map(|w| (u[0] * w[0] + u[1] * w[1]) / l2);
             let mut pts = [[0.0f64; 2]; 2];
             let mut m = 0;
             for (i, j) in [(0, 1), (1, 2), (2, 0)] {

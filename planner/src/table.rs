@@ -16,8 +16,11 @@ pub const MAX_TOWERS: usize = 32;
 pub const INSIDE: u8 = 1;
 /// Point state bit: feasible (free and meets the uncertainty constraint).
 pub const FEASIBLE: u8 = 2;
-/// Width of the hull bins, in grid columns: ~16 m at 2 m resolution, a few hulls per bin.
-const BIN_COLS: usize = 8;
+/// Width of the hull bins, in grid columns: ~8 m at 2 m resolution. 16 m bins left each Munich column
+/// testing many hulls that miss it (the hull tests were ~23 % of the labelling, perf); 4 m bins were within
+/// the noise of 8 m on Munich (+0-4 %) and added 135 MiB and ~0.7 s of binning to the 2 x 2 km lazy plan
+/// (`cargo bench --bench planner_city`, 2026-12-24).
+const BIN_COLS: usize = 4;
 /// Hull test tolerance, metres: points on a hull's surface count as inside.
 const HULL_TOL_M: f64 = 1e-9;
 
