@@ -245,16 +245,8 @@ fn culled_tracer_finds_the_exhaustive_paths_on_the_campus() {
         [-120.0, 100.0, 30.0],
     ];
     let rt = RayTracer::new(scene, options());
-    let (n, bad) = compare("campus", &rt, &towers, &rxs);
     // The lattice must exercise every kind of path, or agreement proves nothing.
-    assert!(n > 10 * rxs.len(), "{n} paths over {} receivers", rxs.len());
-    assert!(
-        bad.is_empty(),
-        "{} of {} disagree:\n{}",
-        bad.len(),
-        rxs.len() * towers.len(),
-        bad.join("\n")
-    );
+    assert_same_paths("campus", &rt, &towers, &rxs, 10);
 }
 
 #[test]
@@ -270,8 +262,24 @@ fn culled_tracer_finds_the_exhaustive_paths_on_munich() {
         [e[3] + 30.0, e[4] + 30.0, e[2] + 30.0],
     ];
     let rt = RayTracer::new(scene, options());
-    let (n, bad) = compare("munich", &rt, &towers, &rxs);
-    assert!(n > 3 * rxs.len(), "{n} paths over {} receivers", rxs.len());
+    assert_same_paths("munich", &rt, &towers, &rxs, 3);
+}
+
+/// Asserts that the culled and exhaustive tracers agree on every (tower, receiver), over at least
+/// `min_per_rx` paths per receiver in all.
+fn assert_same_paths(
+    name: &str,
+    rt: &RayTracer,
+    towers: &[[f64; 3]],
+    rxs: &[[f64; 3]],
+    min_per_rx: usize,
+) {
+    let (n, bad) = compare(name, rt, towers, rxs);
+    assert!(
+        n > min_per_rx * rxs.len(),
+        "{n} paths over {} receivers",
+        rxs.len()
+    );
     assert!(
         bad.is_empty(),
         "{} of {} disagree:\n{}",
