@@ -302,16 +302,22 @@ fn cli_no_carrier_out_of_band_and_bad_input() {
 }
 
 /// The USRP sweep's bad requests, each one line and exit 2 before any radio is touched: no EARFCN
-/// list, an EARFCN of no band, `--earfcn` with a capture file; and (built without `uhd`) the
-/// source itself.
+/// list, an EARFCN of no band, `--earfcn` with a capture file, neither a capture nor a source, both;
+/// and (built without `uhd`) the source itself.
 #[test]
 fn cli_uhd_sweep_bad_requests() {
     let dir = tempfile::tempdir().expect("tempdir");
     let f = noise_file(dir.path(), 10_000);
     let cases: Vec<(Vec<&str>, &str)> = vec![
-        (vec!["survey", "uhd:type=b200"], "--earfcn"),
+        (vec!["survey", "--source", "uhd:type=b200"], "--earfcn"),
         (
-            vec!["survey", "uhd:type=b200", "--earfcn", "1300,99999"],
+            vec![
+                "survey",
+                "--source",
+                "uhd:type=b200",
+                "--earfcn",
+                "1300,99999",
+            ],
             "--earfcn 99999",
         ),
         (
@@ -319,6 +325,18 @@ fn cli_uhd_sweep_bad_requests() {
                 "survey", &f, "--format", "fc32", "--rate", "3.84e6", "--earfcn", "1300",
             ],
             "only with a USRP",
+        ),
+        (vec!["survey"], "no CAPTURE"),
+        (
+            vec![
+                "survey",
+                &f,
+                "--source",
+                "uhd:type=b200",
+                "--earfcn",
+                "1300",
+            ],
+            "give one of them",
         ),
     ];
     for (args, want) in cases {
@@ -329,7 +347,7 @@ fn cli_uhd_sweep_bad_requests() {
         assert!(lines[0].contains(want), "{args:?}: {lines:?}");
     }
     if !cfg!(feature = "uhd") {
-        let o = cellnav(&["survey", "uhd:type=b200", "--earfcn", "1300"]);
+        let o = cellnav(&["survey", "--source", "uhd:type=b200", "--earfcn", "1300"]);
         let lines = stderr_lines(&o);
         assert_eq!(o.status.code(), Some(2), "{lines:?}");
         assert!(lines[0].contains("without USRP support"), "{lines:?}");

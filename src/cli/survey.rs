@@ -14,9 +14,16 @@ use std::time::Instant;
     after_help = "Examples:\n  cellnav survey ../shared/vectors/real/f1815.3_s19.2_bw20_0.08s_hackrf.sigmf-meta\n  \
     cellnav survey wide.cf32 --format fc32 --rate 30.72e6 --freq 1.8425e9 --gain-db 38 --out survey.json"
 )]
+// The capture is optional here (a USRP source replaces it); "-" stands for "none given", as survey
+// never reads stdin.
+#[command(mut_arg("capture", |a| a.required(false).default_value(NO_CAPTURE).hide_default_value(true)))]
 pub struct Args {
     #[command(flatten)]
     pub capture: CaptureArgs,
+    /// A USRP instead of a capture: uhd:ARGS (UHD device arguments; feature `uhd`), tuned to each
+    /// --earfcn in turn.
+    #[arg(long)]
+    pub source: Option<String>,
     /// Conversion gain of the receive chain, dB (dBFS minus dBm at the antenna port), for RSRP in
     /// dBm; overrides the capture's SigMF `core:gain`.
     #[arg(long, allow_negative_numbers = true)]
@@ -36,7 +43,7 @@ pub struct Args {
     /// At most this many channel centres are acquired.
     #[arg(long, default_value_t = SurveyConfig::default().max_acquisitions)]
     pub max_acquisitions: usize,
-    /// With CAPTURE = uhd:ARGS (a USRP, feature `uhd`): the downlink EARFCNs to tune to in turn,
+    /// With --source uhd:ARGS: the downlink EARFCNs to tune to in turn,
     /// comma-separated; each is captured for --max-ms at --rate (default 30.72 Msps) and surveyed.
     #[arg(long, value_delimiter = ',')]
     pub earfcn: Vec<u32>,
@@ -48,6 +55,9 @@ pub struct Args {
     pub antenna: Option<String>,
 }
 
+/// The capture argument's value when none is given.
+const NO_CAPTURE: &str = "-";
+
 /// Default rate of a USRP sweep, Hz: 30.72 Msps holds a 20 MHz carrier and its neighbours' edges.
 #[cfg(feature = "uhd")]
 const SWEEP_RATE_HZ: f64 = 30.72e6;
@@ -55,12 +65,18 @@ const SWEEP_RATE_HZ: f64 = 30.72e6;
 pub fn run(args: Args) -> anyhow::Result<()> {
     let name = args.capture.capture.display().to_string();
     super::capture::check_window_ms(args.max_ms)?;
-    if let Some(dev) = name.strip_prefix("uhd:") {
-        return sweep(&args, dev);
+    match (&args.source, name == NO_CAPTURE) {
+        (Some(src), true) => match src.strip_prefix("uhd:") {
+            Some(dev) => return sweep(&args, dev),
+            None => anyhow::bail!("--source {src:?}: expected uhd:ARGS (a USRP); give a capture file without --source"),
+        },
+        (Some(_), false) => anyhow::bail!("--source and a CAPTURE: give one of them"),
+        (None, true) => anyhow::bail!("no CAPTURE: give a capture file (not stdin), or --source uhd:ARGS with --earfcn"),
+        (None, false) => {}
     }
     if !args.earfcn.is_empty() {
         anyhow::bail!(
-            "--earfcn: only with a USRP (CAPTURE = uhd:ARGS); a capture file has its own centre"
+            "--earfcn: only with a USRP (--source uhd:ARGS); a capture file has its own centre"
         );
     }
     let mut reader = args.capture.open()?;
@@ -167,7 +183,7 @@ fn sweep_plan(earfcns: &[u32]) -> anyhow::Result<Vec<(u32, f64)>> {
         .collect()
 }
 
-/// `survey uhd:ARGS --earfcn LIST`: each EARFCN tuned, captured and surveyed in turn; one JSON
+/// `survey --source uhd:ARGS --earfcn LIST`: each EARFCN tuned, captured and surveyed in turn; one JSON
 /// document per EARFCN (an array), and the tables one after another.
 #[cfg(feature = "uhd")]
 fn sweep(args: &Args, dev: &str) -> anyhow::Result<()> {
