@@ -154,20 +154,33 @@ pub fn rotate(x: &mut [Complex32], freq_hz: f64, fs: f64, phase0: f64) {
 /// while in cache (a copy of the whole capture, then a rotation pass over it, read it twice). The
 /// same values as copying then rotating: every block restarts from the same exact phase.
 pub fn rotated(x: &[Complex32], freq_hz: f64, fs: f64, phase0: f64) -> Vec<Complex32> {
-    let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
     let mut out = Vec::with_capacity(x.len());
-    for (bi, block) in x.chunks(ROTATE_BLOCK).enumerate() {
+    for block in x.chunks(ROTATE_BLOCK) {
         let at = out.len();
         out.extend_from_slice(block);
-        rotate(
-            &mut out[at..],
-            freq_hz,
-            fs,
-            phase0 + w * (bi * ROTATE_BLOCK) as f64,
-        );
+        rotate_from(&mut out[at..], at, freq_hz, fs, phase0);
     }
     out
 }
+
+/// Samples `first..first + x.len()` of a sequence, turned in place as `rotate` turns the whole
+/// sequence: for `first` a multiple of ROTATE_BLOCK (`ROTATE_ALIGN`), exactly the values of
+/// `rotated`, so that a caller may turn a capture block by block (the phase restarts at the same
+/// samples from the same exact values).
+pub fn rotate_from(x: &mut [Complex32], first: usize, freq_hz: f64, fs: f64, phase0: f64) {
+    let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
+    for (bi, block) in x.chunks_mut(ROTATE_BLOCK).enumerate() {
+        rotate(
+            block,
+            freq_hz,
+            fs,
+            phase0 + w * (first + bi * ROTATE_BLOCK) as f64,
+        );
+    }
+}
+
+/// The alignment of block starts at which `rotate_from` gives exactly the values of `rotated`.
+pub const ROTATE_ALIGN: usize = ROTATE_BLOCK;
 
 /// Length of the templates `dot_norm_sqr` takes: one PSS symbol body at 1.92 Msps.
 pub const DOT_LEN: usize = 128;
@@ -549,6 +562,20 @@ mod tests {
             rotate(&mut want, f, 1.92e6, phase0);
             assert_eq!(rotated(&x, f, 1.92e6, phase0), want, "{n} samples, {f} Hz");
         }
+    }
+
+    /// Turning a capture block by block from aligned starts gives exactly `rotated`'s values.
+    #[test]
+    fn blockwise_rotation_equals_rotated() {
+        let x = signal(5 * ROTATE_ALIGN + 77, 4);
+        let want = rotated(&x, -1_234_567.0, 30.72e6, 0.0);
+        let mut got = Vec::new();
+        for block in x.chunks(3 * ROTATE_ALIGN) {
+            let at = got.len();
+            got.extend_from_slice(block);
+            rotate_from(&mut got[at..], at, -1_234_567.0, 30.72e6, 0.0);
+        }
+        assert_eq!(got, want);
     }
 
     #[test]

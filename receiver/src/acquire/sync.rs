@@ -224,20 +224,18 @@ fn noncoherent_sss(
     table: &[[[f32; SYNC_LEN]; 2]],
 ) -> Vec<(f32, usize, f64)> {
     let mut best = vec![(0.0f32, 0usize, 0.0f64); table.len()];
-    // Real and imaginary parts apart, padded to whole lanes: the dot products below are then
-    // plain f32 multiply-adds over fixed-size arrays, which the compiler vectorises (the pair
-    // search runs them 168 x 2 x 16 x 11 times per PSS peak it examines).
-    let mut turned = vec![([0.0f32; PAD_LEN], [0.0f32; PAD_LEN]); occ.len()];
-    let weights: Vec<[[f32; PAD_LEN]; 2]> = table
-        .iter()
-        .map(|pair| {
-            let mut w = [[0.0f32; PAD_LEN]; 2];
-            for (wp, sp) in w.iter_mut().zip(pair) {
-                wp[..SYNC_LEN].copy_from_slice(sp);
+    // The pair search runs these dot products 168 x 2 x 16 x 11 times per PSS peak it examines:
+    // eight N_ID_1 side by side, one per f32 lane (their sequences transposed), so that each
+    // received value multiplies eight sequences in one instruction and no lane sums are needed.
+    let mut weights = vec![[[[0.0f32; ID_LANES]; SYNC_LEN]; 2]; table.len().div_ceil(ID_LANES)];
+    for (id, pair) in table.iter().enumerate() {
+        for (w, s) in weights[id / ID_LANES].iter_mut().zip(pair) {
+            for (wn, &v) in w.iter_mut().zip(s) {
+                wn[id % ID_LANES] = v;
             }
-            w
-        })
-        .collect();
+        }
+    }
+    let mut turned = vec![([0.0f32; SYNC_LEN], [0.0f32; SYNC_LEN]); occ.len()];
     for i in -PAIR_DELAY_STEPS..=PAIR_DELAY_STEPS {
         let d = f64::from(i) * PAIR_DELAY_STEP;
         for ((re, im), o) in turned.iter_mut().zip(occ) {
@@ -248,18 +246,18 @@ fn noncoherent_sss(
                 im[n] = v.im;
             }
         }
-        for (b, pair) in best.iter_mut().zip(&weights) {
-            let mut e = [0.0f32; 2];
-            for (j, (re, im)) in turned.iter().enumerate() {
-                for (parity, ej) in e.iter_mut().enumerate() {
-                    let w = &pair[(j + parity) % 2];
-                    let (cr, ci) = lane_dot(w, re, im);
-                    *ej += cr * cr + ci * ci;
-                }
-            }
-            for (parity, &ej) in e.iter().enumerate() {
-                if ej > b.0 {
-                    *b = (ej, parity, d);
+        for (g, w) in weights.iter().enumerate() {
+            let e = group_energy(w, &turned);
+            for (k, b) in best
+                .iter_mut()
+                .skip(g * ID_LANES)
+                .take(ID_LANES)
+                .enumerate()
+            {
+                for (parity, ep) in e.iter().enumerate() {
+                    if ep[k] > b.0 {
+                        *b = (ep[k], parity, d);
+                    }
                 }
             }
         }
@@ -267,25 +265,65 @@ fn noncoherent_sss(
     best
 }
 
-/// SYNC_LEN rounded up to whole 8-lane groups.
-const PAD_LEN: usize = 64;
+/// N_ID_1 per group of `noncoherent_sss`: the eight f32 lanes of an AVX register.
+const ID_LANES: usize = 8;
 
-/// (sum_n w[n] re[n], sum_n w[n] im[n]) in eight lanes each, summed at the end.
-#[inline]
-fn lane_dot(w: &[f32; PAD_LEN], re: &[f32; PAD_LEN], im: &[f32; PAD_LEN]) -> (f32, f32) {
-    let mut ar = [0.0f32; 8];
-    let mut ai = [0.0f32; 8];
-    for ((wc, rc), ic) in w
-        .chunks_exact(8)
-        .zip(re.chunks_exact(8))
-        .zip(im.chunks_exact(8))
-    {
-        for k in 0..8 {
-            ar[k] += wc[k] * rc[k];
-            ai[k] += wc[k] * ic[k];
+/// The received SSS of one occurrence, real and imaginary parts apart.
+type SplitSss = ([f32; SYNC_LEN], [f32; SYNC_LEN]);
+
+/// Per parity p and lane k: sum_j |sum_n w[(j + p) % 2][n][k] y_j[n]|^2 over the occurrences y_j.
+fn group_energy(w: &[[[f32; ID_LANES]; SYNC_LEN]; 2], turned: &[SplitSss]) -> [[f32; ID_LANES]; 2] {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        #[allow(unsafe_code)]
+        return unsafe { group_energy_avx2(w, turned) };
+    }
+    group_energy_body(w, turned)
+}
+
+/// The portable loop compiled with AVX2 and FMA enabled.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn group_energy_avx2(
+    w: &[[[f32; ID_LANES]; SYNC_LEN]; 2],
+    turned: &[SplitSss],
+) -> [[f32; ID_LANES]; 2] {
+    group_energy_body(w, turned)
+}
+
+#[inline(always)]
+fn group_energy_body(
+    w: &[[[f32; ID_LANES]; SYNC_LEN]; 2],
+    turned: &[SplitSss],
+) -> [[f32; ID_LANES]; 2] {
+    let mut e = [[0.0f32; ID_LANES]; 2];
+    for (j, (re, im)) in turned.iter().enumerate() {
+        // acc[sf][part][k]: real parts of even and odd n, then imaginary parts of even and odd n;
+        // eight independent chains of additions, so that the loop is bound by the multiply-adds'
+        // throughput rather than by one chain's latency.
+        let mut acc = [[[0.0f32; ID_LANES]; 4]; 2];
+        for n in (0..SYNC_LEN).step_by(2) {
+            for (a, ws) in acc.iter_mut().zip(w) {
+                for h in 0..2 {
+                    let (r, i) = (re[n + h], im[n + h]);
+                    for (k, &wk) in ws[n + h].iter().enumerate() {
+                        a[h][k] += wk * r;
+                        a[2 + h][k] += wk * i;
+                    }
+                }
+            }
+        }
+        for (sf, a) in acc.iter().enumerate() {
+            let ep = &mut e[(sf + j) % 2];
+            for (k, v) in ep.iter_mut().enumerate() {
+                let cr = a[0][k] + a[1][k];
+                let ci = a[2][k] + a[3][k];
+                *v += cr * cr + ci * ci;
+            }
         }
     }
-    (ar.iter().sum(), ai.iter().sum())
+    e
 }
 
 /// The frequency index (in subcarrier spacings, DC excluded) of PSS/SSS element n.
@@ -533,5 +571,54 @@ impl CpHypothesis {
             }
         }
         found
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The lane-parallel energies (AVX2 where the CPU has it) against the defining sum evaluated
+    /// one N_ID_1 at a time, for every N_ID_1 of a root and both parities, over five occurrences.
+    #[test]
+    fn grouped_energies_match_the_direct_sum() {
+        let table = sss_table(1);
+        let turned: Vec<SplitSss> = (0..5)
+            .map(|j| {
+                let f = |n: usize, a: f32| ((n * 7 + j * 13) as f32 * a).sin();
+                (
+                    std::array::from_fn(|n| f(n, 0.37)),
+                    std::array::from_fn(|n| f(n, 0.71)),
+                )
+            })
+            .collect();
+        let mut w = vec![[[[0.0f32; ID_LANES]; SYNC_LEN]; 2]; table.len().div_ceil(ID_LANES)];
+        for (id, pair) in table.iter().enumerate() {
+            for (sf, s) in pair.iter().enumerate() {
+                for (n, &v) in s.iter().enumerate() {
+                    w[id / ID_LANES][sf][n][id % ID_LANES] = v;
+                }
+            }
+        }
+        for (id, pair) in table.iter().enumerate() {
+            let e = group_energy(&w[id / ID_LANES], &turned);
+            for parity in 0..2 {
+                let want: f64 = turned
+                    .iter()
+                    .enumerate()
+                    .map(|(j, (re, im))| {
+                        let s = &pair[(j + parity) % 2];
+                        let cr: f64 = (0..SYNC_LEN).map(|n| f64::from(s[n] * re[n])).sum();
+                        let ci: f64 = (0..SYNC_LEN).map(|n| f64::from(s[n] * im[n])).sum();
+                        cr * cr + ci * ci
+                    })
+                    .sum();
+                let got = f64::from(e[parity][id % ID_LANES]);
+                assert!(
+                    (got - want).abs() <= 1e-4 * (1.0 + want),
+                    "N_ID_1 {id} parity {parity}: {got} vs {want}"
+                );
+            }
+        }
     }
 }

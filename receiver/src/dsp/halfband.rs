@@ -52,10 +52,98 @@ pub(crate) fn bessel_i0(x: f64) -> f64 {
     sum
 }
 
-/// One half-band stage: out[m] = x[2m] / 2 + sum_j h_j (x[2m - n_j] + x[2m + n_j]), n_j = 2j + 1,
-/// with zeros outside the input. Only odd-indexed inputs meet the taps, so they are gathered (zero-
-/// padded) block by block into a small buffer that stays in cache, and each tap becomes one pass over
-/// contiguous slices of it, which vectorises; no capture-sized temporary is needed.
+/// One half-band stage fed block by block: out[m] = x[2m] / 2 + sum_j h_j (x[2m - n_j] + x[2m + n_j]),
+/// n_j = 2j + 1, with zeros outside the input. Each output is computed once all its inputs have
+/// arrived, so a capture passes through the whole cascade block by block while the blocks are in
+/// cache (a stage over the whole capture at a time reads and writes capture-sized buffers, larger
+/// than the caches, and that bounded the channeliser).
+#[derive(Debug, Clone)]
+struct Stage {
+    taps: Vec<f32>,
+    /// The inputs from x[2m - reach] on, m the next output (zeros before the first input).
+    buf: Vec<Complex32>,
+    /// Gathered odd-offset inputs of one block of outputs (see `filter`).
+    odd: Vec<Complex32>,
+    /// Inputs received and outputs written so far.
+    fed: usize,
+    emitted: usize,
+}
+
+impl Stage {
+    fn new(taps: Vec<f32>) -> Self {
+        let reach = 2 * taps.len() - 1;
+        Stage {
+            taps,
+            buf: vec![Complex32::default(); reach],
+            odd: Vec::new(),
+            fed: 0,
+            emitted: 0,
+        }
+    }
+
+    /// Farthest input from an output's centre that a tap reaches: n_j for the last j.
+    fn reach(&self) -> usize {
+        2 * self.taps.len() - 1
+    }
+
+    /// Appends to `out` every output (at most `limit`) whose inputs are all in `buf`.
+    fn run(&mut self, out: &mut Vec<Complex32>, limit: usize) {
+        let d = self.reach();
+        let Some(ready) = self.buf.len().checked_sub(2 * d + 1) else {
+            return;
+        };
+        let count = (ready / 2 + 1).min(limit);
+        for b0 in (0..count).step_by(TAP_BLOCK) {
+            let n = TAP_BLOCK.min(count - b0);
+            filter(&self.buf[2 * b0..], n, &self.taps, &mut self.odd, out);
+        }
+        self.buf.drain(..2 * count);
+        self.emitted += count;
+    }
+
+    /// After the last input: the outputs still owed, with zeros after the input.
+    fn finish(&mut self, out: &mut Vec<Complex32>) {
+        let owed = self.fed.div_ceil(2) - self.emitted;
+        let pad = 2 * self.reach() + 1;
+        self.buf.resize(self.buf.len() + pad, Complex32::default());
+        self.run(out, owed);
+    }
+}
+
+/// Appends `n` outputs of a stage with `taps` to `out`, `s[0]` being the input 2m - reach of the
+/// first (m its index). Only odd offsets from a centre meet the taps: those inputs, s[0], s[2], ...,
+/// are gathered into `odd` (small, it stays in the first-level cache), and each tap becomes one pass
+/// over contiguous slices of it, which vectorises.
+fn filter(
+    s: &[Complex32],
+    n: usize,
+    taps: &[f32],
+    odd: &mut Vec<Complex32>,
+    out: &mut Vec<Complex32>,
+) {
+    let t = taps.len();
+    let d = 2 * t - 1;
+    let at = out.len();
+    // odd[i] = x[2 (m + i - t) + 1] for the first output m: x[2m - n_j] = odd[i - j - 1 + t] and
+    // x[2m + n_j] = odd[i + j + t] for output m + i. Pairs, not a stepped iterator: they vectorise.
+    let (centres, _) = s[d..d + 2 * n].as_chunks::<2>();
+    out.extend(centres.iter().map(|p| p[0] * 0.5));
+    let (pairs, _) = s[..2 * (n + d - 1)].as_chunks::<2>();
+    odd.clear();
+    odd.extend(pairs.iter().map(|p| p[0]));
+    odd.push(s[2 * (n + d - 1)]);
+    apply_taps(
+        bytemuck::cast_slice_mut(&mut out[at..]),
+        bytemuck::cast_slice(odd),
+        taps,
+    );
+}
+
+/// One half-band stage over a whole input (the same values as `Stage` fed block by block): out[m] =
+/// x[2m] / 2 + sum_j h_j (x[2m - n_j] + x[2m + n_j]), n_j = 2j + 1, with zeros outside the input.
+/// Only odd-indexed inputs meet the taps, so they are gathered (zero-padded) block by block into a
+/// small buffer that stays in cache, and each tap becomes one pass over contiguous slices of it,
+/// which vectorises. No copy of the input is made (a `Stage` copies what it is fed).
 fn decimate_once(x: &[Complex32], taps: &[f32]) -> Vec<Complex32> {
     let n_out = x.len().div_ceil(2);
     let t = taps.len();
@@ -90,8 +178,8 @@ fn decimate_once(x: &[Complex32], taps: &[f32]) -> Vec<Complex32> {
     out
 }
 
-/// Outputs per block of `decimate_once`: the block of `out` and its gathered inputs (2 x 16 KiB)
-/// stay in the first-level cache while all taps pass over them.
+/// Outputs per block of `filter`: the block of `out` and its gathered inputs (2 x 16 KiB) stay in
+/// the first-level cache while all taps pass over them.
 const TAP_BLOCK: usize = 2048;
 
 /// out[i] += h_j (odd[i + 2 (t - j - 1)] + odd[i + 2 (t + j)]) for every tap j, on the interleaved
@@ -158,43 +246,129 @@ fn apply_taps_body(out: &mut [f32], odd: &[f32], taps: &[f32]) {
     }
 }
 
-/// Decimates `x` by 2^`stages`, keeping +-`passband_hz` flat (ripple 0.003 dB) and attenuating
-/// everything that would alias into it by 70 dB. The output has floor(len / 2^stages) samples.
+/// Decimation by 2^k through the half-band cascade, fed block by block (`push`, `push_with`), with
+/// +-passband kept flat (ripple 0.003 dB) and everything that would alias into it attenuated by
+/// 70 dB. The output, zero-phase, is the same whatever the blocks: output m is at input time m 2^k.
+#[derive(Debug, Clone)]
+pub struct HalfbandDecimator {
+    stages: Vec<Stage>,
+    out: Vec<Complex32>,
+}
+
+impl HalfbandDecimator {
+    /// The cascade from `fs_in` down by 2^`stages`, keeping +-`passband_hz` (stages = 0: a copy).
+    pub fn new(fs_in: f64, stages: u32, passband_hz: f64) -> Result<Self> {
+        if stages > MAX_STAGES {
+            return Err(Error::invalid(
+                "decimation",
+                format!("2^{stages} exceeds the largest supported factor 2^{MAX_STAGES}"),
+            ));
+        }
+        let fs_out = fs_in / f64::from(1u32 << stages);
+        if !(passband_hz.is_finite() && passband_hz > 0.0 && passband_hz < 0.5 * fs_out) {
+            return Err(Error::invalid(
+                "decimation",
+                format!(
+                    "passband {passband_hz} Hz must lie within half the output rate {fs_out} Hz"
+                ),
+            ));
+        }
+        // Everything above fs/2 - passband at a stage's input would fold into the passband.
+        let stages = (0..stages)
+            .map(|k| Stage::new(halfband_taps(passband_hz / (fs_in / f64::from(1u32 << k)))))
+            .collect();
+        Ok(HalfbandDecimator {
+            stages,
+            out: Vec::new(),
+        })
+    }
+
+    /// Makes room for the outputs of `n_in` inputs in all: one allocation of the final size (an
+    /// output grown by doubling reallocates, and each new block of memory is page-faulted in).
+    pub fn reserve(&mut self, n_in: usize) {
+        let want = n_in >> self.stages.len();
+        self.out.reserve(want.saturating_sub(self.out.len()));
+    }
+
+    /// Feeds the next `x.len()` input samples.
+    pub fn push(&mut self, x: &[Complex32]) {
+        self.push_with(x, |_| {});
+    }
+
+    /// Feeds the next `x.len()` input samples as `turn` changes them in place once copied (so that
+    /// a caller mixing the capture does so in the first stage's buffer, while it is in cache).
+    pub fn push_with(&mut self, x: &[Complex32], turn: impl FnOnce(&mut [Complex32])) {
+        let Some(first) = self.stages.first_mut() else {
+            let at = self.out.len();
+            self.out.extend_from_slice(x);
+            turn(&mut self.out[at..]);
+            return;
+        };
+        let at = first.buf.len();
+        first.buf.extend_from_slice(x);
+        turn(&mut first.buf[at..]);
+        first.fed += x.len();
+        self.flow(false);
+    }
+
+    /// The outputs after the last input: floor(n / 2^k) of them for n inputs.
+    pub fn finish(mut self) -> Vec<Complex32> {
+        self.flow(true);
+        let n_in = self.stages.first().map_or(self.out.len(), |s| s.fed);
+        self.out.truncate(n_in >> self.stages.len());
+        self.out
+    }
+
+    /// Runs every stage on what it holds, each feeding the next; `last`: flushes them in order.
+    fn flow(&mut self, last: bool) {
+        for k in 0..self.stages.len() {
+            let (head, tail) = self.stages.split_at_mut(k + 1);
+            let stage = &mut head[k];
+            let (dst, fed) = match tail.first_mut() {
+                Some(next) => (&mut next.buf, Some(&mut next.fed)),
+                None => (&mut self.out, None),
+            };
+            let before = dst.len();
+            if last {
+                stage.finish(dst);
+            } else {
+                stage.run(dst, usize::MAX);
+            }
+            if let Some(fed) = fed {
+                *fed += dst.len() - before;
+            }
+        }
+    }
+}
+
+/// Decimates `x` by 2^`stages` (the values of `HalfbandDecimator`), each stage over the whole
+/// input at once: for inputs that fit the last-level cache (the acquisition's 40 ms at 7.68 Msps is
+/// 2.4 MB) this reads no more memory than the block-by-block cascade and copies nothing. Its
+/// capture-sized outputs also keep glibc's allocator from returning memory to the system between
+/// the acquisition's capture-sized temporaries (its dynamic mmap threshold follows the largest
+/// block freed): fed block by block, the 7.68 Msps acquisition took ~540 page faults per run, 1.2 ms
+/// of its 5.4 (measured with `perf stat -e page-faults`, acquire_speed), against 5 this way.
+/// The output has floor(len / 2^stages) samples.
 pub fn decimate_pow2(
     x: &[Complex32],
     fs_in: f64,
     stages: u32,
     passband_hz: f64,
 ) -> Result<Vec<Complex32>> {
-    if stages > MAX_STAGES {
-        return Err(Error::invalid(
-            "decimation",
-            format!("2^{stages} exceeds the largest supported factor 2^{MAX_STAGES}"),
-        ));
-    }
-    let fs_out = fs_in / f64::from(1u32 << stages);
-    if !(passband_hz.is_finite() && passband_hz > 0.0 && passband_hz < 0.5 * fs_out) {
-        return Err(Error::invalid(
-            "decimation",
-            format!("passband {passband_hz} Hz must lie within half the output rate {fs_out} Hz"),
-        ));
-    }
-    if stages == 0 {
+    let d = HalfbandDecimator::new(fs_in, stages, passband_hz)?;
+    let Some((first, rest)) = d.stages.split_first() else {
         return Ok(x.to_vec());
+    };
+    let mut y = decimate_once(x, &first.taps);
+    for s in rest {
+        y = decimate_once(&y, &s.taps);
     }
-    let n_out = x.len() >> stages;
-    // Everything above fs/2 - passband at a stage's input would fold into the passband.
-    let mut y = decimate_once(x, &halfband_taps(passband_hz / fs_in));
-    let mut fs = fs_in / 2.0;
-    for _ in 1..stages {
-        y = decimate_once(&y, &halfband_taps(passband_hz / fs));
-        fs /= 2.0;
-    }
-    y.truncate(n_out);
+    y.truncate(x.len() >> stages);
     Ok(y)
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -221,18 +395,58 @@ mod tests {
         }
     }
 
+    fn signal(n: usize) -> Vec<Complex32> {
+        (0..n)
+            .map(|i| {
+                let t = i as f32 * 0.377;
+                Complex32::new(t.sin() + 0.1 * (3.1 * t).cos(), (1.3 * t).cos())
+            })
+            .collect()
+    }
+
+    /// The blocked, vectorised stage (AVX2 where the CPU has it), fed in blocks shorter and longer
+    /// than its reach and than TAP_BLOCK, against the defining sum evaluated directly, with an odd
+    /// input length: ceil(n / 2) outputs.
+    #[test]
+    fn streamed_stage_matches_the_direct_sum() {
+        let taps = halfband_taps(640e3 / 3.84e6);
+        let n = 2 * TAP_BLOCK + 1_001;
+        let x = signal(n);
+        let at = |k: i64| usize::try_from(k).ok().and_then(|k| x.get(k)).copied();
+        let mut stage = Stage::new(taps.clone());
+        let mut y = Vec::new();
+        let mut fed = 0;
+        for len in [1, 3, 2, 7, 100, 3 * TAP_BLOCK].into_iter().cycle() {
+            let chunk = &x[fed..(fed + len).min(n)];
+            stage.buf.extend_from_slice(chunk);
+            stage.fed += chunk.len();
+            fed += chunk.len();
+            stage.run(&mut y, usize::MAX);
+            if fed == n {
+                break;
+            }
+        }
+        stage.finish(&mut y);
+        assert_eq!(y.len(), n.div_ceil(2));
+        for (m, v) in y.iter().enumerate() {
+            let mut want = x[2 * m] * 0.5;
+            for (j, &h) in taps.iter().enumerate() {
+                let d = 2 * j as i64 + 1;
+                let a = at(2 * m as i64 - d).unwrap_or_default();
+                let b = at(2 * m as i64 + d).unwrap_or_default();
+                want += (a + b) * h;
+            }
+            assert!((v - want).norm() < 1e-5, "m {m}: {v} vs {want}");
+        }
+    }
+
     /// The blocked, vectorised stage (AVX2 where the CPU has it) against the defining sum evaluated
     /// directly, across block boundaries and with an odd input length.
     #[test]
     fn blocked_stage_matches_the_direct_sum() {
         let taps = halfband_taps(640e3 / 3.84e6);
         let n = 2 * TAP_BLOCK + 1_001;
-        let x: Vec<Complex32> = (0..n)
-            .map(|i| {
-                let t = i as f32 * 0.377;
-                Complex32::new(t.sin() + 0.1 * (3.1 * t).cos(), (1.3 * t).cos())
-            })
-            .collect();
+        let x = signal(n);
         let at = |k: i64| usize::try_from(k).ok().and_then(|k| x.get(k)).copied();
         let y = decimate_once(&x, &taps);
         assert_eq!(y.len(), n.div_ceil(2));
@@ -246,6 +460,30 @@ mod tests {
             }
             assert!((v - want).norm() < 1e-5, "m {m}: {v} vs {want}");
         }
+    }
+
+    /// The cascade's output does not depend on how its input is split into blocks: irregular blocks
+    /// through `push_with` give exactly the values of `decimate_pow2` (each stage over the whole
+    /// input), floor(n / 16) of them.
+    #[test]
+    fn cascade_output_is_independent_of_the_blocks() {
+        let n = 100_000 + 12_345;
+        let x = signal(n);
+        let whole = decimate_pow2(&x, 30.72e6, 4, 640e3).unwrap();
+        assert_eq!(whole.len(), n / 16);
+        let mut d = HalfbandDecimator::new(30.72e6, 4, 640e3).unwrap();
+        let mut fed = 0;
+        for len in [5, 1, 40_000, 17, 999].into_iter().cycle() {
+            let chunk = &x[fed..(fed + len).min(n)];
+            d.push_with(chunk, |_| {});
+            fed += chunk.len();
+            if fed == n {
+                break;
+            }
+        }
+        assert_eq!(d.finish(), whole);
+        let copy = decimate_pow2(&x[..1_000], 1.92e6, 0, 640e3).unwrap();
+        assert_eq!(copy, x[..1_000]);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 use crate::acquire::kernels;
 use crate::acquire::pss_search::SEARCH_RATE_HZ;
-use crate::dsp::halfband::{bessel_i0, decimate_pow2};
+use crate::dsp::halfband::{bessel_i0, HalfbandDecimator};
 use crate::dsp::resample::resample_fft;
 use crate::{Complex32, Error, Result};
 
@@ -12,6 +12,10 @@ use crate::{Complex32, Error, Result};
 const FIR_STOPBAND_DB: f64 = 70.0;
 /// Longest FIR accepted (taps): bounds the work per output sample on very wide captures.
 const FIR_MAX_TAPS: usize = 4095;
+/// Input samples mixed per block on the half-band path: 128 KiB, so that the block and the
+/// cascade's buffers after it stay in the second-level cache; a multiple of `kernels::ROTATE_ALIGN`
+/// (the mixed values are then exactly `kernels::rotated`'s).
+const MIX_BLOCK: usize = 16 * kernels::ROTATE_ALIGN;
 
 /// The ratio fs / 1.92 Msps as 2^k, if it is a power of two (k >= 1).
 fn pow2_stages(ratio: f64) -> Option<u32> {
@@ -52,13 +56,23 @@ pub fn channelise(
             ),
         ));
     }
-    let turned = kernels::rotated(x, -offset_hz, fs, 0.0);
     let ratio = fs / SEARCH_RATE_HZ;
+    if let Some(stages) = pow2_stages(ratio) {
+        // Mixed block by block into the cascade's first buffer: the capture is read once, and
+        // neither a mixed copy of it nor the stages' outputs at the higher rates are ever written
+        // out whole (those passes, memory-bound, were most of the channeliser's time).
+        let mut dec = HalfbandDecimator::new(fs, stages, pass_hz)?;
+        dec.reserve(x.len());
+        for (bi, block) in x.chunks(MIX_BLOCK).enumerate() {
+            dec.push_with(block, |dst| {
+                kernels::rotate_from(dst, bi * MIX_BLOCK, -offset_hz, fs, 0.0)
+            });
+        }
+        return Ok(dec.finish());
+    }
+    let turned = kernels::rotated(x, -offset_hz, fs, 0.0);
     if (ratio - 1.0).abs() < 1e-9 {
         return Ok(turned);
-    }
-    if let Some(stages) = pow2_stages(ratio) {
-        return decimate_pow2(&turned, fs, stages, pass_hz);
     }
     let d = ratio.round();
     if (ratio - d).abs() < 1e-9 {
