@@ -144,7 +144,7 @@ pub fn rotate(x: &mut [Complex32], freq_hz: f64, fs: f64, phase0: f64) {
     #[cfg(target_arch = "x86_64")]
     if avx2() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        unsafe { x86::rotate(x, freq_hz, fs, phase0) };
+        unsafe { x86::rotate(x, 0, freq_hz, fs, phase0) };
         return;
     }
     crate::dsp::rotate::rotate_in_place(x, freq_hz, fs, phase0);
@@ -168,6 +168,12 @@ pub fn rotated(x: &[Complex32], freq_hz: f64, fs: f64, phase0: f64) -> Vec<Compl
 /// `rotated`, so that a caller may turn a capture block by block (the phase restarts at the same
 /// samples from the same exact values).
 pub fn rotate_from(x: &mut [Complex32], first: usize, freq_hz: f64, fs: f64, phase0: f64) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        unsafe { x86::rotate(x, first, freq_hz, fs, phase0) };
+        return;
+    }
     let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
     for (bi, block) in x.chunks_mut(ROTATE_BLOCK).enumerate() {
         rotate(
@@ -271,16 +277,17 @@ mod x86 {
     /// Complex products of four values by four phasors. Four such phasor vectors (16 consecutive
     /// samples) advance side by side by sixteen samples' turn: one chain of dependent products
     /// would bound the loop by their latency (~3x slower, measured), not by its throughput. The
-    /// recurrence restarts from exact values every ROTATE_BLOCK samples.
+    /// recurrence restarts every ROTATE_BLOCK samples of `x` from the exact phase of that sample in
+    /// the whole sequence (`x` being its samples from `first` on).
     #[target_feature(enable = "avx2,fma")]
-    pub(super) fn rotate(x: &mut [Complex32], freq_hz: f64, fs: f64, phase0: f64) {
+    pub(super) fn rotate(x: &mut [Complex32], first: usize, freq_hz: f64, fs: f64, phase0: f64) {
         let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
         let (s4, c4) = ((4.0 * w) as f32).sin_cos();
         let (s16, c16) = ((16.0 * w) as f32).sin_cos();
         let step4 = [c4, s4, c4, s4, c4, s4, c4, s4];
         let step16 = [c16, s16, c16, s16, c16, s16, c16, s16];
         for (bi, block) in x.chunks_mut(ROTATE_BLOCK).enumerate() {
-            let start = phase0 + w * (bi * ROTATE_BLOCK) as f64;
+            let start = phase0 + w * (first + bi * ROTATE_BLOCK) as f64;
             let mut ph = [0.0f32; 8];
             for k in 0..4 {
                 let (s, c) =

@@ -54,12 +54,14 @@ impl Spectrum {
         let fft = FftPlanner::<f32>::new().plan_fft_forward(n);
         let mut acc = vec![0.0f64; n];
         let mut buf = vec![Complex32::default(); n];
+        // One scratch for every segment: `process` would allocate and zero a new one each time.
+        let mut scratch = vec![Complex32::default(); fft.get_inplace_scratch_len()];
         let segments = x.len() / n;
         for seg in x.chunks_exact(n) {
             for ((b, &v), &w) in buf.iter_mut().zip(seg).zip(&window) {
                 *b = v * w;
             }
-            fft.process(&mut buf);
+            fft.process_with_scratch(&mut buf, &mut scratch);
             for (a, b) in acc.iter_mut().zip(&buf) {
                 *a += f64::from(b.norm_sqr());
             }
