@@ -1,5 +1,6 @@
 //! Small signal-processing building blocks shared by acquisition and tracking: resampling, half-band
-//! decimation, frequency shifting and SIMD kernels. Pure functions, no state across calls.
+//! decimation, frequency shifting and SIMD kernels. Pure math; only the streaming half-band decimator
+//! keeps state, between the blocks of one input.
 
 pub mod halfband;
 pub mod resample;
