@@ -144,7 +144,7 @@ pub fn rotate(x: &mut [Complex32], freq_hz: f64, fs: f64, phase0: f64) {
     #[cfg(target_arch = "x86_64")]
     if avx2() {
         // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        unsafe { x86::rotate(x, freq_hz, fs, phase0) };
+        unsafe { x86::rotate(x, 0, freq_hz, fs, phase0) };
         return;
     }
     crate::dsp::rotate::rotate_in_place(x, freq_hz, fs, phase0);
@@ -154,20 +154,39 @@ pub fn rotate(x: &mut [Complex32], freq_hz: f64, fs: f64, phase0: f64) {
 /// while in cache (a copy of the whole capture, then a rotation pass over it, read it twice). The
 /// same values as copying then rotating: every block restarts from the same exact phase.
 pub fn rotated(x: &[Complex32], freq_hz: f64, fs: f64, phase0: f64) -> Vec<Complex32> {
-    let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
     let mut out = Vec::with_capacity(x.len());
-    for (bi, block) in x.chunks(ROTATE_BLOCK).enumerate() {
+    for block in x.chunks(ROTATE_BLOCK) {
         let at = out.len();
         out.extend_from_slice(block);
-        rotate(
-            &mut out[at..],
-            freq_hz,
-            fs,
-            phase0 + w * (bi * ROTATE_BLOCK) as f64,
-        );
+        rotate_from(&mut out[at..], at, freq_hz, fs, phase0);
     }
     out
 }
+
+/// Samples `first..first + x.len()` of a sequence, turned in place as `rotate` turns the whole
+/// sequence: for `first` a multiple of ROTATE_BLOCK (`ROTATE_ALIGN`), exactly the values of
+/// `rotated`, so that a caller may turn a capture block by block (the phase restarts at the same
+/// samples from the same exact values).
+pub fn rotate_from(x: &mut [Complex32], first: usize, freq_hz: f64, fs: f64, phase0: f64) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+        unsafe { x86::rotate(x, first, freq_hz, fs, phase0) };
+        return;
+    }
+    let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
+    for (bi, block) in x.chunks_mut(ROTATE_BLOCK).enumerate() {
+        rotate(
+            block,
+            freq_hz,
+            fs,
+            phase0 + w * (first + bi * ROTATE_BLOCK) as f64,
+        );
+    }
+}
+
+/// The alignment of block starts at which `rotate_from` gives exactly the values of `rotated`.
+pub const ROTATE_ALIGN: usize = ROTATE_BLOCK;
 
 /// Length of the templates `dot_norm_sqr` takes: one PSS symbol body at 1.92 Msps.
 pub const DOT_LEN: usize = 128;
@@ -258,16 +277,17 @@ mod x86 {
     /// Complex products of four values by four phasors. Four such phasor vectors (16 consecutive
     /// samples) advance side by side by sixteen samples' turn: one chain of dependent products
     /// would bound the loop by their latency (~3x slower, measured), not by its throughput. The
-    /// recurrence restarts from exact values every ROTATE_BLOCK samples.
+    /// recurrence restarts every ROTATE_BLOCK samples of `x` from the exact phase of that sample in
+    /// the whole sequence (`x` being its samples from `first` on).
     #[target_feature(enable = "avx2,fma")]
-    pub(super) fn rotate(x: &mut [Complex32], freq_hz: f64, fs: f64, phase0: f64) {
+    pub(super) fn rotate(x: &mut [Complex32], first: usize, freq_hz: f64, fs: f64, phase0: f64) {
         let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
         let (s4, c4) = ((4.0 * w) as f32).sin_cos();
         let (s16, c16) = ((16.0 * w) as f32).sin_cos();
         let step4 = [c4, s4, c4, s4, c4, s4, c4, s4];
         let step16 = [c16, s16, c16, s16, c16, s16, c16, s16];
         for (bi, block) in x.chunks_mut(ROTATE_BLOCK).enumerate() {
-            let start = phase0 + w * (bi * ROTATE_BLOCK) as f64;
+            let start = phase0 + w * (first + bi * ROTATE_BLOCK) as f64;
             let mut ph = [0.0f32; 8];
             for k in 0..4 {
                 let (s, c) =
@@ -549,6 +569,20 @@ mod tests {
             rotate(&mut want, f, 1.92e6, phase0);
             assert_eq!(rotated(&x, f, 1.92e6, phase0), want, "{n} samples, {f} Hz");
         }
+    }
+
+    /// Turning a capture block by block from aligned starts gives exactly `rotated`'s values.
+    #[test]
+    fn blockwise_rotation_equals_rotated() {
+        let x = signal(5 * ROTATE_ALIGN + 77, 4);
+        let want = rotated(&x, -1_234_567.0, 30.72e6, 0.0);
+        let mut got = Vec::new();
+        for block in x.chunks(3 * ROTATE_ALIGN) {
+            let at = got.len();
+            got.extend_from_slice(block);
+            rotate_from(&mut got[at..], at, -1_234_567.0, 30.72e6, 0.0);
+        }
+        assert_eq!(got, want);
     }
 
     #[test]
