@@ -122,6 +122,45 @@ enum Row {
     Tower(usize),
 }
 
+/// One epoch's measurement rows about the prediction: kind, geometry row h, P h, innovation y and
+/// measurement variance r, for the first `n`.
+struct Rows<'a> {
+    kind: [Row; MAX_MEAS],
+    h: &'a [SVector<f64, N>; MAX_MEAS],
+    ph: &'a [SVector<f64, N>; MAX_MEAS],
+    y: [f64; MAX_MEAS],
+    r: [f64; MAX_MEAS],
+    n: usize,
+}
+
+impl Rows<'_> {
+    /// Innovation covariance entry S_ab = h_a^T P h_b, plus r_a on the diagonal.
+    fn s(&self, a: usize, b: usize) -> f64 {
+        h_dot(&self.h[a], &self.ph[b]) + if a == b { self.r[a] } else { 0.0 }
+    }
+
+    /// The report's used/rejected counts and masks from the final `keep`.
+    fn tally(&self, keep: &[bool; MAX_MEAS], rep: &mut EpochReport) {
+        for (k, row) in self.kind.iter().enumerate().take(self.n) {
+            match *row {
+                Row::Gnss(_) => {
+                    rep.gnss_used = keep[k];
+                    rep.gnss_rejected = !keep[k];
+                }
+                Row::Tower(i) => {
+                    if keep[k] {
+                        rep.used += 1;
+                        rep.used_mask |= 1 << i;
+                    } else {
+                        rep.rejected += 1;
+                        rep.rejected_mask |= 1 << i;
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// The EKF. `predict_to` then `update` each epoch; nothing happens before the first GNSS fix.
 #[derive(Debug, Clone)]
 pub struct Ekf {
@@ -326,9 +365,48 @@ impl Ekf {
             rep.initialised_clock = true;
         }
 
-        // Innovations, rows and variances about the prediction.
         let mut sc = self.scratch.take().unwrap_or_default();
         let Scratch { h, ph, sm } = &mut *sc;
+        let (kind, y, r, n) = self.fill_rows(gnss, towers, h, ph);
+        let e = Rows {
+            kind,
+            h,
+            ph,
+            y,
+            r,
+            n,
+        };
+        let mut keep = self.gate_each(&e);
+        if allow_clock_step && self.clock_ready {
+            if let Some(m) = self.common_clock_step(&e, &keep) {
+                self.scratch = Some(sc);
+                self.init_clock(towers);
+                let mut again = self.update_inner(gnss, towers, false);
+                again.overflow = rep.overflow;
+                again.clock_step_m = Some(m);
+                return again;
+            }
+        }
+        self.snoop(&e, &mut keep, sm, &mut rep);
+        self.apply(&e, &keep, gnss, towers);
+        e.tally(&keep, &mut rep);
+        self.scratch = Some(sc);
+        if let Some(fix) = gnss {
+            self.count_gnss_rejection(fix, &mut rep);
+        }
+        rep
+    }
+
+    /// The epoch's rows about the prediction: the fix's three axes first, then one per tower; writes
+    /// h and P h, returns (kind, innovation, variance, count).
+    #[allow(clippy::type_complexity)]
+    fn fill_rows(
+        &self,
+        gnss: Option<&GnssFix>,
+        towers: &[TowerMeas],
+        h: &mut [SVector<f64, N>; MAX_MEAS],
+        ph: &mut [SVector<f64, N>; MAX_MEAS],
+    ) -> ([Row; MAX_MEAS], [f64; MAX_MEAS], [f64; MAX_MEAS], usize) {
         let mut rows = [Row::Gnss(0); MAX_MEAS];
         let mut y = [0.0f64; MAX_MEAS];
         let mut r = [0.0f64; MAX_MEAS];
@@ -355,21 +433,23 @@ impl Ekf {
         for k in 0..n {
             ph[k] = p_times_h(&self.p, &h[k]);
         }
-        let s = |a: usize, b: usize| h_dot(&h[a], &ph[b]) + if a == b { r[a] } else { 0.0 };
+        (rows, y, r, n)
+    }
 
-        // 1. Per-measurement gates.
+    /// Step 1, per-measurement gates: the fix as one 3-dof test, each tower on its own.
+    fn gate_each(&self, e: &Rows) -> [bool; MAX_MEAS] {
         let mut keep = [false; MAX_MEAS];
         let mut k = 0;
-        while k < n {
-            match rows[k] {
+        while k < e.n {
+            match e.kind[k] {
                 Row::Gnss(_) => {
                     let mut s3 = SMatrix::<f64, 3, 3>::zeros();
                     for a in 0..3 {
                         for b in 0..3 {
-                            s3[(a, b)] = s(k + a, k + b);
+                            s3[(a, b)] = e.s(k + a, k + b);
                         }
                     }
-                    let y3 = nalgebra::Vector3::new(y[k], y[k + 1], y[k + 2]);
+                    let y3 = nalgebra::Vector3::new(e.y[k], e.y[k + 1], e.y[k + 2]);
                     let ok = s3
                         .cholesky()
                         .map(|c| y3.dot(&c.solve(&y3)) <= self.model.gate_3dof)
@@ -378,57 +458,55 @@ impl Ekf {
                     k += 3;
                 }
                 Row::Tower(_) => {
-                    let nis = y[k] * y[k] / s(k, k);
+                    let nis = e.y[k] * e.y[k] / e.s(k, k);
                     keep[k] = nis.is_finite() && nis <= self.model.gate_1dof;
                     k += 1;
                 }
             }
         }
+        keep
+    }
 
-        // 1b. A clock step common to every tower (an untagged sample slip of the UAV receiver, a base
-        // clock jump): every tower fails its gate by the same amount. Seen as such within the epoch, the
-        // clock is re-initialised from the towers and the epoch processed again, so no tower is
-        // excluded for what is a receiver fault.
-        if allow_clock_step && self.clock_ready {
-            let tower_idx = || (0..n).filter(|&k| matches!(rows[k], Row::Tower(_)));
-            let count = tower_idx().count();
-            if count >= MIN_TOWERS_FOR_CLOCK_STEP && tower_idx().all(|k| !keep[k]) {
-                let mut ys: Vec<f64> = tower_idx().map(|k| y[k]).collect();
-                ys.sort_unstable_by(f64::total_cmp);
-                let m = ys[count / 2];
-                let common = m.is_finite()
-                    && tower_idx().all(|k| {
-                        let d = y[k] - m;
-                        d * d / s(k, k) <= self.model.gate_1dof
-                    })
-                    && m * m / self.p[(CLK, CLK)] > self.model.gate_1dof;
-                if common {
-                    self.scratch = Some(sc);
-                    self.init_clock(towers);
-                    let mut again = self.update_inner(gnss, towers, false);
-                    again.overflow = rep.overflow;
-                    again.clock_step_m = Some(m);
-                    return again;
-                }
-            }
+    /// Step 1b, a clock step common to every tower (an untagged sample slip of the UAV receiver, a base
+    /// clock jump): every tower fails its gate by the same amount. Returns that step (the towers'
+    /// median innovation) when seen so, for the caller to re-initialise the clock and process the
+    /// epoch again, so no tower is excluded for what is a receiver fault.
+    fn common_clock_step(&self, e: &Rows, keep: &[bool; MAX_MEAS]) -> Option<f64> {
+        let tower_idx = || (0..e.n).filter(|&k| matches!(e.kind[k], Row::Tower(_)));
+        let count = tower_idx().count();
+        if count < MIN_TOWERS_FOR_CLOCK_STEP || tower_idx().any(|k| keep[k]) {
+            return None;
         }
+        let mut ys: Vec<f64> = tower_idx().map(|k| e.y[k]).collect();
+        ys.sort_unstable_by(f64::total_cmp);
+        let m = ys[count / 2];
+        let common = m.is_finite()
+            && tower_idx().all(|k| {
+                let d = e.y[k] - m;
+                d * d / e.s(k, k) <= self.model.gate_1dof
+            })
+            && m * m / self.p[(CLK, CLK)] > self.model.gate_1dof;
+        common.then_some(m)
+    }
 
-        // 2. Whole-epoch check with data snooping.
+    /// Step 2, the whole-epoch check with data snooping: while the kept rows' NIS exceeds its gate,
+    /// drop the row with the largest normalised residual (the whole fix if it is a GNSS axis).
+    fn snoop(&self, e: &Rows, keep: &mut [bool; MAX_MEAS], sm: &mut Sq, rep: &mut EpochReport) {
         let mut first_pass = true;
         loop {
-            let idx = kept_indices(&keep, n);
+            let idx = kept_indices(keep, e.n);
             let m = idx.len;
             if m == 0 {
                 break;
             }
             for (row, &ia) in sm.iter_mut().zip(&idx.i[..m]) {
                 for (v, &ib) in row.iter_mut().zip(&idx.i[..m]) {
-                    *v = s(ia, ib);
+                    *v = e.s(ia, ib);
                 }
             }
             let mut ym = [0.0f64; MAX_MEAS];
-            for a in 0..m {
-                ym[a] = y[idx.i[a]];
+            for (v, &i) in ym.iter_mut().zip(&idx.i[..m]) {
+                *v = e.y[i];
             }
             if !cholesky_in_place(sm, m) {
                 // S not positive definite: numerically lost; apply nothing this epoch.
@@ -458,9 +536,9 @@ impl Ekf {
                 }
             }
             let bad = idx.i[worst.0];
-            match rows[bad] {
+            match e.kind[bad] {
                 Row::Gnss(_) => {
-                    for (kk, row) in rows.iter().enumerate().take(n) {
+                    for (kk, row) in e.kind.iter().enumerate().take(e.n) {
                         if matches!(row, Row::Gnss(_)) {
                             keep[kk] = false;
                         }
@@ -469,58 +547,50 @@ impl Ekf {
                 Row::Tower(_) => keep[bad] = false,
             }
         }
+    }
 
-        // 3. Sequential Joseph-form scalar updates, re-linearised after each.
-        for k in 0..n {
-            if !keep[k] {
+    /// Step 3, sequential Joseph-form scalar updates of the kept rows, re-linearised after each.
+    fn apply(
+        &mut self,
+        e: &Rows,
+        keep: &[bool; MAX_MEAS],
+        gnss: Option<&GnssFix>,
+        towers: &[TowerMeas],
+    ) {
+        for (k, &kept) in keep.iter().enumerate().take(e.n) {
+            if !kept {
                 continue;
             }
-            let (hk, yk) = match rows[k] {
+            let (hk, yk) = match e.kind[k] {
                 Row::Gnss(axis) => {
                     let fix = gnss.map(|f| f.pos_m[axis]).unwrap_or(self.x[axis]);
-                    (h[k], fix - self.x[axis])
+                    (e.h[k], fix - self.x[axis])
                 }
                 Row::Tower(i) => {
                     let (hi, pred) = self.tower_row(&towers[i]);
                     (hi, towers[i].drho_m - pred)
                 }
             };
-            self.scalar_update(&hk, yk, r[k]);
+            self.scalar_update(&hk, yk, e.r[k]);
         }
-        self.scratch = Some(sc);
-        for (k, row) in rows.iter().enumerate().take(n) {
-            match *row {
-                Row::Gnss(_) => {
-                    rep.gnss_used = keep[k];
-                    rep.gnss_rejected = !keep[k];
-                }
-                Row::Tower(i) => {
-                    if keep[k] {
-                        rep.used += 1;
-                        rep.used_mask |= 1 << i;
-                    } else {
-                        rep.rejected += 1;
-                        rep.rejected_mask |= 1 << i;
-                    }
-                }
-            }
+    }
+
+    /// Fixes rejected GNSS_REJECTIONS_BEFORE_RESET times in a row mean the filter, not the fix, is
+    /// lost: the position restarts from the fix and the clock from the next towers.
+    fn count_gnss_rejection(&mut self, fix: &GnssFix, rep: &mut EpochReport) {
+        self.gnss_rejected_run = if rep.gnss_rejected {
+            self.gnss_rejected_run + 1
+        } else {
+            0
+        };
+        if self.gnss_rejected_run >= GNSS_REJECTIONS_BEFORE_RESET {
+            let t = self.t_s;
+            self.init_from_fix(fix);
+            self.t_s = t;
+            self.clock_ready = false;
+            self.gnss_rejected_run = 0;
+            rep.position_reset = true;
         }
-        if let Some(fix) = gnss {
-            self.gnss_rejected_run = if rep.gnss_rejected {
-                self.gnss_rejected_run + 1
-            } else {
-                0
-            };
-            if self.gnss_rejected_run >= GNSS_REJECTIONS_BEFORE_RESET {
-                let t = self.t_s;
-                self.init_from_fix(fix);
-                self.t_s = t;
-                self.clock_ready = false;
-                self.gnss_rejected_run = 0;
-                rep.position_reset = true;
-            }
-        }
-        rep
     }
 
     /// Joseph form `P = (I - K h^T) P (I - K h^T)^T + K r K^T`. Expanded with `u = P h`, `s = h^T u + r`,

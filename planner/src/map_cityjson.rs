@@ -373,66 +373,118 @@ pub(crate) fn read(path: &Path, v: &Value, opts: &LoadOptions) -> Result<Map> {
             "version {version:?} not supported (need 1.0, 1.1 or 2.0)"
         )));
     }
-    let (scale, translate) = transform(v).map_err(fmt)?;
-    let verts: Vec<[f64; 3]> = v
-        .get("vertices")
+    let verts = read_vertices(v).map_err(|m| fmt(&m))?;
+    let crs = v
+        .pointer("/metadata/referenceSystem")
+        .and_then(Value::as_str)
+        .unwrap_or("")
+        .to_owned();
+    let objects = v
+        .get("CityObjects")
+        .and_then(Value::as_object)
+        .ok_or_else(|| fmt("no \"CityObjects\" object"))?;
+    let mut skipped = SkipCounts::default();
+    let raw = raw_buildings(path, objects, &verts, opts, &mut skipped);
+    if raw.is_empty() {
+        return Err(fmt(&format!(
+            "no Building/BuildingPart with usable geometry (skipped {skipped:?})"
+        )));
+    }
+    let (frame, to_local) = local_frame(path, &crs, &raw, opts)?;
+    let buildings = raw
+        .into_iter()
+        .filter_map(|rb| to_building(path, rb, &to_local, &mut skipped))
+        .collect();
+    Ok(Map {
+        buildings,
+        frame,
+        skipped,
+    })
+}
+
+/// The shared vertex list with the `transform` applied; the error is the message without the path.
+fn read_vertices(v: &Value) -> std::result::Result<Vec<[f64; 3]>, String> {
+    let (scale, translate) = transform(v).map_err(str::to_owned)?;
+    v.get("vertices")
         .and_then(Value::as_array)
-        .ok_or_else(|| fmt("no \"vertices\" array"))?
+        .ok_or_else(|| "no \"vertices\" array".to_owned())?
         .iter()
         .enumerate()
         .map(|(i, p)| {
             let a = p
                 .as_array()
                 .filter(|a| a.len() == 3)
-                .ok_or_else(|| fmt(&format!("vertex {i} is not [x, y, z]")))?;
+                .ok_or_else(|| format!("vertex {i} is not [x, y, z]"))?;
             let mut o = [0.0; 3];
             for k in 0..3 {
                 o[k] = a[k]
                     .as_f64()
-                    .ok_or_else(|| fmt(&format!("vertex {i} is not numeric")))?
+                    .ok_or_else(|| format!("vertex {i} is not numeric"))?
                     * scale[k]
                     + translate[k];
             }
             Ok(o)
         })
-        .collect::<Result<_>>()?;
-    let crs = v
-        .pointer("/metadata/referenceSystem")
-        .and_then(Value::as_str)
-        .unwrap_or("")
-        .to_owned();
-    let codes = epsg_codes(&crs);
-    let geographic = codes.first().is_some_and(|c| c == "4326" || c == "4979");
-    let objects = v
-        .get("CityObjects")
-        .and_then(Value::as_object)
-        .ok_or_else(|| fmt("no \"CityObjects\" object"))?;
-    let mut skipped = SkipCounts::default();
+        .collect()
+}
+
+/// The id of the Building that `id` belongs to: itself, or the first ancestor of type Building (the
+/// last one reached when the chain ends or loops).
+fn root_of(objects: &serde_json::Map<String, Value>, id: &str) -> String {
+    let mut cur = id.to_owned();
+    // Parent chains are short; the bound stops a cycle.
+    for _ in 0..16 {
+        let o = &objects[&cur];
+        if o.get("type").and_then(Value::as_str) == Some("Building") {
+            return cur;
+        }
+        match o
+            .get("parents")
+            .and_then(Value::as_array)
+            .and_then(|p| p.first())
+            .and_then(Value::as_str)
+            .filter(|p| objects.contains_key(*p))
+        {
+            Some(p) => cur = p.to_owned(),
+            None => return cur,
+        }
+    }
+    cur
+}
+
+/// The geometries of one object at the LoD asked for, else at its highest LoD.
+fn chosen_lod<'a>(geoms: &'a [Value], opts: &LoadOptions) -> Vec<&'a Value> {
+    match &opts.lod {
+        Some(want) => geoms
+            .iter()
+            .filter(|g| lod_matches(&lod_of(g), want))
+            .collect(),
+        None => {
+            let best = geoms
+                .iter()
+                .map(|g| lod_num(&lod_of(g)))
+                .fold(f64::NEG_INFINITY, f64::max);
+            geoms
+                .iter()
+                .filter(|g| lod_num(&lod_of(g)) == best)
+                .collect()
+        }
+    }
+}
+
+/// Every Building with its BuildingParts' polygons merged in, in source coordinates, in id order;
+/// buildings without usable geometry are counted in `skipped` and left out.
+fn raw_buildings(
+    path: &Path,
+    objects: &serde_json::Map<String, Value>,
+    verts: &[[f64; 3]],
+    opts: &LoadOptions,
+    skipped: &mut SkipCounts,
+) -> Vec<RawBuilding> {
     // Each Building collects its own geometry and its parts'; keyed by the root Building's id.
     let mut by_root: BTreeMap<String, RawBuilding> = BTreeMap::new();
     let mut keys: Vec<&String> = objects.keys().collect();
     keys.sort();
-    let root_of = |id: &str| -> String {
-        let mut cur = id.to_owned();
-        // Parent chains are short; the bound stops a cycle.
-        for _ in 0..16 {
-            let o = &objects[&cur];
-            if o.get("type").and_then(Value::as_str) == Some("Building") {
-                return cur;
-            }
-            match o
-                .get("parents")
-                .and_then(Value::as_array)
-                .and_then(|p| p.first())
-                .and_then(Value::as_str)
-                .filter(|p| objects.contains_key(*p))
-            {
-                Some(p) => cur = p.to_owned(),
-                None => return cur,
-            }
-        }
-        cur
-    };
     for id in keys {
         let o = &objects[id];
         let ty = o.get("type").and_then(Value::as_str).unwrap_or("");
@@ -445,97 +497,30 @@ pub(crate) fn read(path: &Path, v: &Value, opts: &LoadOptions) -> Result<Map> {
             .and_then(Value::as_array)
             .cloned()
             .unwrap_or_default();
+        let root = root_of(objects, id);
         if geoms.is_empty() {
             // A Building made only of BuildingParts has no geometry of its own.
-            by_root.entry(root_of(id)).or_insert_with(|| RawBuilding {
-                id: root_of(id),
+            by_root.entry(root.clone()).or_insert_with(|| RawBuilding {
+                id: root,
                 polys: Vec::new(),
             });
             continue;
         }
-        let chosen: Vec<&Value> = match &opts.lod {
-            Some(want) => geoms
-                .iter()
-                .filter(|g| lod_matches(&lod_of(g), want))
-                .collect(),
-            None => {
-                let best = geoms
-                    .iter()
-                    .map(|g| lod_num(&lod_of(g)))
-                    .fold(f64::NEG_INFINITY, f64::max);
-                geoms
-                    .iter()
-                    .filter(|g| lod_num(&lod_of(g)) == best)
-                    .collect()
-            }
-        };
+        let chosen = chosen_lod(&geoms, opts);
         if chosen.is_empty() {
             skipped.lod_missing += 1;
             continue;
         }
-        let root = root_of(id);
         let entry = by_root.entry(root.clone()).or_insert_with(|| RawBuilding {
             id: root,
             polys: Vec::new(),
         });
-        let mut next_shell = entry
-            .polys
-            .iter()
-            .map(|p| p.shell as usize + 1)
-            .max()
-            .unwrap_or(0);
-        let mut bad = false;
-        for g in chosen {
-            let gty = g.get("type").and_then(Value::as_str).unwrap_or("");
-            if !matches!(
-                gty,
-                "Solid" | "MultiSolid" | "CompositeSolid" | "MultiSurface" | "CompositeSurface"
-            ) {
-                // GeometryInstance (templates), points, lines.
-                skipped.unsupported_geometry += 1;
-                continue;
-            }
-            let mut surfs = Vec::new();
-            let ok = g
-                .get("boundaries")
-                .and_then(|b| surfaces(b, gty, &mut next_shell, &mut surfs))
-                .is_some();
-            if !ok {
-                bad = true;
-                continue;
-            }
-            for (shell, rings) in surfs {
-                if shell >= MAX_SHELLS {
-                    bad = true;
-                    break;
-                }
-                let pts: Option<Vec<Vec<[f64; 3]>>> = rings
-                    .iter()
-                    .map(|r| r.iter().map(|&i| verts.get(i).copied()).collect())
-                    .collect();
-                match pts {
-                    Some(rings)
-                        if rings
-                            .iter()
-                            .flatten()
-                            .flatten()
-                            .all(|c| c.is_finite() && c.abs() < MAX_COORD_M) =>
-                    {
-                        entry.polys.push(RawPolygon {
-                            rings,
-                            shell: shell as u16,
-                        })
-                    }
-                    _ => skipped.bad_surfaces += 1,
-                }
-            }
-        }
-        if bad {
+        if !add_geometries(&chosen, verts, entry, skipped) {
             tracing::warn!("{}: {id}: malformed boundaries", path.display());
             skipped.bad_geometry += 1;
         }
     }
-    let raw: Vec<RawBuilding> = by_root
+    by_root
         .into_values()
         .filter(|b| {
             if b.polys.is_empty() {
@@ -546,12 +531,82 @@ pub(crate) fn read(path: &Path, v: &Value, opts: &LoadOptions) -> Result<Map> {
                 true
             }
         })
-        .collect();
-    if raw.is_empty() {
-        return Err(fmt(&format!(
-            "no Building/BuildingPart with usable geometry (skipped {skipped:?})"
-        )));
+        .collect()
+}
+
+/// Appends the surfaces of `chosen` to `entry`, each solid or surface collection a new shell; false when
+/// some boundary was malformed (what could be read is kept).
+fn add_geometries(
+    chosen: &[&Value],
+    verts: &[[f64; 3]],
+    entry: &mut RawBuilding,
+    skipped: &mut SkipCounts,
+) -> bool {
+    let mut next_shell = entry
+        .polys
+        .iter()
+        .map(|p| p.shell as usize + 1)
+        .max()
+        .unwrap_or(0);
+    let mut bad = false;
+    for g in chosen {
+        let gty = g.get("type").and_then(Value::as_str).unwrap_or("");
+        if !matches!(
+            gty,
+            "Solid" | "MultiSolid" | "CompositeSolid" | "MultiSurface" | "CompositeSurface"
+        ) {
+            // GeometryInstance (templates), points, lines.
+            skipped.unsupported_geometry += 1;
+            continue;
+        }
+        let mut surfs = Vec::new();
+        let ok = g
+            .get("boundaries")
+            .and_then(|b| surfaces(b, gty, &mut next_shell, &mut surfs))
+            .is_some();
+        if !ok {
+            bad = true;
+            continue;
+        }
+        for (shell, rings) in surfs {
+            if shell >= MAX_SHELLS {
+                bad = true;
+                break;
+            }
+            let pts: Option<Vec<Vec<[f64; 3]>>> = rings
+                .iter()
+                .map(|r| r.iter().map(|&i| verts.get(i).copied()).collect())
+                .collect();
+            match pts {
+                Some(rings)
+                    if rings
+                        .iter()
+                        .flatten()
+                        .flatten()
+                        .all(|c| c.is_finite() && c.abs() < MAX_COORD_M) =>
+                {
+                    entry.polys.push(RawPolygon {
+                        rings,
+                        shell: shell as u16,
+                    })
+                }
+                _ => skipped.bad_surfaces += 1,
+            }
+        }
     }
+    !bad
+}
+
+/// The map's local frame and the conversion into it: ENU about `--origin` (default the centre of the
+/// buildings' extent) for a geographic CRS, else the projected CRS less that centre.
+fn local_frame(
+    path: &Path,
+    crs: &str,
+    raw: &[RawBuilding],
+    opts: &LoadOptions,
+) -> Result<(Frame, ToLocal)> {
+    let codes = epsg_codes(crs);
+    let geographic = codes.first().is_some_and(|c| c == "4326" || c == "4979");
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     for p in raw
         .iter()
@@ -563,14 +618,14 @@ pub(crate) fn read(path: &Path, v: &Value, opts: &LoadOptions) -> Result<Map> {
         }
     }
     let centre = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])];
-    let (frame, to_local): (Frame, ToLocal) = if geographic {
+    if geographic {
         let o = opts.origin.unwrap_or(Geodetic {
             lat_deg: centre[1],
             lon_deg: centre[0],
             alt_m: 0.0,
         });
         let enu = EnuFrame::new(o);
-        (
+        return Ok((
             Frame::Enu(enu),
             Box::new(move |p| {
                 let e = enu.to_enu(Geodetic {
@@ -580,117 +635,120 @@ pub(crate) fn read(path: &Path, v: &Value, opts: &LoadOptions) -> Result<Map> {
                 });
                 [e[0], e[1], p[2]]
             }),
-        )
-    } else {
-        if opts.origin.is_some() {
-            return Err(Error::invalid(
-                "--origin",
-                format!("{}: map is in projected CRS {crs:?}; its own frame is used (converting it to WGS-84 is not supported)", path.display()),
-            ));
-        }
-        let c = centre;
-        (
-            Frame::Projected {
-                crs: if codes.is_empty() {
-                    "unknown".into()
-                } else {
-                    format!("EPSG:{}", codes.join("+"))
-                },
-                offset: [c[0], c[1], 0.0],
+        ));
+    }
+    if opts.origin.is_some() {
+        return Err(Error::invalid(
+            "--origin",
+            format!("{}: map is in projected CRS {crs:?}; its own frame is used (converting it to WGS-84 is not supported)", path.display()),
+        ));
+    }
+    let c = centre;
+    Ok((
+        Frame::Projected {
+            crs: if codes.is_empty() {
+                "unknown".into()
+            } else {
+                format!("EPSG:{}", codes.join("+"))
             },
-            Box::new(move |p| [p[0] - c[0], p[1] - c[1], p[2]]),
-        )
-    };
-    let mut buildings = Vec::new();
-    for rb in raw {
-        let polys: Vec<RawPolygon> = rb
-            .polys
-            .into_iter()
-            .map(|p| RawPolygon {
-                rings: p
-                    .rings
-                    .iter()
-                    .map(|r| r.iter().map(|v| to_local(*v)).collect())
-                    .collect(),
-                shell: p.shell,
-            })
-            .filter(|p| !p.rings.is_empty() && !p.rings[0].is_empty())
-            .collect();
-        if polys.is_empty() {
-            skipped.bad_geometry += 1;
-            continue;
-        }
-        if let Some((rings, z0, z1)) = as_prism(&polys) {
-            match Footprint::new(rings) {
-                Ok(footprint) => {
-                    buildings.push(Building::prism(
-                        rb.id,
-                        footprint,
-                        z0,
-                        z1,
-                        Material::default(),
-                    ));
-                    continue;
-                }
-                // A prism whose outline does not close is still a valid mesh: fall through.
-                Err(fault) => tracing::info!(
-                    "{}: {}: prism outline {fault:?}, read as a mesh",
-                    path.display(),
-                    rb.id
-                ),
+            offset: [c[0], c[1], 0.0],
+        },
+        Box::new(move |p| [p[0] - c[0], p[1] - c[1], p[2]]),
+    ))
+}
+
+/// One building in local coordinates: a prism when every face is vertical or horizontal, else a mesh
+/// with its ground outline; None (counted in `skipped`) when nothing usable is left.
+fn to_building(
+    path: &Path,
+    rb: RawBuilding,
+    to_local: &ToLocal,
+    skipped: &mut SkipCounts,
+) -> Option<Building> {
+    let polys: Vec<RawPolygon> = rb
+        .polys
+        .into_iter()
+        .map(|p| RawPolygon {
+            rings: p
+                .rings
+                .iter()
+                .map(|r| r.iter().map(|v| to_local(*v)).collect())
+                .collect(),
+            shell: p.shell,
+        })
+        .filter(|p| !p.rings.is_empty() && !p.rings[0].is_empty())
+        .collect();
+    if polys.is_empty() {
+        skipped.bad_geometry += 1;
+        return None;
+    }
+    if let Some((rings, z0, z1)) = as_prism(&polys) {
+        match Footprint::new(rings) {
+            Ok(footprint) => {
+                return Some(Building::prism(
+                    rb.id,
+                    footprint,
+                    z0,
+                    z1,
+                    Material::default(),
+                ));
             }
+            // A prism whose outline does not close is still a valid mesh: fall through.
+            Err(fault) => tracing::info!(
+                "{}: {}: prism outline {fault:?}, read as a mesh",
+                path.display(),
+                rb.id
+            ),
         }
-        let (mesh, rep) = Mesh::new(polys);
-        skipped.non_planar_split += rep.non_planar_split;
-        skipped.degenerate_faces += rep.degenerate;
-        skipped.duplicate_faces += rep.duplicate;
-        skipped.untriangulable_faces += rep.untriangulable;
-        let Some(mesh) = mesh else {
-            tracing::warn!("{}: {}: no face with area, skipped", path.display(), rb.id);
-            skipped.bad_geometry += 1;
-            continue;
-        };
-        // The ground outline from the geometry: the downward faces, else the roofs, else the convex hull.
-        let pick = |class: SurfaceClass| {
-            let rings = mesh
+    }
+    let (mesh, rep) = Mesh::new(polys);
+    skipped.non_planar_split += rep.non_planar_split;
+    skipped.degenerate_faces += rep.degenerate;
+    skipped.duplicate_faces += rep.duplicate;
+    skipped.untriangulable_faces += rep.untriangulable;
+    let Some(mesh) = mesh else {
+        tracing::warn!("{}: {}: no face with area, skipped", path.display(), rb.id);
+        skipped.bad_geometry += 1;
+        return None;
+    };
+    let Some(footprint) = mesh_footprint(&mesh) else {
+        tracing::warn!("{}: {}: no ground outline, skipped", path.display(), rb.id);
+        fault_count(skipped, PolygonFault::TooFewPoints);
+        return None;
+    };
+    let (z0, z1) = (mesh.bbox[2], mesh.bbox[5]);
+    if z1.partial_cmp(&z0) != Some(std::cmp::Ordering::Greater) {
+        skipped.bad_geometry += 1;
+        return None;
+    }
+    Some(Building {
+        id: rb.id,
+        footprint,
+        z_min: z0,
+        z_max: z1,
+        material: Material::default(),
+        shape: Shape::Mesh(Arc::new(mesh)),
+    })
+}
+
+/// The ground outline of a mesh: its downward faces, else its roofs, else the convex hull.
+fn mesh_footprint(mesh: &Mesh) -> Option<Footprint> {
+    let pick = |class: SurfaceClass| {
+        let rings = mesh
+            .faces
+            .iter()
+            .filter(|f| f.class == class)
+            .flat_map(|f| std::iter::once(&f.outer).chain(f.holes.iter()));
+        Footprint::new(outline(rings)).ok()
+    };
+    pick(SurfaceClass::Underside)
+        .or_else(|| pick(SurfaceClass::Roof))
+        .or_else(|| {
+            let pts = mesh
                 .faces
                 .iter()
-                .filter(|f| f.class == class)
-                .flat_map(|f| std::iter::once(&f.outer).chain(f.holes.iter()));
-            Footprint::new(outline(rings)).ok()
-        };
-        let footprint = pick(SurfaceClass::Underside)
-            .or_else(|| pick(SurfaceClass::Roof))
-            .or_else(|| {
-                let pts = mesh
-                    .faces
-                    .iter()
-                    .flat_map(|f| f.outer.iter().map(|p| [p[0], p[1]]))
-                    .collect();
-                Footprint::new(vec![convex_hull_2d(pts)]).ok()
-            });
-        let Some(footprint) = footprint else {
-            tracing::warn!("{}: {}: no ground outline, skipped", path.display(), rb.id);
-            fault_count(&mut skipped, PolygonFault::TooFewPoints);
-            continue;
-        };
-        let (z0, z1) = (mesh.bbox[2], mesh.bbox[5]);
-        if z1.partial_cmp(&z0) != Some(std::cmp::Ordering::Greater) {
-            skipped.bad_geometry += 1;
-            continue;
-        }
-        buildings.push(Building {
-            id: rb.id,
-            footprint,
-            z_min: z0,
-            z_max: z1,
-            material: Material::default(),
-            shape: Shape::Mesh(Arc::new(mesh)),
-        });
-    }
-    Ok(Map {
-        buildings,
-        frame,
-        skipped,
-    })
+                .flat_map(|f| f.outer.iter().map(|p| [p[0], p[1]]))
+                .collect();
+            Footprint::new(vec![convex_hull_2d(pts)]).ok()
+        })
 }

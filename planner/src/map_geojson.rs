@@ -39,6 +39,15 @@ fn parse_rings(v: &Value) -> Option<Rings> {
         .collect()
 }
 
+/// One footprint polygon of a feature, in lon/lat, with its extrusion.
+struct RawFeature {
+    rings: Rings,
+    z_min: f64,
+    z_max: f64,
+    material: Material,
+    id: String,
+}
+
 pub(crate) fn read(path: &Path, v: &Value, origin: Option<Geodetic>) -> Result<Map> {
     let features: Vec<&Value> = match v.get("type").and_then(Value::as_str) {
         Some("Feature") => vec![v],
@@ -50,8 +59,7 @@ pub(crate) fn read(path: &Path, v: &Value, origin: Option<Geodetic>) -> Result<M
             .collect(),
     };
     let mut skipped = SkipCounts::default();
-    // (lon/lat rings, z_min, z_max, material, id)
-    let mut raw: Vec<(Rings, f64, f64, Material, String)> = Vec::new();
+    let mut raw: Vec<RawFeature> = Vec::new();
     for (fi, f) in features.iter().enumerate() {
         let props = f.get("properties").cloned().unwrap_or(Value::Null);
         let id = f
@@ -63,77 +71,16 @@ pub(crate) fn read(path: &Path, v: &Value, origin: Option<Geodetic>) -> Result<M
             })
             .unwrap_or_else(|| format!("feature{fi}"));
         let geom = f.get("geometry").unwrap_or(&Value::Null);
-        let polys: Vec<Rings> = match geom.get("type").and_then(Value::as_str) {
-            Some("Polygon") => match geom.get("coordinates").and_then(parse_rings) {
-                Some(r) => vec![r],
-                None => {
-                    tracing::warn!(
-                        "{}: {id}: malformed Polygon coordinates, skipped",
-                        path.display()
-                    );
-                    skipped.bad_geometry += 1;
-                    continue;
-                }
-            },
-            Some("MultiPolygon") => {
-                match geom
-                    .get("coordinates")
-                    .and_then(Value::as_array)
-                    .and_then(|ps| ps.iter().map(parse_rings).collect::<Option<Vec<_>>>())
-                {
-                    Some(p) => p,
-                    None => {
-                        tracing::warn!(
-                            "{}: {id}: malformed MultiPolygon coordinates, skipped",
-                            path.display()
-                        );
-                        skipped.bad_geometry += 1;
-                        continue;
-                    }
-                }
-            }
-            _ => {
-                skipped.not_building += 1;
-                continue;
-            }
+        let Some(polys) = feature_polygons(path, &id, geom, &mut skipped) else {
+            continue;
         };
         if props.get("building").and_then(Value::as_str) == Some("no") {
             skipped.not_building += 1;
             continue;
         }
-        let height = numeric(props.get("height"));
-        let levels = numeric(props.get("building:levels"));
-        let min_h = numeric(props.get("min_height"));
-        let (z_max, z_min) = match (height, levels, min_h) {
-            (Err(()), _, _) | (_, Err(()), _) | (_, _, Err(())) => {
-                tracing::warn!("{}: {id}: non-numeric height, skipped", path.display());
-                skipped.bad_height += 1;
-                continue;
-            }
-            (Ok(h), Ok(l), Ok(m)) => {
-                let h = match (h, l) {
-                    (Some(h), _) => h,
-                    (None, Some(l)) => l * LEVEL_HEIGHT_M,
-                    (None, None) => {
-                        skipped.height_defaulted += 1;
-                        tracing::info!(
-                            "{}: {id}: no height, using {DEFAULT_HEIGHT_M} m",
-                            path.display()
-                        );
-                        DEFAULT_HEIGHT_M
-                    }
-                };
-                (h, m.unwrap_or(0.0))
-            }
-        };
-        if !(z_max.is_finite() && z_min.is_finite() && z_max > z_min) {
-            tracing::warn!(
-                "{}: {id}: height {z_max} not above base {z_min}, skipped",
-                path.display()
-            );
-            skipped.bad_height += 1;
+        let Some((z_min, z_max)) = extrusion(path, &id, &props, &mut skipped) else {
             continue;
-        }
+        };
         let material = ["building:material", "material"]
             .iter()
             .find_map(|k| {
@@ -143,83 +90,180 @@ pub(crate) fn read(path: &Path, v: &Value, origin: Option<Geodetic>) -> Result<M
                     .and_then(Material::parse)
             })
             .unwrap_or_default();
-        for p in polys {
-            raw.push((p, z_min, z_max, material, id.clone()));
+        for rings in polys {
+            raw.push(RawFeature {
+                rings,
+                z_min,
+                z_max,
+                material,
+                id: id.clone(),
+            });
         }
     }
     let origin = match origin {
         Some(o) => o,
-        None => {
-            let (mut slat, mut slon, mut n) = (0.0, 0.0, 0usize);
-            for p in raw.iter().flat_map(|r| r.0.first()).flatten() {
-                if p[0].is_finite() && p[1].is_finite() {
-                    slon += p[0];
-                    slat += p[1];
-                    n += 1;
-                }
-            }
-            if n == 0 {
-                return Err(Error::format(path, "no polygon building with coordinates"));
-            }
-            Geodetic {
-                lat_deg: slat / n as f64,
-                lon_deg: slon / n as f64,
-                alt_m: 0.0,
-            }
-        }
+        None => centroid(&raw)
+            .ok_or_else(|| Error::format(path, "no polygon building with coordinates"))?,
     };
     let enu = EnuFrame::new(origin);
-    let mut buildings = Vec::new();
-    for (rings, z_min, z_max, material, id) in raw {
-        if rings
-            .iter()
-            .flatten()
-            .any(|p| !(p[0].abs() <= 180.0 && p[1].abs() <= 90.0))
-        {
-            tracing::warn!(
-                "{}: {id}: coordinates are not lon/lat degrees, skipped",
-                path.display()
-            );
-            skipped.bad_geometry += 1;
-            continue;
-        }
-        let local: Rings = rings
-            .iter()
-            .map(|r| {
-                r.iter()
-                    .map(|p| {
-                        let e = enu.to_enu(Geodetic {
-                            lat_deg: p[1],
-                            lon_deg: p[0],
-                            alt_m: 0.0,
-                        });
-                        [e[0], e[1]]
-                    })
-                    .collect()
-            })
-            .collect();
-        match Footprint::new(local) {
-            Ok(footprint) => buildings.push(Building {
-                id,
-                footprint,
-                z_min,
-                z_max,
-                material,
-                shape: Shape::Prism,
-            }),
-            Err(fault) => {
-                tracing::warn!("{}: {id}: footprint {fault:?}, skipped", path.display());
-                match fault {
-                    PolygonFault::TooFewPoints => skipped.too_few_points += 1,
-                    PolygonFault::SelfIntersecting => skipped.self_intersecting += 1,
-                    PolygonFault::NonFinite => skipped.bad_geometry += 1,
-                }
-            }
-        }
-    }
+    let buildings = raw
+        .into_iter()
+        .filter_map(|f| to_building(path, &enu, f, &mut skipped))
+        .collect();
     Ok(Map {
         buildings,
         frame: Frame::Enu(enu),
         skipped,
     })
+}
+
+/// The footprint polygons of a Polygon or MultiPolygon geometry; None (counted) for other geometry types
+/// and malformed coordinates.
+fn feature_polygons(
+    path: &Path,
+    id: &str,
+    geom: &Value,
+    skipped: &mut SkipCounts,
+) -> Option<Vec<Rings>> {
+    let (kind, polys) = match geom.get("type").and_then(Value::as_str) {
+        Some("Polygon") => (
+            "Polygon",
+            geom.get("coordinates")
+                .and_then(parse_rings)
+                .map(|r| vec![r]),
+        ),
+        Some("MultiPolygon") => (
+            "MultiPolygon",
+            geom.get("coordinates")
+                .and_then(Value::as_array)
+                .and_then(|ps| ps.iter().map(parse_rings).collect::<Option<Vec<_>>>()),
+        ),
+        _ => {
+            skipped.not_building += 1;
+            return None;
+        }
+    };
+    if polys.is_none() {
+        tracing::warn!(
+            "{}: {id}: malformed {kind} coordinates, skipped",
+            path.display()
+        );
+        skipped.bad_geometry += 1;
+    }
+    polys
+}
+
+/// (z_min, z_max) from `height`, else `building:levels` x 3 m, else the default, above `min_height`;
+/// None (counted) when a height is not numeric or the top is not above the base.
+fn extrusion(path: &Path, id: &str, props: &Value, skipped: &mut SkipCounts) -> Option<(f64, f64)> {
+    let height = numeric(props.get("height"));
+    let levels = numeric(props.get("building:levels"));
+    let min_h = numeric(props.get("min_height"));
+    let (Ok(h), Ok(l), Ok(m)) = (height, levels, min_h) else {
+        tracing::warn!("{}: {id}: non-numeric height, skipped", path.display());
+        skipped.bad_height += 1;
+        return None;
+    };
+    let z_max = match (h, l) {
+        (Some(h), _) => h,
+        (None, Some(l)) => l * LEVEL_HEIGHT_M,
+        (None, None) => {
+            skipped.height_defaulted += 1;
+            tracing::info!(
+                "{}: {id}: no height, using {DEFAULT_HEIGHT_M} m",
+                path.display()
+            );
+            DEFAULT_HEIGHT_M
+        }
+    };
+    let z_min = m.unwrap_or(0.0);
+    if !(z_max.is_finite() && z_min.is_finite() && z_max > z_min) {
+        tracing::warn!(
+            "{}: {id}: height {z_max} not above base {z_min}, skipped",
+            path.display()
+        );
+        skipped.bad_height += 1;
+        return None;
+    }
+    Some((z_min, z_max))
+}
+
+/// The mean of the outer rings' finite vertices, the default ENU origin; None without any.
+fn centroid(raw: &[RawFeature]) -> Option<Geodetic> {
+    let (mut slat, mut slon, mut n) = (0.0, 0.0, 0usize);
+    for p in raw.iter().flat_map(|r| r.rings.first()).flatten() {
+        if p[0].is_finite() && p[1].is_finite() {
+            slon += p[0];
+            slat += p[1];
+            n += 1;
+        }
+    }
+    (n > 0).then(|| Geodetic {
+        lat_deg: slat / n as f64,
+        lon_deg: slon / n as f64,
+        alt_m: 0.0,
+    })
+}
+
+/// The prism of one footprint in ENU; None (counted) for coordinates that are not degrees or a
+/// footprint that is not a simple polygon.
+fn to_building(
+    path: &Path,
+    enu: &EnuFrame,
+    f: RawFeature,
+    skipped: &mut SkipCounts,
+) -> Option<Building> {
+    let RawFeature {
+        rings,
+        z_min,
+        z_max,
+        material,
+        id,
+    } = f;
+    if rings
+        .iter()
+        .flatten()
+        .any(|p| !(p[0].abs() <= 180.0 && p[1].abs() <= 90.0))
+    {
+        tracing::warn!(
+            "{}: {id}: coordinates are not lon/lat degrees, skipped",
+            path.display()
+        );
+        skipped.bad_geometry += 1;
+        return None;
+    }
+    let local: Rings = rings
+        .iter()
+        .map(|r| {
+            r.iter()
+                .map(|p| {
+                    let e = enu.to_enu(Geodetic {
+                        lat_deg: p[1],
+                        lon_deg: p[0],
+                        alt_m: 0.0,
+                    });
+                    [e[0], e[1]]
+                })
+                .collect()
+        })
+        .collect();
+    match Footprint::new(local) {
+        Ok(footprint) => Some(Building {
+            id,
+            footprint,
+            z_min,
+            z_max,
+            material,
+            shape: Shape::Prism,
+        }),
+        Err(fault) => {
+            tracing::warn!("{}: {id}: footprint {fault:?}, skipped", path.display());
+            match fault {
+                PolygonFault::TooFewPoints => skipped.too_few_points += 1,
+                PolygonFault::SelfIntersecting => skipped.self_intersecting += 1,
+                PolygonFault::NonFinite => skipped.bad_geometry += 1,
+            }
+            None
+        }
+    }
 }

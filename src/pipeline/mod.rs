@@ -271,20 +271,12 @@ pub fn run_with(
     if !(fs.is_finite() && fs > 0.0) {
         return Err(Error::Invalid(format!("{}: sample rate {fs}", info.name)));
     }
-    let chunk = if cfg.chunk_samples > 0 {
-        cfg.chunk_samples
-    } else {
-        ((CHUNK_S * fs) as usize).max(MIN_CHUNK_SAMPLES)
-    };
-    let cap = ((cfg.buffer_s * fs / chunk as f64).ceil() as usize).max(2);
-    let budget = ((cfg.buffer_s * fs).ceil() as u64).max(2 * chunk as u64);
-    // Blocking sources hand over whole chunks; dropping ones what each read returns (see the
-    // constant): their queue is bounded by `budget` samples, and by messages only loosely.
-    let src_cap = if cfg.drop_when_behind {
-        (budget as usize / QUEUE_MIN_CHUNK_SAMPLES).max(cap)
-    } else {
-        cap
-    };
+    let Sizing {
+        chunk,
+        cap,
+        budget,
+        src_cap,
+    } = Sizing::new(cfg, fs);
     let queued = AtomicU64::new(0);
     let queued_ref = &queued;
     let stats = Arc::new(Stats::default());
@@ -293,7 +285,6 @@ pub fn run_with(
     let (src_tx, src_rx) = bounded::<Arc<Arrived>>(src_cap);
     let (nav_tx, nav_rx) = bounded::<NavMsg>(cap.max(64));
     let (sink_tx, sink_rx) = bounded::<SinkMsg>(cfg.sink_queue.max(1));
-    let mut report = RunReport::default();
     let (gnss, base_input, navigator) = match nav {
         Some(n) => (n.gnss, Some(n.base), Some(n.navigator)),
         None => (Vec::new(), None, None),
@@ -373,27 +364,13 @@ pub fn run_with(
             } else {
                 NavStage::new(navigator, &gnss)
             };
-            let mut watch = live.then(navigation::GnssWatch::default);
-            let file_base = !base_is_link;
-            for r in base_rows {
-                stage.base(r);
-            }
-            if file_base {
-                stage.advance_base(f64::INFINITY);
-            }
-            let r = nav_thread(
-                &mut stage,
-                nav_rx,
-                &sink_tx,
-                file_base,
-                watch.as_mut(),
-                &nav_stats,
-                uav_newest_ref,
-            );
-            let counters = stage
-                .navigator_mut()
-                .map(|n| (n.counters().clone(), n.rejections().to_vec()));
-            r.map(|()| (counters, watch.map(|w| w.report())))
+            let links = NavLinks {
+                rx: nav_rx,
+                sink: &sink_tx,
+                stats: &nav_stats,
+                uav_newest: uav_newest_ref,
+            };
+            navigation_stage(&mut stage, base_rows, !base_is_link, live, links)
         });
         // Sink.
         let sink_stats = stats.clone();
@@ -402,84 +379,192 @@ pub fn run_with(
         if let Some(every) = cfg.stats_every {
             let st = stats.clone();
             let d = done.clone();
-            s.spawn(move || {
-                let mut prev = st.snapshot();
-                let mut last = Instant::now();
-                while !d.load(Ordering::Relaxed) {
-                    thread::sleep(Duration::from_millis(50));
-                    if last.elapsed() >= every {
-                        let now = st.snapshot();
-                        eprintln!("{}", now.line(&prev, last.elapsed().as_secs_f64()));
-                        prev = now;
-                        last = Instant::now();
-                    }
-                }
-            });
+            s.spawn(move || print_stats(&st, &d, every));
         }
-        let r_src = h_src.join().map_err(|_| panicked("source"));
-        let r_acq = h_acq.join().map_err(|_| panicked("acquisition"));
-        let r_nav = h_nav.join().map_err(|_| panicked("navigation"));
+        let src = h_src.join().map_err(|_| panicked("source"));
+        let acq = h_acq.join().map_err(|_| panicked("acquisition"));
+        let nav = h_nav.join().map_err(|_| panicked("navigation"));
         done.store(true, Ordering::Relaxed);
-        let r_base = h_base.map(|h| h.join().map_err(|_| panicked("base link")));
-        let r_gnss = h_gnss.map(|h| h.join().map_err(|_| panicked("GNSS input")));
-        let r_sink = h_sink.join().map_err(|_| panicked("sink"));
-        (r_src, r_acq, r_nav, r_base, r_gnss, r_sink)
+        let base = h_base.map(|h| h.join().map_err(|_| panicked("base link")));
+        let gnss = h_gnss.map(|h| h.join().map_err(|_| panicked("GNSS input")));
+        let sink = h_sink.join().map_err(|_| panicked("sink"));
+        StageResults {
+            src,
+            acq,
+            nav,
+            base,
+            gnss,
+            sink,
+        }
     });
-    let (r_src, r_acq, r_nav, r_base, r_gnss, r_sink) = results;
-    let mut first_err: Option<Error> = None;
-    let mut keep = |e: Error| {
-        if first_err.is_none() {
-            first_err = Some(e);
-        } else {
-            tracing::error!("{e}");
-        }
-    };
-    match r_src {
-        Ok(Ok((end, interrupted))) => {
-            report.end = end;
-            report.interrupted = interrupted;
-        }
-        Ok(Err(e)) | Err(e) => keep(e),
-    }
-    if let Err(e) = r_acq.and_then(|r| r) {
-        keep(e);
-    }
-    match r_nav.and_then(|r| r) {
-        Ok((counters, watch)) => {
-            if let Some((c, rej)) = counters {
-                report.counters = Some(c);
-                report.rejections = rej;
-            }
-            if let Some(w) = watch {
-                report.gnss_live = Some(GnssLiveReport {
-                    watch: w,
-                    ..Default::default()
-                });
-            }
-        }
-        Err(e) => keep(e),
-    }
-    match r_gnss {
-        Some(Ok(counts)) => {
-            if let Some(g) = &mut report.gnss_live {
-                g.input = counts;
-            }
-        }
-        Some(Err(e)) => keep(e),
-        None => {}
-    }
-    if let Some(Err(e)) = r_base.map(|r| r.and_then(|r| r)) {
-        keep(e);
-    }
-    if let Err(e) = r_sink.and_then(|r| r) {
-        keep(e);
-    }
+    let (mut report, first_err) = results.into_report();
     report.stats = stats.snapshot();
     report.cells = cells_found.into_inner().unwrap_or_default();
     report.wall_s = t_start.elapsed().as_secs_f64();
     match first_err {
         Some(e) => Err(e),
         None => Ok(report),
+    }
+}
+
+/// Chunk and queue sizes: samples per chunk, messages per stage queue, the most samples a dropping
+/// source may queue, and the source queue's length in messages.
+struct Sizing {
+    chunk: usize,
+    cap: usize,
+    budget: u64,
+    src_cap: usize,
+}
+
+impl Sizing {
+    fn new(cfg: &Config, fs: f64) -> Sizing {
+        let chunk = if cfg.chunk_samples > 0 {
+            cfg.chunk_samples
+        } else {
+            ((CHUNK_S * fs) as usize).max(MIN_CHUNK_SAMPLES)
+        };
+        let cap = ((cfg.buffer_s * fs / chunk as f64).ceil() as usize).max(2);
+        let budget = ((cfg.buffer_s * fs).ceil() as u64).max(2 * chunk as u64);
+        // Blocking sources hand over whole chunks; dropping ones what each read returns (see the
+        // constant): their queue is bounded by `budget` samples, and by messages only loosely.
+        let src_cap = if cfg.drop_when_behind {
+            (budget as usize / QUEUE_MIN_CHUNK_SAMPLES).max(cap)
+        } else {
+            cap
+        };
+        Sizing {
+            chunk,
+            cap,
+            budget,
+            src_cap,
+        }
+    }
+}
+
+/// Prints the stats line every `every` until `done`.
+fn print_stats(st: &Stats, done: &AtomicBool, every: Duration) {
+    let mut prev = st.snapshot();
+    let mut last = Instant::now();
+    while !done.load(Ordering::Relaxed) {
+        thread::sleep(Duration::from_millis(50));
+        if last.elapsed() >= every {
+            let now = st.snapshot();
+            eprintln!("{}", now.line(&prev, last.elapsed().as_secs_f64()));
+            prev = now;
+            last = Instant::now();
+        }
+    }
+}
+
+/// The navigation thread's queues and shared figures.
+struct NavLinks<'a> {
+    rx: Receiver<NavMsg>,
+    sink: &'a Sender<SinkMsg>,
+    stats: &'a Stats,
+    uav_newest: &'a AtomicU64,
+}
+
+/// What the navigation stage leaves: the navigator's counters and rejections (None without a
+/// navigator) and the live GNSS watch (None for fixes from a file).
+type NavOutcome = (
+    Option<(Counters, Vec<Rejection>)>,
+    Option<navigation::GnssWatchReport>,
+);
+
+/// The navigation stage: the base rows of a file first (all of them released at once), then every
+/// message until the queue closes.
+fn navigation_stage(
+    stage: &mut NavStage,
+    base_rows: Vec<TrackRow>,
+    file_base: bool,
+    live: bool,
+    links: NavLinks,
+) -> Result<NavOutcome> {
+    let mut watch = live.then(navigation::GnssWatch::default);
+    for r in base_rows {
+        stage.base(r);
+    }
+    if file_base {
+        stage.advance_base(f64::INFINITY);
+    }
+    let r = nav_thread(
+        stage,
+        links.rx,
+        links.sink,
+        file_base,
+        watch.as_mut(),
+        links.stats,
+        links.uav_newest,
+    );
+    let counters = stage
+        .navigator_mut()
+        .map(|n| (n.counters().clone(), n.rejections().to_vec()));
+    r.map(|()| (counters, watch.map(|w| w.report())))
+}
+
+/// Every stage's end: a join error is a panic, the inner one the stage's own failure.
+struct StageResults {
+    src: Result<SourceResult>,
+    acq: Result<Result<()>>,
+    nav: Result<Result<NavOutcome>>,
+    base: Option<Result<Result<()>>>,
+    gnss: Option<Result<gnss_in::GnssInCounts>>,
+    sink: Result<Result<()>>,
+}
+
+impl StageResults {
+    /// The report's stage figures and the first error (in stage order; later ones are logged).
+    fn into_report(self) -> (RunReport, Option<Error>) {
+        let mut report = RunReport::default();
+        let mut first_err: Option<Error> = None;
+        let mut keep = |e: Error| {
+            if first_err.is_none() {
+                first_err = Some(e);
+            } else {
+                tracing::error!("{e}");
+            }
+        };
+        match self.src {
+            Ok(Ok((end, interrupted))) => {
+                report.end = end;
+                report.interrupted = interrupted;
+            }
+            Ok(Err(e)) | Err(e) => keep(e),
+        }
+        if let Err(e) = self.acq.and_then(|r| r) {
+            keep(e);
+        }
+        match self.nav.and_then(|r| r) {
+            Ok((counters, watch)) => {
+                if let Some((c, rej)) = counters {
+                    report.counters = Some(c);
+                    report.rejections = rej;
+                }
+                if let Some(w) = watch {
+                    report.gnss_live = Some(GnssLiveReport {
+                        watch: w,
+                        ..Default::default()
+                    });
+                }
+            }
+            Err(e) => keep(e),
+        }
+        match self.gnss {
+            Some(Ok(counts)) => {
+                if let Some(g) = &mut report.gnss_live {
+                    g.input = counts;
+                }
+            }
+            Some(Err(e)) => keep(e),
+            None => {}
+        }
+        if let Some(Err(e)) = self.base.map(|r| r.and_then(|r| r)) {
+            keep(e);
+        }
+        if let Err(e) = self.sink.and_then(|r| r) {
+            keep(e);
+        }
+        (report, first_err)
     }
 }
 

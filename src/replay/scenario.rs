@@ -615,224 +615,272 @@ fn world_of(
     Ok((planner_map, world))
 }
 
-impl Scenario {
-    /// Validates a parsed scenario whose relative paths are taken from `dir`.
-    pub fn from_file(file: ScenarioFile, dir: &Path) -> Result<Scenario> {
-        let map = load_map(&file.map, dir)?;
-        if file.towers.is_empty() || file.towers.len() > planner::table::MAX_TOWERS {
+/// `[[towers]]`: 1 to MAX_TOWERS, distinct valid PCIs, standard bandwidths, sane power and clock, none
+/// inside a building.
+fn validate_towers(specs: &[TowerSpec], map: &Map) -> Result<Vec<planner::table::Tower>> {
+    if specs.is_empty() || specs.len() > planner::table::MAX_TOWERS {
+        return Err(bad(
+            "towers",
+            format!(
+                "{} towers; need 1 to {}",
+                specs.len(),
+                planner::table::MAX_TOWERS
+            ),
+        ));
+    }
+    let mut towers = Vec::new();
+    for (i, t) in specs.iter().enumerate() {
+        let key = format!("towers[{i}]");
+        let pos = finite3(&format!("{key}.position"), t.position)?;
+        if t.pci > receiver::synth::config::MAX_PCI {
             return Err(bad(
-                "towers",
-                format!(
-                    "{} towers; need 1 to {}",
-                    file.towers.len(),
-                    planner::table::MAX_TOWERS
-                ),
+                &format!("{key}.pci"),
+                format!("{} is above 503", t.pci),
             ));
         }
-        let mut towers = Vec::new();
-        for (i, t) in file.towers.iter().enumerate() {
-            let key = format!("towers[{i}]");
-            let pos = finite3(&format!("{key}.position"), t.position)?;
-            if t.pci > receiver::synth::config::MAX_PCI {
-                return Err(bad(
-                    &format!("{key}.pci"),
-                    format!("{} is above 503", t.pci),
-                ));
-            }
-            if towers
-                .iter()
-                .any(|x: &planner::table::Tower| x.pci == t.pci)
-            {
-                return Err(bad(
-                    &format!("{key}.pci"),
-                    format!("PCI {} appears twice", t.pci),
-                ));
-            }
-            if !receiver::lte::numerology::STANDARD_N_RB.contains(&t.n_rb) {
-                return Err(bad(
-                    &format!("{key}.n_rb"),
-                    format!("{} is not one of 6, 15, 25, 50, 75, 100", t.n_rb),
-                ));
-            }
-            if !(t.power_db.is_finite() && t.power_db.abs() <= 60.0) {
-                return Err(bad(&format!("{key}.power_db"), "must be within +-60 dB"));
-            }
-            if !(t.clock_offset_s.is_finite() && (0.0..1e-3).contains(&t.clock_offset_s)) {
-                return Err(bad(
-                    &format!("{key}.clock_offset_s"),
-                    "must be in [0, 1 ms)",
-                ));
-            }
-            if let Some(b) = map.building_at(pos) {
-                return Err(bad(
-                    &format!("{key}.position"),
-                    format!(
-                        "tower PCI {} at {} is inside building {}",
-                        t.pci,
-                        describe(pos),
-                        map.buildings[b].id
-                    ),
-                ));
-            }
-            towers.push(planner::table::Tower { pci: t.pci, pos });
-        }
-        let base = finite3("base.position", file.base.position)?;
-        if let Some(b) = map.building_at(base) {
+        if towers
+            .iter()
+            .any(|x: &planner::table::Tower| x.pci == t.pci)
+        {
             return Err(bad(
-                "base.position",
+                &format!("{key}.pci"),
+                format!("PCI {} appears twice", t.pci),
+            ));
+        }
+        if !receiver::lte::numerology::STANDARD_N_RB.contains(&t.n_rb) {
+            return Err(bad(
+                &format!("{key}.n_rb"),
+                format!("{} is not one of 6, 15, 25, 50, 75, 100", t.n_rb),
+            ));
+        }
+        if !(t.power_db.is_finite() && t.power_db.abs() <= 60.0) {
+            return Err(bad(&format!("{key}.power_db"), "must be within +-60 dB"));
+        }
+        if !(t.clock_offset_s.is_finite() && (0.0..1e-3).contains(&t.clock_offset_s)) {
+            return Err(bad(
+                &format!("{key}.clock_offset_s"),
+                "must be in [0, 1 ms)",
+            ));
+        }
+        if let Some(b) = map.building_at(pos) {
+            return Err(bad(
+                &format!("{key}.position"),
                 format!(
-                    "{} is inside building {}",
-                    describe(base),
+                    "tower PCI {} at {} is inside building {}",
+                    t.pci,
+                    describe(pos),
                     map.buildings[b].id
                 ),
             ));
         }
-        if !file.base.clock_m.is_finite() {
-            return Err(bad("base.clock_m", "must be finite"));
-        }
-        let f = &file.flight;
-        let start = finite3("flight.start", f.start)?;
-        let target = finite3("flight.target", f.target)?;
-        positive("flight.speed_mps", f.speed_mps)?;
-        if !(f.accel_mps2.is_finite() && (0.0..=50.0).contains(&f.accel_mps2)) {
-            return Err(bad(
-                "flight.accel_mps2",
-                "must be between 0 and 50 m/s^2 (0: no ramp)",
-            ));
-        }
-        if !(f.hover_s.is_finite() && (0.0..=600.0).contains(&f.hover_s)) {
-            return Err(bad("flight.hover_s", "must be between 0 and 600 s"));
-        }
-        if f.speed_mps > MAX_SPEED_MPS {
-            return Err(bad(
-                "flight.speed_mps",
-                format!("above {MAX_SPEED_MPS} m/s"),
-            ));
-        }
-        let rate = positive("flight.epoch_rate_hz", f.epoch_rate_hz)?;
-        let frames = 100.0 / rate;
-        if (frames - frames.round()).abs() > 1e-9 || frames < 1.0 {
-            return Err(bad(
-                "flight.epoch_rate_hz",
-                format!(
-                    "{rate} Hz must divide the 100 Hz LTE frame rate (100, 50, 20, 10, 5, 1, ...)"
-                ),
-            ));
-        }
-        if !(f.clock_bias_m.is_finite() && f.clock_drift_mps.is_finite()) {
-            return Err(bad("flight.clock_bias_m", "clock values must be finite"));
-        }
-        if f.clock_bias_m.abs() > 1.0e5 || f.clock_drift_mps.abs() > 300.0 {
-            return Err(bad(
-                "flight.clock_bias_m",
-                "bias beyond +-100 km or drift beyond +-300 m/s (1 ppm) is not a GPS-disciplined receiver",
-            ));
-        }
-        let [alo, ahi] = f.altitude_m;
-        if !(alo.is_finite() && ahi.is_finite() && ahi > alo && alo >= 0.0) {
-            return Err(bad("flight.altitude_m", "needs 0 <= min < max"));
-        }
-        let g = &file.grid;
-        positive("grid.resolution_m", g.resolution_m)?;
-        let xy = match g.bounds_xy {
-            Some(b) => {
-                if !(b.iter().all(|v| v.is_finite()) && b[2] > b[0] && b[3] > b[1]) {
-                    return Err(bad("grid.bounds_xy", "needs finite x0 < x1 and y0 < y1"));
-                }
-                b
+        towers.push(planner::table::Tower { pci: t.pci, pos });
+    }
+    Ok(towers)
+}
+
+/// `[base]`: a finite position outside every building and a finite clock.
+fn validate_base(base: &BaseSpec, map: &Map) -> Result<()> {
+    let pos = finite3("base.position", base.position)?;
+    if let Some(b) = map.building_at(pos) {
+        return Err(bad(
+            "base.position",
+            format!(
+                "{} is inside building {}",
+                describe(pos),
+                map.buildings[b].id
+            ),
+        ));
+    }
+    if !base.clock_m.is_finite() {
+        return Err(bad("base.clock_m", "must be finite"));
+    }
+    Ok(())
+}
+
+/// `[flight]`: returns (start, target, epoch rate in Hz).
+fn validate_flight(f: &FlightSpec) -> Result<(V3, V3, f64)> {
+    let start = finite3("flight.start", f.start)?;
+    let target = finite3("flight.target", f.target)?;
+    positive("flight.speed_mps", f.speed_mps)?;
+    if !(f.accel_mps2.is_finite() && (0.0..=50.0).contains(&f.accel_mps2)) {
+        return Err(bad(
+            "flight.accel_mps2",
+            "must be between 0 and 50 m/s^2 (0: no ramp)",
+        ));
+    }
+    if !(f.hover_s.is_finite() && (0.0..=600.0).contains(&f.hover_s)) {
+        return Err(bad("flight.hover_s", "must be between 0 and 600 s"));
+    }
+    if f.speed_mps > MAX_SPEED_MPS {
+        return Err(bad(
+            "flight.speed_mps",
+            format!("above {MAX_SPEED_MPS} m/s"),
+        ));
+    }
+    let rate = positive("flight.epoch_rate_hz", f.epoch_rate_hz)?;
+    let frames = 100.0 / rate;
+    if (frames - frames.round()).abs() > 1e-9 || frames < 1.0 {
+        return Err(bad(
+            "flight.epoch_rate_hz",
+            format!("{rate} Hz must divide the 100 Hz LTE frame rate (100, 50, 20, 10, 5, 1, ...)"),
+        ));
+    }
+    if !(f.clock_bias_m.is_finite() && f.clock_drift_mps.is_finite()) {
+        return Err(bad("flight.clock_bias_m", "clock values must be finite"));
+    }
+    if f.clock_bias_m.abs() > 1.0e5 || f.clock_drift_mps.abs() > 300.0 {
+        return Err(bad(
+            "flight.clock_bias_m",
+            "bias beyond +-100 km or drift beyond +-300 m/s (1 ppm) is not a GPS-disciplined receiver",
+        ));
+    }
+    let [alo, ahi] = f.altitude_m;
+    if !(alo.is_finite() && ahi.is_finite() && ahi > alo && alo >= 0.0) {
+        return Err(bad("flight.altitude_m", "needs 0 <= min < max"));
+    }
+    Ok((start, target, rate))
+}
+
+/// `[grid]`: the planning volume [x0, y0, z0, x1, y1, z1], from `bounds_xy` or the map's extent plus
+/// the margin, over the flight's altitude band.
+fn grid_bounds(g: &GridSpec, map: &Map, [alo, ahi]: [f64; 2]) -> Result<[f64; 6]> {
+    positive("grid.resolution_m", g.resolution_m)?;
+    let xy = match g.bounds_xy {
+        Some(b) => {
+            if !(b.iter().all(|v| v.is_finite()) && b[2] > b[0] && b[3] > b[1]) {
+                return Err(bad("grid.bounds_xy", "needs finite x0 < x1 and y0 < y1"));
             }
-            None => {
-                let m = g.margin_m;
-                if !(m.is_finite() && m >= 0.0) {
-                    return Err(bad("grid.margin_m", "must be >= 0"));
-                }
-                let e = map.extent();
-                [e[0] - m, e[1] - m, e[3] + m, e[4] + m]
+            b
+        }
+        None => {
+            let m = g.margin_m;
+            if !(m.is_finite() && m >= 0.0) {
+                return Err(bad("grid.margin_m", "must be >= 0"));
             }
-        };
-        let bounds = [xy[0], xy[1], alo, xy[2], xy[3], ahi];
+            let e = map.extent();
+            [e[0] - m, e[1] - m, e[3] + m, e[4] + m]
+        }
+    };
+    Ok([xy[0], xy[1], alo, xy[2], xy[3], ahi])
+}
+
+/// A flight end point inside the grid and outside every building.
+fn check_endpoint(key: &str, p: V3, bounds: &[f64; 6], map: &Map) -> Result<()> {
+    let inside = p[0] >= bounds[0]
+        && p[0] <= bounds[3]
+        && p[1] >= bounds[1]
+        && p[1] <= bounds[4]
+        && p[2] >= bounds[2]
+        && p[2] <= bounds[5];
+    if !inside {
+        return Err(bad(
+            key,
+            format!(
+                "{} is outside the map's grid {} .. {} (map extent plus grid.margin_m, altitude band)",
+                describe(p),
+                describe([bounds[0], bounds[1], bounds[2]]),
+                describe([bounds[3], bounds[4], bounds[5]])
+            ),
+        ));
+    }
+    if let Some(b) = map.building_at(p) {
+        return Err(bad(
+            key,
+            format!("{} is inside building {}", describe(p), map.buildings[b].id),
+        ));
+    }
+    Ok(())
+}
+
+/// `[planner]`: positive thresholds, tau_min below tau_max.
+fn validate_planner(p: &PlannerSpec) -> Result<()> {
+    positive("planner.tau_max_m", p.tau_max_m)?;
+    positive("planner.b_max_m", p.b_max_m)?;
+    positive("planner.lambda_bar_m2", p.lambda_bar_m2)?;
+    if let Some(t) = p.tau_min_m {
+        if !(t.is_finite() && t >= 0.0 && t < p.tau_max_m) {
+            return Err(bad("planner.tau_min_m", "must be in [0, tau_max_m)"));
+        }
+    }
+    Ok(())
+}
+
+/// `[gnss]`: positive sigmas, a rate that divides the epoch rate, constellations for the map sky.
+fn validate_gnss(gn: &GnssSpec, epoch_rate_hz: f64) -> Result<()> {
+    positive("gnss.sigma_h_m", gn.sigma_h_m)?;
+    positive("gnss.sigma_v_m", gn.sigma_v_m)?;
+    let gr = positive("gnss.rate_hz", gn.rate_hz)?;
+    if gn.sky == SkyModel::Map && gn.constellations.is_empty() {
+        return Err(bad(
+            "gnss.constellations",
+            "sky = \"map\" needs at least one constellation (gps, galileo)",
+        ));
+    }
+    let per = epoch_rate_hz / gr;
+    if (per - per.round()).abs() > 1e-9 || per < 1.0 {
+        return Err(bad(
+            "gnss.rate_hz",
+            format!("{gr} Hz must divide flight.epoch_rate_hz ({epoch_rate_hz} Hz)"),
+        ));
+    }
+    Ok(())
+}
+
+/// `[channel]`: carrier, reference, SNR, reflection order and penetration loss in range.
+fn validate_channel(c: &ChannelSpec) -> Result<()> {
+    positive("channel.carrier_hz", c.carrier_hz)?;
+    positive("channel.reference_distance_m", c.reference_distance_m)?;
+    if !(c.snr_db_at_reference.is_finite() && c.snr_db_at_reference.abs() <= 80.0) {
+        return Err(bad("channel.snr_db_at_reference", "must be within +-80 dB"));
+    }
+    if c.max_order as usize > ::channel::MAX_ORDER {
+        return Err(bad(
+            "channel.max_order",
+            format!(
+                "{} is above the maximum {}",
+                c.max_order,
+                ::channel::MAX_ORDER
+            ),
+        ));
+    }
+    if let Some(l) = c.penetration_loss_db {
+        if !(l.is_finite() && l >= 0.0) {
+            return Err(bad("channel.penetration_loss_db", "must be >= 0 dB"));
+        }
+    }
+    Ok(())
+}
+
+/// `[runs]`: within the caps, at least one run.
+fn validate_runs(r: &RunsSpec) -> Result<()> {
+    if r.monte_carlo > MAX_RUNS {
+        return Err(bad("runs.monte_carlo", format!("at most {MAX_RUNS}")));
+    }
+    if r.signal > MAX_SIGNAL_RUNS {
+        return Err(bad("runs.signal", format!("at most {MAX_SIGNAL_RUNS}")));
+    }
+    if r.monte_carlo + r.signal == 0 {
+        return Err(bad("runs", "at least one run (monte_carlo or signal)"));
+    }
+    Ok(())
+}
+
+impl Scenario {
+    /// Validates a parsed scenario whose relative paths are taken from `dir`. Tables are checked in
+    /// file order, so the first error reported is the first bad key a reader meets.
+    pub fn from_file(file: ScenarioFile, dir: &Path) -> Result<Scenario> {
+        let map = load_map(&file.map, dir)?;
+        let towers = validate_towers(&file.towers, &map)?;
+        validate_base(&file.base, &map)?;
+        let (start, target, rate) = validate_flight(&file.flight)?;
+        let bounds = grid_bounds(&file.grid, &map, file.flight.altitude_m)?;
         for (key, p) in [("flight.start", start), ("flight.target", target)] {
-            let inside = p[0] >= bounds[0]
-                && p[0] <= bounds[3]
-                && p[1] >= bounds[1]
-                && p[1] <= bounds[4]
-                && p[2] >= bounds[2]
-                && p[2] <= bounds[5];
-            if !inside {
-                return Err(bad(
-                    key,
-                    format!(
-                        "{} is outside the map's grid {} .. {} (map extent plus grid.margin_m, altitude band)",
-                        describe(p),
-                        describe([bounds[0], bounds[1], bounds[2]]),
-                        describe([bounds[3], bounds[4], bounds[5]])
-                    ),
-                ));
-            }
-            if let Some(b) = map.building_at(p) {
-                return Err(bad(
-                    key,
-                    format!("{} is inside building {}", describe(p), map.buildings[b].id),
-                ));
-            }
+            check_endpoint(key, p, &bounds, &map)?;
         }
-        let p = &file.planner;
-        positive("planner.tau_max_m", p.tau_max_m)?;
-        positive("planner.b_max_m", p.b_max_m)?;
-        positive("planner.lambda_bar_m2", p.lambda_bar_m2)?;
-        if let Some(t) = p.tau_min_m {
-            if !(t.is_finite() && t >= 0.0 && t < p.tau_max_m) {
-                return Err(bad("planner.tau_min_m", "must be in [0, tau_max_m)"));
-            }
-        }
-        let gn = &file.gnss;
-        positive("gnss.sigma_h_m", gn.sigma_h_m)?;
-        positive("gnss.sigma_v_m", gn.sigma_v_m)?;
-        let gr = positive("gnss.rate_hz", gn.rate_hz)?;
-        if gn.sky == SkyModel::Map && gn.constellations.is_empty() {
-            return Err(bad(
-                "gnss.constellations",
-                "sky = \"map\" needs at least one constellation (gps, galileo)",
-            ));
-        }
-        let per = rate / gr;
-        if (per - per.round()).abs() > 1e-9 || per < 1.0 {
-            return Err(bad(
-                "gnss.rate_hz",
-                format!("{gr} Hz must divide flight.epoch_rate_hz ({rate} Hz)"),
-            ));
-        }
-        let c = &file.channel;
-        positive("channel.carrier_hz", c.carrier_hz)?;
-        positive("channel.reference_distance_m", c.reference_distance_m)?;
-        if !(c.snr_db_at_reference.is_finite() && c.snr_db_at_reference.abs() <= 80.0) {
-            return Err(bad("channel.snr_db_at_reference", "must be within +-80 dB"));
-        }
-        if c.max_order as usize > ::channel::MAX_ORDER {
-            return Err(bad(
-                "channel.max_order",
-                format!(
-                    "{} is above the maximum {}",
-                    c.max_order,
-                    ::channel::MAX_ORDER
-                ),
-            ));
-        }
-        if let Some(l) = c.penetration_loss_db {
-            if !(l.is_finite() && l >= 0.0) {
-                return Err(bad("channel.penetration_loss_db", "must be >= 0 dB"));
-            }
-        }
-        let r = &file.runs;
-        if r.monte_carlo > MAX_RUNS {
-            return Err(bad("runs.monte_carlo", format!("at most {MAX_RUNS}")));
-        }
-        if r.signal > MAX_SIGNAL_RUNS {
-            return Err(bad("runs.signal", format!("at most {MAX_SIGNAL_RUNS}")));
-        }
-        if r.monte_carlo + r.signal == 0 {
-            return Err(bad("runs", "at least one run (monte_carlo or signal)"));
-        }
+        validate_planner(&file.planner)?;
+        validate_gnss(&file.gnss, rate)?;
+        validate_channel(&file.channel)?;
+        validate_runs(&file.runs)?;
         let model = file
             .filter
             .validate()

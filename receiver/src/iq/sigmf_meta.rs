@@ -33,12 +33,59 @@ pub(crate) fn open_sigmf(
     let text = std::fs::read_to_string(meta_path).map_err(|e| Error::io(meta_path, e))?;
     let root: Value = serde_json::from_str(&text)
         .map_err(|e| Error::format(meta_path, format!("malformed SigMF metadata JSON: {e}")))?;
-    let bad = |msg: String| Error::format(meta_path, msg);
     let global = root
         .get("global")
         .and_then(Value::as_object)
-        .ok_or_else(|| bad("no \"global\" object".into()))?;
+        .ok_or_else(|| Error::format(meta_path, "no \"global\" object"))?;
+    let g = read_global(global, meta_path, data_path)?;
+    let raw_segs = read_captures(&root, meta_path)?;
+    let samples = count_samples(&g, &raw_segs)?;
+    check_annotations(&root, samples, meta_path, &g.data_path)?;
 
+    let bps = g.datatype.bytes_per_sample() as u64;
+    let mut segments = Vec::with_capacity(raw_segs.len());
+    let mut header_sum = 0;
+    for (i, s) in raw_segs.iter().enumerate() {
+        header_sum += s.header_bytes;
+        let end = raw_segs.get(i + 1).map_or(samples, |n| n.start);
+        segments.push(Segment {
+            sample_start: s.start,
+            samples: end - s.start,
+            center_frequency: s.frequency,
+            datetime: s.datetime,
+            byte_offset: header_sum + s.start * bps,
+        });
+    }
+    Ok(CaptureInfo {
+        path: user_path.to_path_buf(),
+        data_path: g.data_path,
+        format: CaptureFormat::Sigmf,
+        datatype: g.datatype,
+        sample_rate: g.sample_rate,
+        center_frequency: segments[0].center_frequency,
+        samples,
+        datetime: segments[0].datetime,
+        segments,
+        non_finite: if g.datatype.is_float() { None } else { Some(0) },
+        description: g.description,
+        gain_db: gain_db(&root),
+    })
+}
+
+/// What the `global` object says about the recording.
+struct Global {
+    datatype: Datatype,
+    sample_rate: f64,
+    trailing_bytes: u64,
+    /// `core:sample_count`, not SigMF 1.2 but written by some tools.
+    claimed_count: Option<u64>,
+    description: Option<String>,
+    /// The data file: `core:dataset` beside the meta, else the default name.
+    data_path: PathBuf,
+}
+
+fn read_global(global: &Map<String, Value>, meta_path: &Path, data_path: &Path) -> Result<Global> {
+    let bad = |msg: String| Error::format(meta_path, msg);
     let dt_name = global
         .get("core:datatype")
         .ok_or_else(|| bad("global has no core:datatype".into()))?
@@ -65,7 +112,7 @@ pub(crate) fn open_sigmf(
             "core:metadata_only is true: the recording has no samples".into(),
         ));
     }
-    let trailing = get_u64(global, "core:trailing_bytes", meta_path)?.unwrap_or(0);
+    let trailing_bytes = get_u64(global, "core:trailing_bytes", meta_path)?.unwrap_or(0);
     let claimed_count = get_u64(global, "core:sample_count", meta_path)?;
     let description = global
         .get("core:description")
@@ -78,11 +125,39 @@ pub(crate) fn open_sigmf(
             .unwrap_or_else(|| PathBuf::from(name)),
         None => data_path.to_path_buf(),
     };
+    Ok(Global {
+        datatype,
+        sample_rate,
+        trailing_bytes,
+        claimed_count,
+        description,
+        data_path,
+    })
+}
 
-    // Capture segments: (sample_start, header_bytes, frequency, datetime).
-    let mut raw_segs: Vec<(u64, u64, Option<f64>, Option<Timestamp>)> = Vec::new();
+/// One capture segment as the meta gives it.
+struct RawSegment {
+    start: u64,
+    header_bytes: u64,
+    frequency: Option<f64>,
+    datetime: Option<Timestamp>,
+}
+
+impl RawSegment {
+    const WHOLE: RawSegment = RawSegment {
+        start: 0,
+        header_bytes: 0,
+        frequency: None,
+        datetime: None,
+    };
+}
+
+/// The capture segments, sorted and starting at sample 0 (one segment from 0 when there are none).
+fn read_captures(root: &Value, meta_path: &Path) -> Result<Vec<RawSegment>> {
+    let bad = |msg: String| Error::format(meta_path, msg);
+    let mut raw_segs: Vec<RawSegment> = Vec::new();
     match root.get("captures") {
-        None | Some(Value::Null) => raw_segs.push((0, 0, None, None)),
+        None | Some(Value::Null) => raw_segs.push(RawSegment::WHOLE),
         Some(Value::Array(caps)) => {
             for (i, c) in caps.iter().enumerate() {
                 let c = c
@@ -90,8 +165,8 @@ pub(crate) fn open_sigmf(
                     .ok_or_else(|| bad(format!("captures[{i}] is not an object")))?;
                 let start = get_u64(c, "core:sample_start", meta_path)?
                     .ok_or_else(|| bad(format!("captures[{i}] has no core:sample_start")))?;
-                let header = get_u64(c, "core:header_bytes", meta_path)?.unwrap_or(0);
-                let freq = match c.get("core:frequency") {
+                let header_bytes = get_u64(c, "core:header_bytes", meta_path)?.unwrap_or(0);
+                let frequency = match c.get("core:frequency") {
                     None | Some(Value::Null) => None,
                     Some(v) => Some(v.as_f64().filter(|f| f.is_finite()).ok_or_else(|| {
                         bad(format!(
@@ -110,7 +185,7 @@ pub(crate) fn open_sigmf(
                         })?)
                     }
                 };
-                if let Some(&(prev, ..)) = raw_segs.last() {
+                if let Some(prev) = raw_segs.last().map(|s| s.start) {
                     if start <= prev {
                         return Err(bad(format!(
                             "captures are not sorted: captures[{i}] starts at sample {start}, \
@@ -118,96 +193,81 @@ pub(crate) fn open_sigmf(
                         )));
                     }
                 }
-                raw_segs.push((start, header, freq, datetime));
+                raw_segs.push(RawSegment {
+                    start,
+                    header_bytes,
+                    frequency,
+                    datetime,
+                });
             }
             if raw_segs.is_empty() {
-                raw_segs.push((0, 0, None, None));
+                raw_segs.push(RawSegment::WHOLE);
             }
         }
         Some(_) => return Err(bad("\"captures\" is not an array".into())),
     }
-    if raw_segs[0].0 != 0 {
+    if raw_segs[0].start != 0 {
         return Err(bad(format!(
             "captures[0] starts at sample {}; the first capture segment must start at 0",
-            raw_segs[0].0
+            raw_segs[0].start
         )));
     }
+    Ok(raw_segs)
+}
 
-    let data_len = std::fs::metadata(&data_path)
-        .map_err(|e| Error::io(&data_path, e))?
+/// The number of samples in the data file, checked against what the meta claims: headers and trailer
+/// inside it, whole samples, `core:sample_count` when given, every segment starting inside the data.
+fn count_samples(g: &Global, raw_segs: &[RawSegment]) -> Result<u64> {
+    let data_path = &g.data_path;
+    let trailing = g.trailing_bytes;
+    let data_len = std::fs::metadata(data_path)
+        .map_err(|e| Error::io(data_path, e))?
         .len();
-    let headers: u64 = raw_segs.iter().map(|s| s.1).sum();
+    let headers: u64 = raw_segs.iter().map(|s| s.header_bytes).sum();
     let payload = data_len.checked_sub(headers + trailing).ok_or_else(|| {
         Error::format(
-            &data_path,
+            data_path,
             format!(
                 "data shorter than the meta says: {data_len} bytes, less than the \
                      {headers} header + {trailing} trailing bytes the meta declares"
             ),
         )
     })?;
-    let bps = datatype.bytes_per_sample() as u64;
+    let bps = g.datatype.bytes_per_sample() as u64;
     if payload % bps != 0 {
         return Err(Error::format(
-            &data_path,
+            data_path,
             format!(
                 "truncated: {payload} bytes of sample data is not a whole number of {bps}-byte \
-                 {datatype} samples ({} left over)",
+                 {} samples ({} left over)",
+                g.datatype,
                 payload % bps
             ),
         ));
     }
     let samples = payload / bps;
-    if let Some(n) = claimed_count {
+    if let Some(n) = g.claimed_count {
         if n != samples {
             let which = if samples < n { "shorter" } else { "longer" };
             return Err(Error::format(
-                &data_path,
+                data_path,
                 format!("data {which} than the meta says: it holds {samples} samples, core:sample_count is {n}"),
             ));
         }
     }
     for (i, s) in raw_segs.iter().enumerate().skip(1) {
-        if s.0 >= samples {
+        if s.start >= samples {
             return Err(Error::format(
-                &data_path,
+                data_path,
                 format!(
                     "data shorter than the meta says: captures[{i}] starts at sample {} but the \
                      data holds {samples} samples",
-                    s.0
+                    s.start
                 ),
             ));
         }
     }
-    check_annotations(&root, samples, meta_path, &data_path)?;
-
-    let mut segments = Vec::with_capacity(raw_segs.len());
-    let mut header_sum = 0;
-    for (i, &(start, header, freq, datetime)) in raw_segs.iter().enumerate() {
-        header_sum += header;
-        let end = raw_segs.get(i + 1).map_or(samples, |n| n.0);
-        segments.push(Segment {
-            sample_start: start,
-            samples: end - start,
-            center_frequency: freq,
-            datetime,
-            byte_offset: header_sum + start * bps,
-        });
-    }
-    Ok(CaptureInfo {
-        path: user_path.to_path_buf(),
-        data_path,
-        format: CaptureFormat::Sigmf,
-        datatype,
-        sample_rate,
-        center_frequency: segments[0].center_frequency,
-        samples,
-        datetime: segments[0].datetime,
-        segments,
-        non_finite: if datatype.is_float() { None } else { Some(0) },
-        description,
-        gain_db: gain_db(&root),
-    })
+    Ok(samples)
 }
 
 /// `core:gain` (dB) from the global object, else from the first capture segment.

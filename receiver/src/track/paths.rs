@@ -435,31 +435,7 @@ impl PathFitter {
         hi: f64,
         min_snr: f64,
     ) -> Option<DelayEstimate> {
-        let mut patterns: Vec<Pattern> = Vec::new();
-        let syms: Vec<Sym> = symbols
-            .iter()
-            .map(|s| {
-                let n = s.freqs.len().min(s.values.len());
-                let runs = runs_of(&s.freqs[..n]);
-                let pattern = match patterns.iter().position(|p| p.runs == runs) {
-                    Some(i) => i,
-                    None => {
-                        let lane0 = patterns.iter().map(|p| p.runs.len()).sum();
-                        patterns.push(Pattern {
-                            runs,
-                            count: n,
-                            lane0,
-                        });
-                        patterns.len() - 1
-                    }
-                };
-                Sym {
-                    re: s.values[..n].iter().map(|z| f64::from(z.re)).collect(),
-                    im: s.values[..n].iter().map(|z| f64::from(z.im)).collect(),
-                    pattern,
-                }
-            })
-            .collect();
+        let (patterns, syms) = group_patterns(symbols);
         let n_pilots: usize = syms.iter().map(|s| s.re.len()).sum();
         if n_pilots == 0 || hi <= lo {
             return None;
@@ -469,103 +445,21 @@ impl PathFitter {
             let mean = all().sum::<f64>() / n_pilots as f64;
             (all().map(|f| (f - mean).powi(2)).sum::<f64>() / n_pilots as f64).sqrt()
         };
-        // The delay resolution is about N / (pilot span); a grid 4x finer than that is dense enough
-        // for the golden-section step to land on the right lobe.
+        // The delay resolution is about N / (pilot span).
         let span = 2.0 * rms_freq * 3f64.sqrt();
-        let grid = (((hi - lo) * span / n_fft) * 4.0).ceil().max(8.0) as usize;
-        let total_e: f64 = syms.iter().map(Sym::energy).sum();
-        let mut resid = syms.clone();
-        let mut delays: Vec<f64> = Vec::new();
-        let mut peak = None;
-        let res = n_fft / span;
         let mut lanes = Vec::new();
-        for _ in 0..MAX_PATHS {
-            let t = self.argmax(&resid, &patterns, n_fft, lo, hi, grid, &mut lanes);
-            // The single-path peak of the whole profile: the answer when the fit cannot resolve paths.
-            peak.get_or_insert(t);
-            let theta = TAU * t / n_fft;
-            steering(&patterns, theta, &mut lanes);
-            let a: Vec<Complex64> = resid
-                .iter()
-                .map(|s| s.dtft(&patterns[s.pattern], &lanes) / s.re.len().max(1) as f64)
-                .collect();
-            let p_energy: f64 = a.iter().map(Complex64::norm_sqr).sum::<f64>()
-                * (n_pilots as f64 / syms.len() as f64);
-            // Stop once a new "path" holds under 1% of the energy (noise or sidelobe residue), or
-            // sits unresolvably close to one already found.
-            if !delays.is_empty()
-                && (p_energy < 0.01 * total_e
-                    || delays
-                        .iter()
-                        .any(|d: &f64| (d - t).abs() < MIN_SEPARATION * res))
-            {
-                break;
-            }
-            for (s, a) in resid.iter_mut().zip(&a) {
-                s.add_path(&patterns[s.pattern], theta, -a);
-            }
-            delays.push(t);
-        }
-        // Joint refinement by variable projection: each delay in turn is searched while the
-        // amplitudes of all paths are re-solved by least squares at every trial, which converges
-        // even for paths closer than the resolution (where fitting one path with the others frozen
-        // crawls).
-        let w = (n_fft / span).max(0.25);
-        let sep = MIN_SEPARATION * n_fft / span;
-        for _ in 0..REFINE_SWEEPS {
-            let before = delays.clone();
-            for i in 0..delays.len() {
-                let (mut a, mut b) = ((delays[i] - w).max(lo), (delays[i] + w).min(hi));
-                // Keep the separation from the neighbours on each side.
-                for (j, &dj) in delays.iter().enumerate() {
-                    if j == i {
-                        continue;
-                    }
-                    if dj < delays[i] {
-                        a = a.max(dj + sep);
-                    } else {
-                        b = b.min(dj - sep);
-                    }
-                }
-                if a >= b {
-                    continue;
-                }
-                delays[i] = refine_one(&syms, &patterns, n_fft, &delays, i, (a, b), &mut lanes);
-            }
-            // Converged (or a lone path, which one sweep places): further sweeps would not move it.
-            let moved = before
-                .iter()
-                .zip(&delays)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0f64, f64::max);
-            if delays.len() == 1 || moved < REFINE_TOL * w {
-                break;
-            }
-        }
-        // Least-squares amplitudes at the final delays, and the residual they leave.
-        let grams: Vec<Vec<Complex64>> = patterns.iter().map(|p| gram(p, n_fft, &delays)).collect();
-        let thetas: Vec<f64> = delays.iter().map(|d| TAU * d / n_fft).collect();
-        let mut noise_e = 0.0;
-        let mut power = vec![0.0f64; delays.len()];
-        // A^H y per symbol (rows) and delay (columns), the steering of each delay computed once.
-        let mut bs = vec![Complex64::new(0.0, 0.0); syms.len() * thetas.len()];
-        for (p, &th) in thetas.iter().enumerate() {
-            steering(&patterns, th, &mut lanes);
-            for (k, s) in syms.iter().enumerate() {
-                bs[k * thetas.len() + p] = s.dtft(&patterns[s.pattern], &lanes);
-            }
-        }
-        for (k, s) in syms.iter().enumerate() {
-            let pat = &patterns[s.pattern];
-            let b = &bs[k * thetas.len()..(k + 1) * thetas.len()];
-            let x = solve(&grams[s.pattern], b, pat.count);
-            let mut r = s.clone();
-            for (p, &th) in thetas.iter().enumerate() {
-                r.add_path(pat, th, -x[p]);
-                power[p] += x[p].norm_sqr();
-            }
-            noise_e += r.energy();
-        }
+        let fit = Fit {
+            syms: &syms,
+            patterns: &patterns,
+            n_fft,
+            lo,
+            hi,
+            span,
+            n_pilots,
+        };
+        let (mut delays, peak) = self.detect(&fit, &mut lanes);
+        fit.refine(&mut delays, &mut lanes);
+        let (power, noise_e) = fit.amplitudes(&delays, &mut lanes);
         let noise_var =
             noise_e / (n_pilots.saturating_sub(delays.len() * syms.len())).max(1) as f64;
         let mut paths: Vec<PathEstimate> = delays
@@ -585,26 +479,14 @@ impl PathFitter {
         if total_snr < min_snr {
             return None;
         }
-        // The earliest path that is strong against both the strongest one and the noise.
-        let first = paths
-            .iter()
-            .find(|p| {
-                p.power >= FIRST_PATH_MIN_REL * strongest.power
-                    && p.power * n_pilots as f64 / noise_var.max(1e-30) >= min_snr
-            })
-            .copied()
-            .unwrap_or(strongest);
-        // An earlier component closer to the strongest than the resolution is one lobe split in two
-        // by the fit (narrow bands: 110 m at 3 MHz), as likely early as late: not a path to trust.
-        // Then the lobe's single-path peak is the estimate, the strongest-path rule of a plain DLL.
-        let unresolved = paths
-            .iter()
-            .any(|p| p.delay != first.delay && (p.delay - first.delay).abs() < MIN_RESOLVED * res);
-        let first_delay = if first.delay < strongest.delay && unresolved {
-            peak.unwrap_or(strongest.delay)
-        } else {
-            first.delay
-        };
+        let first_delay = first_path_delay(
+            &paths,
+            strongest,
+            (n_pilots as f64, noise_var.max(1e-30)),
+            min_snr,
+            n_fft / span,
+            peak,
+        );
         Some(DelayEstimate {
             first_path: first_delay,
             strongest: strongest.delay,
@@ -615,6 +497,208 @@ impl PathFitter {
         })
     }
 
+    /// Greedy detection: the strongest delay of the residual, removed, again, until a new path holds
+    /// under 1% of the energy or sits unresolvably close to one found. Returns the delays and the
+    /// single-path peak of the whole profile (the first one found).
+    fn detect(&mut self, fit: &Fit, lanes: &mut Vec<Lanes>) -> (Vec<f64>, Option<f64>) {
+        let Fit {
+            syms,
+            patterns,
+            n_fft,
+            lo,
+            hi,
+            span,
+            n_pilots,
+        } = *fit;
+        // A grid 4x finer than the resolution is dense enough for the golden-section step to land
+        // on the right lobe.
+        let grid = (((hi - lo) * span / n_fft) * 4.0).ceil().max(8.0) as usize;
+        let total_e: f64 = syms.iter().map(Sym::energy).sum();
+        let mut resid = syms.to_vec();
+        let mut delays: Vec<f64> = Vec::new();
+        let mut peak = None;
+        let res = n_fft / span;
+        for _ in 0..MAX_PATHS {
+            let t = self.argmax(&resid, patterns, n_fft, lo, hi, grid, lanes);
+            // The single-path peak of the whole profile: the answer when the fit cannot resolve paths.
+            peak.get_or_insert(t);
+            let theta = TAU * t / n_fft;
+            steering(patterns, theta, lanes);
+            let a: Vec<Complex64> = resid
+                .iter()
+                .map(|s| s.dtft(&patterns[s.pattern], lanes) / s.re.len().max(1) as f64)
+                .collect();
+            let p_energy: f64 = a.iter().map(Complex64::norm_sqr).sum::<f64>()
+                * (n_pilots as f64 / syms.len() as f64);
+            // Stop once a new "path" holds under 1% of the energy (noise or sidelobe residue), or
+            // sits unresolvably close to one already found.
+            if !delays.is_empty()
+                && (p_energy < 0.01 * total_e
+                    || delays
+                        .iter()
+                        .any(|d: &f64| (d - t).abs() < MIN_SEPARATION * res))
+            {
+                break;
+            }
+            for (s, a) in resid.iter_mut().zip(&a) {
+                s.add_path(&patterns[s.pattern], theta, -a);
+            }
+            delays.push(t);
+        }
+        (delays, peak)
+    }
+}
+
+/// The symbols as real/imaginary lanes, each pointing at its pilot pattern (symbols with the same
+/// subcarrier runs share one).
+fn group_patterns(symbols: &[Pilots<'_>]) -> (Vec<Pattern>, Vec<Sym>) {
+    let mut patterns: Vec<Pattern> = Vec::new();
+    let syms: Vec<Sym> = symbols
+        .iter()
+        .map(|s| {
+            let n = s.freqs.len().min(s.values.len());
+            let runs = runs_of(&s.freqs[..n]);
+            let pattern = match patterns.iter().position(|p| p.runs == runs) {
+                Some(i) => i,
+                None => {
+                    let lane0 = patterns.iter().map(|p| p.runs.len()).sum();
+                    patterns.push(Pattern {
+                        runs,
+                        count: n,
+                        lane0,
+                    });
+                    patterns.len() - 1
+                }
+            };
+            Sym {
+                re: s.values[..n].iter().map(|z| f64::from(z.re)).collect(),
+                im: s.values[..n].iter().map(|z| f64::from(z.im)).collect(),
+                pattern,
+            }
+        })
+        .collect();
+    (patterns, syms)
+}
+
+/// The earliest path strong against both the strongest one and the noise (`pilots_noise`: the pilot
+/// count and the noise variance). An earlier component closer to the strongest than the resolution `res` is
+/// one lobe split in two by the fit (narrow bands: 110 m at 3 MHz), as likely early as late: not a
+/// path to trust; then the lobe's single-path `peak` is the estimate, the strongest-path rule of a
+/// plain DLL.
+fn first_path_delay(
+    paths: &[PathEstimate],
+    strongest: PathEstimate,
+    (n_pilots, noise_var): (f64, f64),
+    min_snr: f64,
+    res: f64,
+    peak: Option<f64>,
+) -> f64 {
+    let first = paths
+        .iter()
+        .find(|p| {
+            p.power >= FIRST_PATH_MIN_REL * strongest.power
+                && p.power * n_pilots / noise_var >= min_snr
+        })
+        .copied()
+        .unwrap_or(strongest);
+    let unresolved = paths
+        .iter()
+        .any(|p| p.delay != first.delay && (p.delay - first.delay).abs() < MIN_RESOLVED * res);
+    if first.delay < strongest.delay && unresolved {
+        peak.unwrap_or(strongest.delay)
+    } else {
+        first.delay
+    }
+}
+
+/// One fit's data and search window: the symbols, their patterns, the FFT size, the delay window
+/// [lo, hi] in samples, the pilots' rms-equivalent span and their count.
+#[derive(Clone, Copy)]
+struct Fit<'a> {
+    syms: &'a [Sym],
+    patterns: &'a [Pattern],
+    n_fft: f64,
+    lo: f64,
+    hi: f64,
+    span: f64,
+    n_pilots: usize,
+}
+
+impl Fit<'_> {
+    /// Joint refinement by variable projection: each delay in turn is searched while the amplitudes
+    /// of all paths are re-solved by least squares at every trial, which converges even for paths
+    /// closer than the resolution (where fitting one path with the others frozen crawls).
+    fn refine(&self, delays: &mut [f64], lanes: &mut Vec<Lanes>) {
+        let (n_fft, lo, hi, span) = (self.n_fft, self.lo, self.hi, self.span);
+        let w = (n_fft / span).max(0.25);
+        let sep = MIN_SEPARATION * n_fft / span;
+        for _ in 0..REFINE_SWEEPS {
+            let before = delays.to_vec();
+            for i in 0..delays.len() {
+                let (mut a, mut b) = ((delays[i] - w).max(lo), (delays[i] + w).min(hi));
+                // Keep the separation from the neighbours on each side.
+                for (j, &dj) in delays.iter().enumerate() {
+                    if j == i {
+                        continue;
+                    }
+                    if dj < delays[i] {
+                        a = a.max(dj + sep);
+                    } else {
+                        b = b.min(dj - sep);
+                    }
+                }
+                if a >= b {
+                    continue;
+                }
+                delays[i] = refine_one(self.syms, self.patterns, n_fft, delays, i, (a, b), lanes);
+            }
+            // Converged (or a lone path, which one sweep places): further sweeps would not move it.
+            let moved = before
+                .iter()
+                .zip(delays.iter())
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f64, f64::max);
+            if delays.len() == 1 || moved < REFINE_TOL * w {
+                break;
+            }
+        }
+    }
+
+    /// Least-squares amplitudes at the final delays: the power summed over symbols per delay, and the
+    /// energy of the residual they leave.
+    fn amplitudes(&self, delays: &[f64], lanes: &mut Vec<Lanes>) -> (Vec<f64>, f64) {
+        let (syms, patterns) = (self.syms, self.patterns);
+        let grams: Vec<Vec<Complex64>> = patterns
+            .iter()
+            .map(|p| gram(p, self.n_fft, delays))
+            .collect();
+        let thetas: Vec<f64> = delays.iter().map(|d| TAU * d / self.n_fft).collect();
+        let mut noise_e = 0.0;
+        let mut power = vec![0.0f64; delays.len()];
+        // A^H y per symbol (rows) and delay (columns), the steering of each delay computed once.
+        let mut bs = vec![Complex64::new(0.0, 0.0); syms.len() * thetas.len()];
+        for (p, &th) in thetas.iter().enumerate() {
+            steering(patterns, th, lanes);
+            for (k, s) in syms.iter().enumerate() {
+                bs[k * thetas.len() + p] = s.dtft(&patterns[s.pattern], lanes);
+            }
+        }
+        for (k, s) in syms.iter().enumerate() {
+            let pat = &patterns[s.pattern];
+            let b = &bs[k * thetas.len()..(k + 1) * thetas.len()];
+            let x = solve(&grams[s.pattern], b, pat.count);
+            let mut r = s.clone();
+            for (p, &th) in thetas.iter().enumerate() {
+                r.add_path(pat, th, -x[p]);
+                power[p] += x[p].norm_sqr();
+            }
+            noise_e += r.energy();
+        }
+        (power, noise_e)
+    }
+}
+
+impl PathFitter {
     /// Maximises the energy of `syms` over [lo, hi] by a grid of at least `grid` points and
     /// a one-dimensional search about the grid's best point (`lanes`: a buffer for [`steering`]).
     #[allow(clippy::too_many_arguments)]
