@@ -21,6 +21,13 @@ pub enum Error {
     /// A parameter outside its valid range (a flag, a config field, a cell parameter).
     #[error("invalid {what}: {msg}")]
     Invalid { what: String, msg: String },
+    /// Another error, with what it concerns (a capture, a cell) in front.
+    #[error("{context}")]
+    Context {
+        context: String,
+        #[source]
+        source: Box<Error>,
+    },
 }
 
 impl Error {
@@ -40,6 +47,13 @@ impl Error {
         Error::Invalid {
             what: what.into(),
             msg: msg.into(),
+        }
+    }
+    /// This error with `context` in front (printed as `context: error` by a cause-chain printer).
+    pub fn context(self, context: impl Into<String>) -> Self {
+        Error::Context {
+            context: context.into(),
+            source: Box::new(self),
         }
     }
 }

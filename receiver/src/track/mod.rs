@@ -5,6 +5,7 @@
 pub mod bias;
 pub mod buffer;
 mod front;
+pub mod offline;
 pub(crate) mod paths;
 pub mod pseudorange;
 pub mod reacquire;
