@@ -995,123 +995,192 @@ fn nav_thread(
     stats: &Stats,
     uav_newest: &AtomicU64,
 ) -> Result<()> {
-    let mut cells: Option<usize> = None;
-    let mut wms: Vec<f64> = Vec::new();
-    let mut base_wm = if file_base {
-        f64::INFINITY
-    } else {
-        f64::NEG_INFINITY
-    };
-    let mut base_done = file_base;
-    let mut last_uav_t = f64::NEG_INFINITY;
-    let mut uav_done_at: Option<Instant> = None;
-    let mut uav_end = false;
-    let mut last_progress = f64::NEG_INFINITY;
-    let mut disconnected = false;
+    let mut p = NavProgress::new(file_base);
     loop {
         let msg = match rx.recv_timeout(Duration::from_millis(POLL_MS)) {
             Ok(m) => Some(m),
             Err(RecvTimeoutError::Timeout) => None,
             Err(RecvTimeoutError::Disconnected) => {
-                disconnected = true;
+                p.disconnected = true;
                 None
             }
         };
-        match msg {
-            Some(NavMsg::Cells(n)) => {
-                cells = Some(n);
-                wms = vec![f64::NEG_INFINITY; n];
+        if let Some(m) = msg {
+            if p.on_message(m, stage, sink, watch.as_deref_mut(), uav_newest)
+                .is_err()
+            {
+                return Ok(());
             }
-            Some(NavMsg::Epochs {
+        }
+        let (uav_wm, finished) = p.advance(stage, watch.as_deref_mut());
+        let out = stage.poll()?;
+        if p.forward(out, uav_wm, sink, stats).is_err() {
+            return Ok(());
+        }
+        if finished {
+            return Ok(());
+        }
+    }
+}
+
+/// The sink no longer listens: the navigation thread ends quietly (the sink reports its own error).
+struct SinkGone;
+
+/// Sends one message to the sink.
+fn send(sink: &Sender<SinkMsg>, m: SinkMsg) -> std::result::Result<(), SinkGone> {
+    sink.send(m).map_err(|_| SinkGone)
+}
+
+/// How far the navigation thread's inputs have come: the UAV's trackers, the base and the stream.
+struct NavProgress {
+    /// The number of tracked cells, once acquisition has said.
+    cells: Option<usize>,
+    /// Per cell, the time up to which its tracker has reported (+infinity once it is done).
+    wms: Vec<f64>,
+    /// The base's watermark (+infinity for a file base or an ended link).
+    base_wm: f64,
+    base_done: bool,
+    /// The newest UAV row time.
+    last_uav_t: f64,
+    /// When the UAV side ended (its end message, or the queue closed).
+    uav_done_at: Option<Instant>,
+    uav_end: bool,
+    /// The last progress time sent to the sink.
+    last_progress: f64,
+    disconnected: bool,
+}
+
+impl NavProgress {
+    fn new(file_base: bool) -> NavProgress {
+        NavProgress {
+            cells: None,
+            wms: Vec::new(),
+            base_wm: if file_base {
+                f64::INFINITY
+            } else {
+                f64::NEG_INFINITY
+            },
+            base_done: file_base,
+            last_uav_t: f64::NEG_INFINITY,
+            uav_done_at: None,
+            uav_end: false,
+            last_progress: f64::NEG_INFINITY,
+            disconnected: false,
+        }
+    }
+
+    /// Applies one message to the stage and the watermarks; lock and track events go straight on to
+    /// the sink, and so do the GNSS fixes the navigator used.
+    fn on_message(
+        &mut self,
+        msg: NavMsg,
+        stage: &mut NavStage,
+        sink: &Sender<SinkMsg>,
+        watch: Option<&mut navigation::GnssWatch>,
+        uav_newest: &AtomicU64,
+    ) -> std::result::Result<(), SinkGone> {
+        match msg {
+            NavMsg::Cells(n) => {
+                self.cells = Some(n);
+                self.wms = vec![f64::NEG_INFINITY; n];
+            }
+            NavMsg::Epochs {
                 cell,
                 epochs,
                 events,
                 track_events,
                 at,
                 watermark_s,
-            }) => {
+            } => {
                 for ev in events {
-                    if sink.send(SinkMsg::Lock(ev)).is_err() {
-                        return Ok(());
-                    }
+                    send(sink, SinkMsg::Lock(ev))?;
                 }
                 for ev in track_events {
-                    if sink.send(SinkMsg::Track(ev)).is_err() {
-                        return Ok(());
-                    }
+                    send(sink, SinkMsg::Track(ev))?;
                 }
                 for e in epochs {
-                    last_uav_t = last_uav_t.max(e.t.as_f64());
+                    self.last_uav_t = self.last_uav_t.max(e.t.as_f64());
                     stage.uav(e, at);
                 }
-                uav_newest.store(last_uav_t.to_bits(), Ordering::Relaxed);
-                if let Some(w) = wms.get_mut(cell) {
+                uav_newest.store(self.last_uav_t.to_bits(), Ordering::Relaxed);
+                if let Some(w) = self.wms.get_mut(cell) {
                     *w = w.max(watermark_s);
                 }
             }
-            Some(NavMsg::CellDone(i)) => {
-                if let Some(w) = wms.get_mut(i) {
+            NavMsg::CellDone(i) => {
+                if let Some(w) = self.wms.get_mut(i) {
                     *w = f64::INFINITY;
                 }
             }
-            Some(NavMsg::Base(b)) => match b {
-                BaseLine::Alive | BaseLine::AuthRequired { .. } => {}
-                BaseLine::Hello {
-                    position, clock_m, ..
-                } => {
-                    if let Some(n) = stage.navigator_mut() {
-                        n.set_base_position(position);
-                        n.set_base_clock_m(clock_m);
-                    }
-                }
-                BaseLine::Pr { .. } => {
-                    if let Some(r) = b.row() {
-                        // Rows of one frame of several cells may come in either order: the base's
-                        // progress lines carry the exact watermark; a row bounds it loosely.
-                        stage.base(r);
-                    }
-                }
-                BaseLine::Progress { t_s } => {
-                    base_wm = base_wm.max(t_s);
-                    stage.advance_base(t_s);
-                }
-                BaseLine::End => {
-                    base_done = true;
-                    base_wm = f64::INFINITY;
-                    stage.advance_base(f64::INFINITY);
-                }
-            },
-            Some(NavMsg::UavEnd) => uav_end = true,
-            Some(NavMsg::Gnss(f)) => {
+            NavMsg::Base(b) => self.on_base(b, stage),
+            NavMsg::UavEnd => self.uav_end = true,
+            NavMsg::Gnss(f) => {
                 let used = stage.live_gnss(f.fix);
-                if let Some(w) = watch.as_deref_mut() {
+                if let Some(w) = watch {
                     w.fix(f.fix.t_s, f.latency_s, used, Instant::now());
                 }
-                if used
-                    && sink
-                        .send(SinkMsg::Gnss {
+                if used {
+                    send(
+                        sink,
+                        SinkMsg::Gnss {
                             t_s: f.fix.t_s,
                             satellites: f.satellites,
-                        })
-                        .is_err()
-                {
-                    return Ok(());
+                        },
+                    )?;
                 }
             }
-            Some(NavMsg::BaseGone) => {
-                base_done = true;
-                base_wm = f64::INFINITY;
-                stage.advance_base(f64::INFINITY);
-            }
-            None => {}
+            NavMsg::BaseGone => self.end_base(stage),
         }
-        let uav_wm = match cells {
-            Some(_) => wms.iter().copied().fold(f64::INFINITY, f64::min),
+        Ok(())
+    }
+
+    /// One line of the base link.
+    fn on_base(&mut self, b: BaseLine, stage: &mut NavStage) {
+        match b {
+            BaseLine::Alive | BaseLine::AuthRequired { .. } => {}
+            BaseLine::Hello {
+                position, clock_m, ..
+            } => {
+                if let Some(n) = stage.navigator_mut() {
+                    n.set_base_position(position);
+                    n.set_base_clock_m(clock_m);
+                }
+            }
+            BaseLine::Pr { .. } => {
+                if let Some(r) = b.row() {
+                    // Rows of one frame of several cells may come in either order: the base's
+                    // progress lines carry the exact watermark; a row bounds it loosely.
+                    stage.base(r);
+                }
+            }
+            BaseLine::Progress { t_s } => {
+                self.base_wm = self.base_wm.max(t_s);
+                stage.advance_base(t_s);
+            }
+            BaseLine::End => self.end_base(stage),
+        }
+    }
+
+    fn end_base(&mut self, stage: &mut NavStage) {
+        self.base_done = true;
+        self.base_wm = f64::INFINITY;
+        stage.advance_base(f64::INFINITY);
+    }
+
+    /// Moves the stage's UAV and GNSS watermarks on, and finishes it once the UAV side has ended and
+    /// the base has caught up (or had its time). Returns the UAV watermark and whether it finished.
+    fn advance(
+        &mut self,
+        stage: &mut NavStage,
+        watch: Option<&mut navigation::GnssWatch>,
+    ) -> (f64, bool) {
+        let uav_wm = match self.cells {
+            Some(_) => self.wms.iter().copied().fold(f64::INFINITY, f64::min),
             None => f64::NEG_INFINITY,
         };
-        let uav_done = uav_end || disconnected;
+        let uav_done = self.uav_end || self.disconnected;
         if uav_done {
-            uav_done_at.get_or_insert_with(Instant::now);
+            self.uav_done_at.get_or_insert_with(Instant::now);
         }
         // Never +infinity before the end: that would also tell the navigator that every UAV row has
         // waited out its base (BASE_WAIT_S); past the last row is all that finished trackers mean.
@@ -1119,47 +1188,52 @@ fn nav_thread(
         // past the other cells' rows let a late first row arrive before the filter's time (a race
         // that failed stream_from_a_capture_file_equals_offline_navigate on a loaded machine).
         let adv = if uav_wm == f64::INFINITY {
-            last_uav_t + navigator::navigate::EPOCH_GROUP_S
+            self.last_uav_t + navigator::navigate::EPOCH_GROUP_S
         } else {
             uav_wm
         };
         stage.advance_uav(adv);
-        if let Some(w) = watch.as_deref_mut() {
+        if let Some(w) = watch {
             if let Some(t) = w.silence(adv, Instant::now()) {
                 stage.advance_gnss(t);
             }
         }
-        let base_caught_up = base_done
-            || base_wm > last_uav_t + navigator::navigate::EPOCH_GROUP_S
-            || uav_done_at.is_some_and(|t| t.elapsed().as_secs_f64() > BASE_CATCH_UP_S);
+        let base_caught_up = self.base_done
+            || self.base_wm > self.last_uav_t + navigator::navigate::EPOCH_GROUP_S
+            || self
+                .uav_done_at
+                .is_some_and(|t| t.elapsed().as_secs_f64() > BASE_CATCH_UP_S);
         let finished = uav_done && base_caught_up;
         if finished {
             stage.finish();
         }
-        let out = stage.poll()?;
+        (uav_wm, finished)
+    }
+
+    /// Sends the stage's output on: pseudoranges, the progress when the UAV watermark moved, then
+    /// the navigation epochs (their latency into the statistics).
+    fn forward(
+        &mut self,
+        out: navigation::NavOutput,
+        uav_wm: f64,
+        sink: &Sender<SinkMsg>,
+        stats: &Stats,
+    ) -> std::result::Result<(), SinkGone> {
         for e in out.pseudoranges {
-            if sink.send(SinkMsg::Pr(e)).is_err() {
-                return Ok(());
-            }
+            send(sink, SinkMsg::Pr(e))?;
         }
-        if uav_wm.is_finite() && uav_wm > last_progress {
-            last_progress = uav_wm;
-            if sink.send(SinkMsg::Progress(uav_wm)).is_err() {
-                return Ok(());
-            }
+        if uav_wm.is_finite() && uav_wm > self.last_progress {
+            self.last_progress = uav_wm;
+            send(sink, SinkMsg::Progress(uav_wm))?;
         }
         for (e, lat) in out.nav {
             if let Some(l) = lat {
                 stats.latency(l);
             }
             Stats::add(&stats.nav_epochs, 1);
-            if sink.send(SinkMsg::Nav(Box::new(e))).is_err() {
-                return Ok(());
-            }
+            send(sink, SinkMsg::Nav(Box::new(e)))?;
         }
-        if finished {
-            return Ok(());
-        }
+        Ok(())
     }
 }
 
