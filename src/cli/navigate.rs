@@ -154,20 +154,7 @@ fn write(path: &Path, text: &str) -> anyhow::Result<()> {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let origin_frame = match &a.origin {
-        Some(s) => {
-            let [lat, lon, alt] = floats::<3>(s, "--origin")?;
-            if lat.abs() > 90.0 || lon.abs() > 180.0 {
-                anyhow::bail!("--origin {s:?}: latitude must be within +-90 and longitude within +-180 degrees");
-            }
-            Some(EnuFrame::new(Geodetic {
-                lat_deg: lat,
-                lon_deg: lon,
-                alt_m: alt,
-            }))
-        }
-        None => None,
-    };
+    let origin_frame = origin_frame(a.origin.as_deref())?;
     let frame = super::flight_args::frame(origin_frame, a.frame.as_deref())?;
     if (a.nmea.is_some() || a.track.is_some()) && frame.is_none() {
         anyhow::bail!("--nmea and --track write lon/lat: they need --origin lat,lon,alt or --frame summary.json");
@@ -196,30 +183,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if !a.base_clock_m.is_finite() {
         anyhow::bail!("--base-clock-m {}: must be finite", a.base_clock_m);
     }
-    let mut cfg = match &a.config {
-        Some(p) => {
-            let text = io::read_text(p)?;
-            serde_json::from_str::<FilterConfig>(&text)
-                .with_context(|| format!("{}: not a valid filter configuration", p.display()))?
-        }
-        None => FilterConfig::default(),
-    };
-    if let Some(r) = a.table_radius {
-        cfg.table_radius_m = r;
-    }
-    if let Some(o) = a.off_table {
-        cfg.off_table = match o {
-            OffTableArg::UseAll => OffTablePolicy::UseAll,
-            OffTableArg::ExcludeAll => OffTablePolicy::ExcludeAll,
-        };
-    }
-    if let Some(r) = a.r_source {
-        cfg.r_source = match r {
-            RSourceArg::Fixed => NoiseSource::Fixed,
-            RSourceArg::Receiver => NoiseSource::Receiver,
-            RSourceArg::Larger => NoiseSource::Larger,
-        };
-    }
+    let cfg = filter_config(&a)?;
     let model = cfg.validate()?;
     let day = a.nmea_date.as_deref().map(day_from_date).transpose()?;
 
@@ -270,10 +234,126 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &model,
         a.smooth,
     )?;
+    log_counters(&run, &a.towers);
+    let c = &run.counters;
+    write(&a.out, &export::nav_csv(&run.epochs))?;
+
+    let smoothed: Option<Vec<NavEpoch>> = if a.smooth {
+        smoother::rts(&run).map(|s| {
+            run.epochs
+                .iter()
+                .zip(s)
+                .map(|(e, (x, p))| NavEpoch { x, p, ..e.clone() })
+                .collect()
+        })
+    } else {
+        None
+    };
+    if let (Some(s), false) = (&smoothed, a.out.as_os_str() == "-") {
+        write(&sibling(&a.out, "smoothed.csv"), &export::nav_csv(s))?;
+    }
+    let kept: Vec<NavEpoch> =
+        cellnav::flight::rate::decimate(run.epochs.iter().map(|e| e.t_s), a.rate)
+            .into_iter()
+            .map(|i| run.epochs[i].clone())
+            .collect();
+    write_exports(&a, &kept, frame.as_ref(), &satellites)?;
+    let mavlink = match (mav_sink, &mav) {
+        (Some(sink), Some(cfg)) => Some(send_mavlink(
+            sink,
+            &mav_report,
+            cfg,
+            &run.epochs,
+            &satellites,
+        )?),
+        _ => None,
+    };
+    let (acc, acc_smoothed) = match &truth {
+        Some(tr) => accuracy_and_plot(&a, &run.epochs, smoothed.as_deref(), tr)?,
+        None => (None, None),
+    };
+    let summary = serde_json::json!({
+        "epochs": run.epochs.len(),
+        "gnss_fixes": gnss.len(),
+        "uav_rows": uav.len(),
+        "base_rows": base.len(),
+        "towers": towers.len(),
+        "table_rows": table.as_ref().map(|t| t.rows().len()),
+        "counters": c,
+        "rejections": run.rejections.iter().take(SUMMARY_MAX_REJECTIONS).collect::<Vec<_>>(),
+        "accuracy": acc,
+        "accuracy_smoothed": acc_smoothed,
+        "config": cfg,
+        "origin": super::flight_args::origin_json(frame.as_ref()),
+        "nmea_input": gnss_file.nmea,
+        "mavlink": mavlink,
+    });
+    if a.out.as_os_str() == "-" {
+        eprintln!("{summary}");
+    } else {
+        write(
+            &sibling(&a.out, "summary.json"),
+            &serde_json::to_string_pretty(&summary)?,
+        )?;
+    }
+    Ok(())
+}
+
+/// The ENU frame of `--origin lat,lon,alt` (None without it).
+fn origin_frame(origin: Option<&str>) -> anyhow::Result<Option<EnuFrame>> {
+    let frame = match origin {
+        Some(s) => {
+            let [lat, lon, alt] = floats::<3>(s, "--origin")?;
+            if lat.abs() > 90.0 || lon.abs() > 180.0 {
+                anyhow::bail!("--origin {s:?}: latitude must be within +-90 and longitude within +-180 degrees");
+            }
+            Some(EnuFrame::new(Geodetic {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_m: alt,
+            }))
+        }
+        None => None,
+    };
+    Ok(frame)
+}
+
+/// The filter's configuration: `--config`, else the default, with the flags' overrides.
+fn filter_config(a: &Args) -> anyhow::Result<FilterConfig> {
+    let mut cfg = match &a.config {
+        Some(p) => {
+            let text = io::read_text(p)?;
+            serde_json::from_str::<FilterConfig>(&text)
+                .with_context(|| format!("{}: not a valid filter configuration", p.display()))?
+        }
+        None => FilterConfig::default(),
+    };
+    if let Some(r) = a.table_radius {
+        cfg.table_radius_m = r;
+    }
+    if let Some(o) = a.off_table {
+        cfg.off_table = match o {
+            OffTableArg::UseAll => OffTablePolicy::UseAll,
+            OffTableArg::ExcludeAll => OffTablePolicy::ExcludeAll,
+        };
+    }
+    if let Some(r) = a.r_source {
+        cfg.r_source = match r {
+            RSourceArg::Fixed => NoiseSource::Fixed,
+            RSourceArg::Receiver => NoiseSource::Receiver,
+            RSourceArg::Larger => NoiseSource::Larger,
+        };
+    }
+    Ok(cfg)
+}
+
+/// The run's counts in the log: skipped towers and rows at warn, each gate rejection at debug, the
+/// totals at info.
+fn log_counters(run: &navigator::navigate::NavRun, towers_path: &std::path::Path) {
     for pci in &run.counters.unknown_towers {
         tracing::warn!(
             "PCI {pci} is in the pseudoranges but not in {}: skipped",
-            a.towers.display()
+            towers_path.display()
         );
     }
     let c = &run.counters;
@@ -302,39 +382,27 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         c.off_table_epochs,
         c.off_table_excluded
     );
-    write(&a.out, &export::nav_csv(&run.epochs))?;
+}
 
-    let smoothed: Option<Vec<NavEpoch>> = if a.smooth {
-        smoother::rts(&run).map(|s| {
-            run.epochs
-                .iter()
-                .zip(s)
-                .map(|(e, (x, p))| NavEpoch { x, p, ..e.clone() })
-                .collect()
-        })
-    } else {
-        None
-    };
-    if let (Some(s), false) = (&smoothed, a.out.as_os_str() == "-") {
-        write(&sibling(&a.out, "smoothed.csv"), &export::nav_csv(s))?;
+/// `--nmea` and `--track` (GPX, KML or GeoJSON by extension) of the decimated epochs.
+fn write_exports(
+    a: &Args,
+    kept: &[NavEpoch],
+    frame: Option<&EnuFrame>,
+    satellites: &[(f64, u8)],
+) -> anyhow::Result<()> {
+    if let (Some(path), Some(f)) = (&a.nmea, frame) {
+        write(path, &export::nmea(kept, f, satellites))?;
     }
-    let kept: Vec<NavEpoch> =
-        cellnav::flight::rate::decimate(run.epochs.iter().map(|e| e.t_s), a.rate)
-            .into_iter()
-            .map(|i| run.epochs[i].clone())
-            .collect();
-    if let (Some(path), Some(f)) = (&a.nmea, &frame) {
-        write(path, &export::nmea(&kept, f, &satellites))?;
-    }
-    if let (Some(path), Some(f)) = (&a.track, &frame) {
+    if let (Some(path), Some(f)) = (&a.track, frame) {
         let ext = path
             .extension()
             .map(|e| e.to_string_lossy().to_lowercase())
             .unwrap_or_default();
         let text = match ext.as_str() {
-            "gpx" => export::gpx(&kept, f),
-            "kml" => export::kml(&kept, f),
-            "geojson" | "json" => export::geojson(&kept, f),
+            "gpx" => export::gpx(kept, f),
+            "kml" => export::kml(kept, f),
+            "geojson" | "json" => export::geojson(kept, f),
             _ => anyhow::bail!(
                 "--track {}: extension must be .gpx, .kml or .geojson",
                 path.display()
@@ -342,60 +410,31 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         };
         write(path, &text)?;
     }
-    let mavlink = match (mav_sink, &mav) {
-        (Some(sink), Some(cfg)) => Some(send_mavlink(
-            sink,
-            &mav_report,
-            cfg,
-            &run.epochs,
-            &satellites,
-        )?),
-        _ => None,
-    };
-    let mut acc: Option<Accuracy> = None;
-    let mut acc_smoothed: Option<Accuracy> = None;
-    if let Some(tr) = &truth {
-        let errs = epoch_errors(&run.epochs, tr);
-        acc = accuracy(&errs);
-        if acc.is_none() {
-            tracing::warn!("no navigation epoch lies inside the truth's time span");
-        }
-        if let Some(s) = &smoothed {
-            acc_smoothed = accuracy(&epoch_errors(s, tr));
-        }
-        let plot_path = a
-            .plot
-            .clone()
-            .unwrap_or_else(|| sibling(&a.out, "errors.svg"));
-        if a.out.as_os_str() != "-" || a.plot.is_some() {
-            write(&plot_path, &plot::error_plot_svg(&errs))?;
-        }
-    }
-    let summary = serde_json::json!({
-        "epochs": run.epochs.len(),
-        "gnss_fixes": gnss.len(),
-        "uav_rows": uav.len(),
-        "base_rows": base.len(),
-        "towers": towers.len(),
-        "table_rows": table.as_ref().map(|t| t.rows().len()),
-        "counters": c,
-        "rejections": run.rejections.iter().take(SUMMARY_MAX_REJECTIONS).collect::<Vec<_>>(),
-        "accuracy": acc,
-        "accuracy_smoothed": acc_smoothed,
-        "config": cfg,
-        "origin": super::flight_args::origin_json(frame.as_ref()),
-        "nmea_input": gnss_file.nmea,
-        "mavlink": mavlink,
-    });
-    if a.out.as_os_str() == "-" {
-        eprintln!("{summary}");
-    } else {
-        write(
-            &sibling(&a.out, "summary.json"),
-            &serde_json::to_string_pretty(&summary)?,
-        )?;
-    }
     Ok(())
+}
+
+/// The accuracy against the truth of the epochs and of the smoothed ones, and the error plot
+/// (beside `--out` unless it is stdout, or at `--plot`).
+fn accuracy_and_plot(
+    a: &Args,
+    epochs: &[NavEpoch],
+    smoothed: Option<&[NavEpoch]>,
+    tr: &[(f64, [f64; 3])],
+) -> anyhow::Result<(Option<Accuracy>, Option<Accuracy>)> {
+    let errs = epoch_errors(epochs, tr);
+    let acc = accuracy(&errs);
+    if acc.is_none() {
+        tracing::warn!("no navigation epoch lies inside the truth's time span");
+    }
+    let acc_smoothed = smoothed.and_then(|s| accuracy(&epoch_errors(s, tr)));
+    let plot_path = a
+        .plot
+        .clone()
+        .unwrap_or_else(|| sibling(&a.out, "errors.svg"));
+    if a.out.as_os_str() != "-" || a.plot.is_some() {
+        write(&plot_path, &plot::error_plot_svg(&errs))?;
+    }
+    Ok((acc, acc_smoothed))
 }
 
 /// Pseudoranges from a `track` CSV, or from a capture run through the receiver.
