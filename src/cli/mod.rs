@@ -10,6 +10,7 @@ pub mod gen_city;
 pub mod info;
 pub mod mission;
 pub mod navigate;
+pub mod numbers;
 pub mod plan;
 pub mod replay;
 pub mod serve;

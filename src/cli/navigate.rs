@@ -2,7 +2,7 @@
 //! navigation CSV, `NAV.summary.json`, and optionally NMEA, a GIS track, a truth comparison and its plot.
 
 use anyhow::Context;
-use geodesy::{EnuFrame, Geodetic};
+use geodesy::EnuFrame;
 use navigator::accuracy::{accuracy, epoch_errors, Accuracy};
 use navigator::model::{FilterConfig, NoiseSource, OffTablePolicy};
 use navigator::navigate::{navigate, Inputs, NavEpoch};
@@ -99,20 +99,6 @@ enum OffTableArg {
     ExcludeAll,
 }
 
-fn floats<const K: usize>(s: &str, flag: &str) -> anyhow::Result<[f64; K]> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| anyhow::anyhow!("{flag} {s:?}: expected {K} comma-separated numbers"))?;
-    if v.len() != K || v.iter().any(|x| !x.is_finite()) {
-        anyhow::bail!("{flag} {s:?}: expected {K} finite comma-separated numbers");
-    }
-    let mut out = [0.0; K];
-    out.copy_from_slice(&v);
-    Ok(out)
-}
-
 pub fn day_from_date(s: &str) -> anyhow::Result<i64> {
     let bad = || anyhow::anyhow!("--nmea-date {s:?}: expected YYYY-MM-DD");
     let p: Vec<&str> = s.split('-').collect();
@@ -154,7 +140,7 @@ fn write(path: &Path, text: &str) -> anyhow::Result<()> {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let origin_frame = origin_frame(a.origin.as_deref())?;
+    let origin_frame = super::numbers::origin(a.origin.as_deref())?.map(EnuFrame::new);
     let frame = super::flight_args::frame(origin_frame, a.frame.as_deref())?;
     if (a.nmea.is_some() || a.track.is_some()) && frame.is_none() {
         anyhow::bail!("--nmea and --track write lon/lat: they need --origin lat,lon,alt or --frame summary.json");
@@ -179,7 +165,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             )
         })
         .transpose()?;
-    let base_m = floats::<3>(&a.base_position, "--base-position")?;
+    let base_m = super::numbers::floats::<3>(&a.base_position, "--base-position")?;
     if !a.base_clock_m.is_finite() {
         anyhow::bail!("--base-clock-m {}: must be finite", a.base_clock_m);
     }
@@ -297,25 +283,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         )?;
     }
     Ok(())
-}
-
-/// The ENU frame of `--origin lat,lon,alt` (None without it).
-fn origin_frame(origin: Option<&str>) -> anyhow::Result<Option<EnuFrame>> {
-    let frame = match origin {
-        Some(s) => {
-            let [lat, lon, alt] = floats::<3>(s, "--origin")?;
-            if lat.abs() > 90.0 || lon.abs() > 180.0 {
-                anyhow::bail!("--origin {s:?}: latitude must be within +-90 and longitude within +-180 degrees");
-            }
-            Some(EnuFrame::new(Geodetic {
-                lat_deg: lat,
-                lon_deg: lon,
-                alt_m: alt,
-            }))
-        }
-        None => None,
-    };
-    Ok(frame)
 }
 
 /// The filter's configuration: `--config`, else the default, with the flags' overrides.

@@ -1,7 +1,6 @@
 //! `cellnav plan`: reads a map and towers, plans the constrained route, writes the files of SPEC section 6.
 
 use anyhow::Context;
-use geodesy::Geodetic;
 use planner::config::{Algorithm, MultipathMode, PlannerConfig};
 use planner::map::Map;
 use planner::table::{Table, Tower};
@@ -114,16 +113,6 @@ enum AlgArg {
 /// Height of the default grid above the map's ground, metres (SPEC 6: 60 m, a UAV's usual ceiling band).
 const DEFAULT_GRID_HEIGHT_M: f64 = 60.0;
 
-fn floats<const N: usize>(s: &str, flag: &str) -> anyhow::Result<[f64; N]> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
-        .collect::<Option<_>>()
-        .with_context(|| format!("{flag} {s:?}: not {N} comma-separated finite numbers"))?;
-    v.try_into()
-        .map_err(|_| anyhow::anyhow!("{flag} {s:?}: need exactly {N} comma-separated numbers"))
-}
-
 fn header(towers: &[Tower]) -> String {
     let mut h = "i,x_m,y_m,z_m".to_string();
     for tw in towers {
@@ -176,21 +165,145 @@ fn line_feature(map: &Map, name: &str, pts: &[[f64; 3]]) -> serde_json::Value {
         "geometry": {"type": "LineString", "coordinates": coords}})
 }
 
-pub fn run(a: Args) -> anyhow::Result<()> {
-    let origin = match &a.origin {
-        Some(s) => {
-            let [lat, lon, alt] = floats::<3>(s, "--origin")?;
-            if lat.abs() > 90.0 || lon.abs() > 180.0 {
-                anyhow::bail!("--origin {s:?}: latitude must be within +-90 and longitude within +-180 degrees");
+/// The planner's configuration from the flags.
+fn planner_config(a: &Args, gnss_sigma_h_m: f64, gnss_sigma_v_m: f64) -> PlannerConfig {
+    PlannerConfig {
+        tau_max_m: a.tau_max,
+        tau_min_m: a.tau_min,
+        multipath: if a.exact_tau {
+            MultipathMode::HullExact
+        } else {
+            MultipathMode::Hull
+        },
+        blocked_reflections: a.blocked_reflections,
+        lambda_bar_m2: a.lambda_max,
+        gnss_sigma_h_m,
+        gnss_sigma_v_m,
+        sigma_cell2_m2: a.sigma_cell2,
+        algorithm: match a.algorithm {
+            AlgArg::Dijkstra => Algorithm::Dijkstra,
+            AlgArg::Astar => Algorithm::Astar,
+            AlgArg::AstarGrid => Algorithm::AstarGrid,
+        },
+        smooth: a.smooth,
+    }
+}
+
+/// A plan whose table is labelled only where the search goes (`--lazy`): no whole table to dump or draw.
+#[allow(clippy::too_many_arguments)]
+fn plan_lazy(
+    map: &Map,
+    towers: &[Tower],
+    start: [f64; 3],
+    target: [f64; 3],
+    bounds: [f64; 6],
+    resolution: f64,
+    cfg: &PlannerConfig,
+) -> anyhow::Result<Outcome<'static>> {
+    let index = planner::index::BuildingIndex::new(&map.buildings);
+    let mut p =
+        planner::lazy::plan_lazy(map, &index, towers, start, target, bounds, resolution, cfg)?;
+    let flags = p
+        .waypoint_nodes
+        .iter()
+        .map(|&n| p.table.labels(n).0)
+        .collect();
+    Ok(Outcome {
+        flags,
+        shortest: p.shortest,
+        length_m: p.length_m,
+        grid_length_m: p.length_m,
+        shortest_length_m: p.shortest_length_m,
+        settled: p.settled,
+        timings_s: p.timings_s,
+        warnings: p.warnings,
+        volumes: p.table.stats().clone(),
+        table: None,
+        labelled_columns: Some(p.table.labelled_columns()),
+        waypoints: p.waypoints,
+    })
+}
+
+/// `waypoints.csv`, `table.csv` (the waypoints' flags) and, with `--dump-grid`, every free grid point's flags.
+fn write_tables(a: &Args, towers: &[Tower], o: &Outcome) -> anyhow::Result<()> {
+    let mut wp = "i,x_m,y_m,z_m\n".to_string();
+    let mut tb = header(towers);
+    for (i, (p, &f)) in o.waypoints.iter().zip(&o.flags).enumerate() {
+        let _ = writeln!(wp, "{i},{:.3},{:.3},{:.3}", p[0], p[1], p[2]);
+        row(&mut tb, i, *p, towers.len(), f);
+    }
+    write(&a.out.join("waypoints.csv"), &wp)?;
+    write(&a.out.join("table.csv"), &tb)?;
+    if let (Some(d), Some(t)) = (&a.dump_grid, o.table) {
+        let mut s = header(&t.towers);
+        let mut i = 0;
+        for idx in 0..t.grid.len() {
+            if t.is_free(idx) {
+                row(&mut s, i, t.grid.point(idx), t.towers.len(), t.flags[idx]);
+                i += 1;
             }
-            Some(Geodetic {
-                lat_deg: lat,
-                lon_deg: lon,
-                alt_m: alt,
-            })
         }
-        None => None,
-    };
+        write(d, &s)?;
+    }
+    Ok(())
+}
+
+/// `plan.geojson`: the planned and the shortest route and the towers, in the map's world CRS.
+fn plan_geojson(map: &Map, towers: &[Tower], o: &Outcome) -> serde_json::Value {
+    let mut feats = vec![
+        line_feature(map, "planned", &o.waypoints),
+        line_feature(map, "shortest", &o.shortest),
+    ];
+    for tw in towers {
+        feats.push(
+            serde_json::json!({"type": "Feature", "properties": {"name": "tower", "pci": tw.pci},
+            "geometry": {"type": "Point", "coordinates": map.frame.to_world(tw.pos)}}),
+        );
+    }
+    let mut gj = serde_json::json!({"type": "FeatureCollection", "features": feats});
+    if map.frame.world_crs() != planner::map::LON_LAT_CRS {
+        // Maps in a projected CRS other than RD New keep it (GeoJSON 2008 "crs" member): no conversion.
+        gj["crs"] =
+            serde_json::json!({"type": "name", "properties": {"name": map.frame.world_crs()}});
+    }
+    gj
+}
+
+/// `plan.png` at the waypoints' mean altitude (eager plans) and the closing log line.
+fn finish(a: &Args, map: &Map, o: &Outcome) -> anyhow::Result<()> {
+    let alt = o.waypoints.iter().map(|p| p[2]).sum::<f64>() / o.waypoints.len() as f64;
+    match o.table {
+        Some(t) => {
+            planner::render::write_png(
+                &a.out.join("plan.png"),
+                map,
+                t,
+                alt,
+                &o.shortest,
+                &o.waypoints,
+            )?;
+            tracing::info!(
+                "planned {:.1} m ({} waypoints; shortest {:.1} m) over {} feasible of {} points",
+                o.length_m,
+                o.waypoints.len(),
+                o.shortest_length_m,
+                t.feasible_points(),
+                t.free_points()
+            );
+        }
+        None => tracing::info!(
+            "planned {:.1} m ({} waypoints; shortest {:.1} m), {} columns labelled (no plan.png with --lazy)",
+            o.length_m,
+            o.waypoints.len(),
+            o.shortest_length_m,
+            o.labelled_columns.unwrap_or(0)
+        ),
+    }
+    Ok(())
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let origin = super::numbers::origin(a.origin.as_deref())?;
     let mission_alt = cellnav::flight::mission::AltFrame::parse(&a.mission_alt)
         .ok_or_else(|| anyhow::anyhow!("--mission-alt {:?}: relative or amsl", a.mission_alt))?;
     if !(a.mission_speed.is_finite() && a.mission_speed > 0.0) {
@@ -204,37 +317,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         },
     )?;
     let towers = planner::towers::read(&a.towers, &map.frame)?;
-    let start = floats::<3>(&a.start, "--start")?;
-    let target = floats::<3>(&a.target, "--target")?;
-    let [gh, gv] = floats::<2>(&a.gnss_sigma, "--gnss-sigma")?;
+    let start = super::numbers::floats::<3>(&a.start, "--start")?;
+    let target = super::numbers::floats::<3>(&a.target, "--target")?;
+    let [gh, gv] = super::numbers::floats::<2>(&a.gnss_sigma, "--gnss-sigma")?;
     let bounds = match &a.bounds {
-        Some(s) => floats::<6>(s, "--bounds")?,
+        Some(s) => super::numbers::floats::<6>(s, "--bounds")?,
         None => {
             let e = map.extent();
             let g = map.ground_m();
             [e[0], e[1], g, e[3], e[4], g + DEFAULT_GRID_HEIGHT_M]
         }
     };
-    let cfg = PlannerConfig {
-        tau_max_m: a.tau_max,
-        tau_min_m: a.tau_min,
-        multipath: if a.exact_tau {
-            MultipathMode::HullExact
-        } else {
-            MultipathMode::Hull
-        },
-        blocked_reflections: a.blocked_reflections,
-        lambda_bar_m2: a.lambda_max,
-        gnss_sigma_h_m: gh,
-        gnss_sigma_v_m: gv,
-        sigma_cell2_m2: a.sigma_cell2,
-        algorithm: match a.algorithm {
-            AlgArg::Dijkstra => Algorithm::Dijkstra,
-            AlgArg::Astar => Algorithm::Astar,
-            AlgArg::AstarGrid => Algorithm::AstarGrid,
-        },
-        smooth: a.smooth,
-    };
+    let cfg = planner_config(&a, gh, gv);
     cfg.validate()?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     // A spinner on stderr while the table and the search run (seconds on city maps at fine grids);
@@ -253,38 +347,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             spinner.finish_and_clear();
             anyhow::bail!("--dump-grid needs the whole table; not available with --lazy");
         }
-        let index = planner::index::BuildingIndex::new(&map.buildings);
-        let p = planner::lazy::plan_lazy(
-            &map,
-            &index,
-            &towers,
-            start,
-            target,
-            bounds,
-            a.resolution,
-            &cfg,
-        );
+        let p = plan_lazy(&map, &towers, start, target, bounds, a.resolution, &cfg);
         spinner.finish_and_clear();
-        let mut p = p?;
-        let flags = p
-            .waypoint_nodes
-            .iter()
-            .map(|&n| p.table.labels(n).0)
-            .collect();
-        Outcome {
-            flags,
-            shortest: p.shortest,
-            length_m: p.length_m,
-            grid_length_m: p.length_m,
-            shortest_length_m: p.shortest_length_m,
-            settled: p.settled,
-            timings_s: p.timings_s,
-            warnings: p.warnings,
-            volumes: p.table.stats().clone(),
-            table: None,
-            labelled_columns: Some(p.table.labelled_columns()),
-            waypoints: p.waypoints,
-        }
+        p?
     } else {
         let plan = planner::planner::plan(&map, &towers, start, target, bounds, a.resolution, &cfg);
         spinner.finish_and_clear();
@@ -308,25 +373,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     for w in &o.warnings {
         eprintln!("warning: {w}");
     }
-    let mut wp = "i,x_m,y_m,z_m\n".to_string();
-    let mut tb = header(&towers);
-    for (i, (p, &f)) in o.waypoints.iter().zip(&o.flags).enumerate() {
-        let _ = writeln!(wp, "{i},{:.3},{:.3},{:.3}", p[0], p[1], p[2]);
-        row(&mut tb, i, *p, towers.len(), f);
-    }
-    write(&a.out.join("waypoints.csv"), &wp)?;
-    write(&a.out.join("table.csv"), &tb)?;
-    if let (Some(d), Some(t)) = (&a.dump_grid, o.table) {
-        let mut s = header(&t.towers);
-        let mut i = 0;
-        for idx in 0..t.grid.len() {
-            if t.is_free(idx) {
-                row(&mut s, i, t.grid.point(idx), t.towers.len(), t.flags[idx]);
-                i += 1;
-            }
-        }
-        write(d, &s)?;
-    }
+    write_tables(&a, &towers, &o)?;
     let timings: serde_json::Map<String, serde_json::Value> = o
         .timings_s
         .iter()
@@ -357,23 +404,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &a.out.join("summary.json"),
         &serde_json::to_string_pretty(&summary)?,
     )?;
-    let mut feats = vec![
-        line_feature(&map, "planned", &o.waypoints),
-        line_feature(&map, "shortest", &o.shortest),
-    ];
-    for tw in &towers {
-        feats.push(
-            serde_json::json!({"type": "Feature", "properties": {"name": "tower", "pci": tw.pci},
-            "geometry": {"type": "Point", "coordinates": map.frame.to_world(tw.pos)}}),
-        );
-    }
-    let mut gj = serde_json::json!({"type": "FeatureCollection", "features": feats});
-    if map.frame.world_crs() != planner::map::LON_LAT_CRS {
-        // Maps in a projected CRS other than RD New keep it (GeoJSON 2008 "crs" member): no conversion.
-        gj["crs"] =
-            serde_json::json!({"type": "name", "properties": {"name": map.frame.world_crs()}});
-    }
-    write(&a.out.join("plan.geojson"), &serde_json::to_string(&gj)?)?;
+    write(
+        &a.out.join("plan.geojson"),
+        &serde_json::to_string(&plan_geojson(&map, &towers, &o))?,
+    )?;
     let wrote = cellnav::flight::mission::write_files(
         &a.out,
         &map.frame,
@@ -387,33 +421,5 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             map.frame.world_crs()
         );
     }
-    let alt = o.waypoints.iter().map(|p| p[2]).sum::<f64>() / o.waypoints.len() as f64;
-    match o.table {
-        Some(t) => {
-            planner::render::write_png(
-                &a.out.join("plan.png"),
-                &map,
-                t,
-                alt,
-                &o.shortest,
-                &o.waypoints,
-            )?;
-            tracing::info!(
-                "planned {:.1} m ({} waypoints; shortest {:.1} m) over {} feasible of {} points",
-                o.length_m,
-                o.waypoints.len(),
-                o.shortest_length_m,
-                t.feasible_points(),
-                t.free_points()
-            );
-        }
-        None => tracing::info!(
-            "planned {:.1} m ({} waypoints; shortest {:.1} m), {} columns labelled (no plan.png with --lazy)",
-            o.length_m,
-            o.waypoints.len(),
-            o.shortest_length_m,
-            o.labelled_columns.unwrap_or(0)
-        ),
-    }
-    Ok(())
+    finish(&a, &map, &o)
 }

@@ -129,18 +129,6 @@ pub struct Nav {
     pub satellites: Vec<(f64, u8)>,
 }
 
-fn floats3(s: &str, flag: &str) -> anyhow::Result<[f64; 3]> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| anyhow::anyhow!("{flag} {s:?}: expected 3 comma-separated numbers"))?;
-    match v[..] {
-        [a, b, c] if v.iter().all(|x| x.is_finite()) => Ok([a, b, c]),
-        _ => anyhow::bail!("{flag} {s:?}: expected 3 finite comma-separated numbers"),
-    }
-}
-
 /// Opens `--source` with its options; returns the source and whether it is live.
 pub fn open_source(
     spec_text: &str,
@@ -305,7 +293,7 @@ fn nav_setup(a: &Args) -> anyhow::Result<Option<Nav>> {
         .origin
         .as_deref()
         .map(|s| {
-            floats3(s, "--origin").map(|[lat, lon, alt]| {
+            super::numbers::floats::<3>(s, "--origin").map(|[lat, lon, alt]| {
                 EnuFrame::new(Geodetic {
                     lat_deg: lat,
                     lon_deg: lon,
@@ -369,7 +357,7 @@ fn nav_setup(a: &Args) -> anyhow::Result<Option<Nav>> {
     let base_pos = a
         .base_position
         .as_deref()
-        .map(|s| floats3(s, "--base-position"))
+        .map(|s| super::numbers::floats::<3>(s, "--base-position"))
         .transpose()?;
     let key = a
         .base_key_file

@@ -1,6 +1,7 @@
 //! `cellnav trace`: the replay's ray tracer as a command, in the frames of `plan`: one transmitter, a
 //! file of receivers, every path with its length, gain and phase.
 
+use super::numbers::floats;
 use anyhow::Context;
 use cellnav::replay::world::scene_from_map;
 use cellnav::trace::{parse_receivers, path_row, trace_all, RxOutcome, PATHS_HEADER};
@@ -8,7 +9,6 @@ use channel::{
     Face, ItuMaterial, Polarimetry, RayOptions, RayTracer, Scene, SceneMaterial, TxPolarisation,
     DEFAULT_GROUND_MATERIAL, MAX_ORDER,
 };
-use geodesy::Geodetic;
 use planner::map::Map;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -91,16 +91,6 @@ enum PolArg {
     Slant45,
 }
 
-fn floats3(s: &str, flag: &str) -> anyhow::Result<[f64; 3]> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
-        .collect::<Option<_>>()
-        .with_context(|| format!("{flag} {s:?}: not 3 comma-separated finite numbers"))?;
-    v.try_into()
-        .map_err(|_| anyhow::anyhow!("{flag} {s:?}: need exactly 3 comma-separated numbers"))
-}
-
 /// The scene of `map` with ITU materials at the carrier (every building `material` if given).
 pub fn scene(
     map: &Map,
@@ -148,27 +138,14 @@ pub fn scene(
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let origin = match &a.origin {
-        Some(s) => {
-            let [lat, lon, alt] = floats3(s, "--origin")?;
-            if lat.abs() > 90.0 || lon.abs() > 180.0 {
-                anyhow::bail!("--origin {s:?}: latitude must be within +-90 and longitude within +-180 degrees");
-            }
-            Some(Geodetic {
-                lat_deg: lat,
-                lon_deg: lon,
-                alt_m: alt,
-            })
-        }
-        None => None,
-    };
+    let origin = super::numbers::origin(a.origin.as_deref())?;
     if a.max_order as usize > MAX_ORDER {
         anyhow::bail!(
             "--max-order {}: above the maximum {MAX_ORDER} (the image tree grows as faces^order)",
             a.max_order
         );
     }
-    let tx = floats3(&a.tx, "--tx")?;
+    let tx = floats::<3>(&a.tx, "--tx")?;
     let text =
         std::fs::read_to_string(&a.rx).with_context(|| format!("reading {}", a.rx.display()))?;
     let rxs = parse_receivers(&text, &a.rx.display().to_string())?;
