@@ -233,26 +233,29 @@ impl Link<'_> {
 
     /// Reads one connection until it ends.
     fn connection(&mut self, mut stream: TcpStream) -> LinkEnd {
-        let first_connection = self.accepted == 0;
         let _ = stream.set_read_timeout(Some(link_bounds::READ_TIMEOUT));
         let _ = stream.set_write_timeout(Some(link_bounds::READ_TIMEOUT));
         // A keyed base opens with `auth_required`, a plain one with its hello: the subscribe line
         // goes out only in answer to the first, so a plain base is recognised for what it is.
-        let mut guard = self.sub.key.as_ref().map(|key| {
+        let mut auth = self.sub.key.as_ref().map(|key| {
             let nonce = base_auth::new_nonce();
-            (
-                key.clone(),
-                ReplayGuard::new(nonce, self.sub.window_s),
+            Auth {
+                key: key.clone(),
+                guard: ReplayGuard::new(nonce, self.sub.window_s),
                 nonce,
-            )
+                subscribed: false,
+            }
         });
-        let mut subscribed = false;
+        let mut c = Conn {
+            first: self.accepted == 0,
+            ok: 0,
+            failed: 0,
+        };
         let t0 = Instant::now();
         let mut reader = LineReader::new(link_bounds::MAX_LINE_BYTES);
         let mut budget = link_bounds::base_budget(t0);
         let mut spent = 0u64;
         let mut idle_since = t0;
-        let (mut ok_here, mut failed_here) = (0u64, 0u64);
         let mut said_keys_differ = false;
         loop {
             if self.done.load(Ordering::Relaxed) {
@@ -272,16 +275,17 @@ impl Link<'_> {
             }
             spent = reader.bytes;
             if !said_keys_differ
-                && ok_here == 0
-                && failed_here > 0
+                && c.ok == 0
+                && c.failed > 0
                 && now.duration_since(t0) >= KEYS_DIFFER_AFTER
             {
                 said_keys_differ = true;
                 tracing::error!(
-                    "base link {}: every line for {:.1} s failed authentication ({failed_here} \
+                    "base link {}: every line for {:.1} s failed authentication ({} \
                      lines, none accepted): the keys of base and UAV differ, or someone else answers",
                     self.name,
-                    now.duration_since(t0).as_secs_f64()
+                    now.duration_since(t0).as_secs_f64(),
+                    c.failed
                 );
             }
             let text = match next {
@@ -297,7 +301,7 @@ impl Link<'_> {
                     if idle_since.elapsed() >= self.sub.policy.idle {
                         return LinkEnd::Lost(format!(
                             "no {}line for {:.1} s: taken as gone",
-                            if guard.is_some() { "authentic " } else { "" },
+                            if auth.is_some() { "authentic " } else { "" },
                             self.sub.policy.idle.as_secs_f64()
                         ));
                     }
@@ -305,118 +309,14 @@ impl Link<'_> {
                 }
                 Next::Line(t) => t,
             };
-            let line = match &mut guard {
-                None => match BaseLine::parse(&text) {
-                    Ok(BaseLine::AuthRequired { .. }) => {
-                        let why = "the base authenticates its link (it was started with \
-                                   --key-file): give stream --base-key-file with the same key";
-                        if first_connection {
-                            return LinkEnd::Fatal(why.into());
-                        }
-                        return LinkEnd::Lost(why.into());
-                    }
-                    Ok(b) => b,
-                    Err(e) => {
-                        self.reject(Reject::Bad, 1, &format!("skipped a bad line ({e})"));
-                        continue;
-                    }
-                },
-                Some((key, guard, nonce)) => {
-                    let sealed = match base_auth::open(key, &text) {
-                        Ok(s) => s,
-                        Err(Unsealed::Plain(BaseLine::AuthRequired { .. })) => {
-                            if !subscribed {
-                                subscribed = true;
-                                let line = format!("{}\n", base_auth::subscribe_line(nonce));
-                                if let Err(e) = stream.write_all(line.as_bytes()) {
-                                    return LinkEnd::Lost(format!(
-                                        "sending the subscribe line: {e}"
-                                    ));
-                                }
-                            }
-                            continue;
-                        }
-                        Err(Unsealed::Plain(_)) if first_connection && ok_here == 0 => {
-                            return LinkEnd::Fatal(
-                                "the base sends unauthenticated lines (an old base, or one started \
-                                 without --key-file) but --base-key-file is given"
-                                    .into(),
-                            );
-                        }
-                        Err(Unsealed::Plain(_)) => {
-                            failed_here += 1;
-                            self.reject(Reject::Auth, 1, "refused an unauthenticated line");
-                            continue;
-                        }
-                        Err(Unsealed::BadMac) => {
-                            failed_here += 1;
-                            self.reject(
-                                Reject::Auth,
-                                1,
-                                "a line failed authentication (altered or forged, or the keys \
-                                 differ)",
-                            );
-                            continue;
-                        }
-                        Err(Unsealed::Malformed(e)) => {
-                            self.reject(Reject::Bad, 1, &format!("skipped a bad line ({e})"));
-                            continue;
-                        }
-                    };
-                    let uav = f64::from_bits(self.uav_newest.load(Ordering::Relaxed));
-                    let newest = self.link_newest.max(uav);
-                    match guard.check(&sealed, newest) {
-                        Ok(a) if a.missing > 0 => self.reject(
-                            Reject::Missing,
-                            a.missing,
-                            &format!(
-                                "{} lines missing before line {} (deleted on the path)",
-                                a.missing, sealed.seq
-                            ),
-                        ),
-                        Ok(_) => {}
-                        Err(Refused::OtherConnection) => {
-                            self.reject(
-                                Reject::Replay,
-                                1,
-                                "refused an authentic line made for another connection (a \
-                                 replayed recording)",
-                            );
-                            continue;
-                        }
-                        Err(Refused::Sequence { seq, last }) => {
-                            self.reject(
-                                Reject::Replay,
-                                1,
-                                &format!(
-                                    "refused line {seq} after line {last} (repeated or reordered)"
-                                ),
-                            );
-                            continue;
-                        }
-                        Err(Refused::Stale { age_s }) => {
-                            // Only new data counts as stale: the backlog of a re-dial repeats what
-                            // the link already has.
-                            if self.seen.fresh(&sealed.msg) {
-                                self.reject(
-                                    Reject::Stale,
-                                    1,
-                                    &format!(
-                                        "refused a line {age_s:.1} s older than the newest time \
-                                         known (window {:.1} s)",
-                                        self.sub.window_s
-                                    ),
-                                );
-                            }
-                            continue;
-                        }
-                    }
-                    if let Some(t) = sealed.t_s {
-                        self.link_newest = self.link_newest.max(t);
-                    }
-                    ok_here += 1;
-                    sealed.msg
-                }
+            let step = match &mut auth {
+                None => self.plain_line(&text, &c),
+                Some(a) => self.sealed_line(&text, a, &mut c, &mut stream),
+            };
+            let line = match step {
+                Step::Line(l) => l,
+                Step::Skip => continue,
+                Step::End(end) => return end,
             };
             idle_since = now;
             self.accepted += 1;
@@ -426,6 +326,156 @@ impl Link<'_> {
             }
         }
     }
+
+    /// A line of an unauthenticated link: parsed, or skipped when bad; a keyed base ends the link
+    /// (fatal on the first connection: the user must give the key).
+    fn plain_line(&mut self, text: &str, c: &Conn) -> Step {
+        match BaseLine::parse(text) {
+            Ok(BaseLine::AuthRequired { .. }) => {
+                let why = "the base authenticates its link (it was started with \
+                           --key-file): give stream --base-key-file with the same key";
+                Step::End(if c.first {
+                    LinkEnd::Fatal(why.into())
+                } else {
+                    LinkEnd::Lost(why.into())
+                })
+            }
+            Ok(b) => Step::Line(b),
+            Err(e) => {
+                self.reject(Reject::Bad, 1, &format!("skipped a bad line ({e})"));
+                Step::Skip
+            }
+        }
+    }
+
+    /// A line of a keyed link: its MAC checked, then its connection, sequence and age; the base's
+    /// `auth_required` answered with one subscribe line.
+    fn sealed_line(
+        &mut self,
+        text: &str,
+        a: &mut Auth,
+        c: &mut Conn,
+        stream: &mut TcpStream,
+    ) -> Step {
+        let sealed = match base_auth::open(&a.key, text) {
+            Ok(s) => s,
+            Err(Unsealed::Plain(BaseLine::AuthRequired { .. })) => {
+                if !a.subscribed {
+                    a.subscribed = true;
+                    let line = format!("{}\n", base_auth::subscribe_line(&a.nonce));
+                    if let Err(e) = stream.write_all(line.as_bytes()) {
+                        return Step::End(LinkEnd::Lost(format!(
+                            "sending the subscribe line: {e}"
+                        )));
+                    }
+                }
+                return Step::Skip;
+            }
+            Err(Unsealed::Plain(_)) if c.first && c.ok == 0 => {
+                return Step::End(LinkEnd::Fatal(
+                    "the base sends unauthenticated lines (an old base, or one started \
+                     without --key-file) but --base-key-file is given"
+                        .into(),
+                ));
+            }
+            Err(Unsealed::Plain(_)) => {
+                c.failed += 1;
+                self.reject(Reject::Auth, 1, "refused an unauthenticated line");
+                return Step::Skip;
+            }
+            Err(Unsealed::BadMac) => {
+                c.failed += 1;
+                self.reject(
+                    Reject::Auth,
+                    1,
+                    "a line failed authentication (altered or forged, or the keys \
+                     differ)",
+                );
+                return Step::Skip;
+            }
+            Err(Unsealed::Malformed(e)) => {
+                self.reject(Reject::Bad, 1, &format!("skipped a bad line ({e})"));
+                return Step::Skip;
+            }
+        };
+        let uav = f64::from_bits(self.uav_newest.load(Ordering::Relaxed));
+        let newest = self.link_newest.max(uav);
+        match a.guard.check(&sealed, newest) {
+            Ok(acc) if acc.missing > 0 => self.reject(
+                Reject::Missing,
+                acc.missing,
+                &format!(
+                    "{} lines missing before line {} (deleted on the path)",
+                    acc.missing, sealed.seq
+                ),
+            ),
+            Ok(_) => {}
+            Err(Refused::OtherConnection) => {
+                self.reject(
+                    Reject::Replay,
+                    1,
+                    "refused an authentic line made for another connection (a \
+                     replayed recording)",
+                );
+                return Step::Skip;
+            }
+            Err(Refused::Sequence { seq, last }) => {
+                self.reject(
+                    Reject::Replay,
+                    1,
+                    &format!("refused line {seq} after line {last} (repeated or reordered)"),
+                );
+                return Step::Skip;
+            }
+            Err(Refused::Stale { age_s }) => {
+                // Only new data counts as stale: the backlog of a re-dial repeats what the link
+                // already has.
+                if self.seen.fresh(&sealed.msg) {
+                    self.reject(
+                        Reject::Stale,
+                        1,
+                        &format!(
+                            "refused a line {age_s:.1} s older than the newest time \
+                             known (window {:.1} s)",
+                            self.sub.window_s
+                        ),
+                    );
+                }
+                return Step::Skip;
+            }
+        }
+        if let Some(t) = sealed.t_s {
+            self.link_newest = self.link_newest.max(t);
+        }
+        c.ok += 1;
+        Step::Line(sealed.msg)
+    }
+}
+
+/// What one line read from the base comes to.
+enum Step {
+    /// A line for the navigator.
+    Line(BaseLine),
+    /// Refused, or answered here: read on.
+    Skip,
+    /// The connection ends.
+    End(LinkEnd),
+}
+
+/// One connection's counts: whether it is the link's first, and its authentic and failed lines.
+struct Conn {
+    first: bool,
+    ok: u64,
+    failed: u64,
+}
+
+/// A keyed link's state on one connection: the key, the replay guard of this connection's nonce,
+/// and whether the subscribe line has gone out.
+struct Auth {
+    key: LinkKey,
+    guard: ReplayGuard,
+    nonce: [u8; base_auth::NONCE_BYTES],
+    subscribed: bool,
 }
 
 #[cfg(test)]
