@@ -145,96 +145,114 @@ fn triangulate(rings: &[Vec<V3>], n: V3) -> Option<Vec<[usize; 3]>> {
     Some(idx.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
 
+/// Faces as they are collected: each face, its triangles (face index, corners), and the keys of the
+/// outer rings seen (to drop duplicated faces).
+#[derive(Default)]
+struct Faces {
+    faces: Vec<MeshFace>,
+    tri_faces: Vec<(usize, [V3; 3])>,
+    seen: std::collections::HashSet<Vec<[i64; 3]>>,
+}
+
+impl Faces {
+    /// One polygon: cleaned, checked, triangulated; a planar one is one face, a non-planar one a
+    /// face per triangle. What is dropped is counted in `rep`.
+    fn add(&mut self, poly: RawPolygon, rep: &mut MeshRepairs) {
+        let rings: Vec<Vec<V3>> = poly
+            .rings
+            .iter()
+            .map(|r| clean(r))
+            .filter(|r| r.len() >= 3)
+            .collect();
+        if rings.is_empty()
+            || rings[0].len() < 3
+            || rings.iter().flatten().flatten().any(|c| !c.is_finite())
+        {
+            rep.degenerate += 1;
+            return;
+        }
+        let mut key: Vec<[i64; 3]> = rings[0]
+            .iter()
+            .map(|p| p.map(|c| (c * 1000.0).round() as i64))
+            .collect();
+        key.sort_unstable();
+        if !self.seen.insert(key) {
+            rep.duplicate += 1;
+            return;
+        }
+        let n = newell(&rings[0]);
+        let ln = norm(n);
+        if ln <= 2.0 * MIN_TRIANGLE_AREA_M2 {
+            rep.degenerate += 1;
+            return;
+        }
+        let n = scale(n, 1.0 / ln);
+        let c = rings[0].iter().fold([0.0; 3], |a, p| add(a, *p));
+        let c = scale(c, 1.0 / rings[0].len() as f64);
+        let off = rings
+            .iter()
+            .flatten()
+            .map(|p| dot(n, sub(*p, c)).abs())
+            .fold(0.0, f64::max);
+        let Some(tris) = triangulate(&rings, n) else {
+            rep.untriangulable += 1;
+            return;
+        };
+        let all: Vec<V3> = rings.iter().flatten().copied().collect();
+        let tris: Vec<[V3; 3]> = tris
+            .iter()
+            .map(|t| [all[t[0]], all[t[1]], all[t[2]]])
+            .filter(|t| {
+                let a = 0.5 * norm(cross(sub(t[1], t[0]), sub(t[2], t[0])));
+                a >= MIN_TRIANGLE_AREA_M2
+            })
+            .collect();
+        if tris.is_empty() {
+            rep.degenerate += 1;
+            return;
+        }
+        if off > PLANAR_TOL_M {
+            rep.non_planar_split += 1;
+            for t in tris {
+                let tn = cross(sub(t[1], t[0]), sub(t[2], t[0]));
+                let tn = scale(tn, 1.0 / norm(tn));
+                self.faces.push(MeshFace {
+                    outer: t.to_vec(),
+                    holes: Vec::new(),
+                    normal: tn,
+                    class: SurfaceClass::Wall,
+                    shell: poly.shell,
+                });
+                self.tri_faces.push((self.faces.len() - 1, t));
+            }
+        } else {
+            self.faces.push(MeshFace {
+                outer: rings[0].clone(),
+                holes: rings[1..].to_vec(),
+                normal: n,
+                class: SurfaceClass::Wall,
+                shell: poly.shell,
+            });
+            for t in tris {
+                self.tri_faces.push((self.faces.len() - 1, t));
+            }
+        }
+    }
+}
+
 impl Mesh {
     /// Builds a mesh from polygons: cleans them, splits non-planar ones into triangles, drops degenerate
     /// and duplicated faces, triangulates (holes kept), and orients every face's normal outwards by probing
     /// which side is inside. None if nothing with area remains.
     pub fn new(polys: Vec<RawPolygon>) -> (Option<Mesh>, MeshRepairs) {
         let mut rep = MeshRepairs::default();
-        let mut faces: Vec<MeshFace> = Vec::new();
-        let mut tri_faces: Vec<(usize, [V3; 3])> = Vec::new();
-        let mut seen = std::collections::HashSet::new();
+        let mut faces = Faces::default();
         for poly in polys {
-            let rings: Vec<Vec<V3>> = poly
-                .rings
-                .iter()
-                .map(|r| clean(r))
-                .filter(|r| r.len() >= 3)
-                .collect();
-            if rings.is_empty()
-                || rings[0].len() < 3
-                || rings.iter().flatten().flatten().any(|c| !c.is_finite())
-            {
-                rep.degenerate += 1;
-                continue;
-            }
-            let mut key: Vec<[i64; 3]> = rings[0]
-                .iter()
-                .map(|p| p.map(|c| (c * 1000.0).round() as i64))
-                .collect();
-            key.sort_unstable();
-            if !seen.insert(key) {
-                rep.duplicate += 1;
-                continue;
-            }
-            let n = newell(&rings[0]);
-            let ln = norm(n);
-            if ln <= 2.0 * MIN_TRIANGLE_AREA_M2 {
-                rep.degenerate += 1;
-                continue;
-            }
-            let n = scale(n, 1.0 / ln);
-            let c = rings[0].iter().fold([0.0; 3], |a, p| add(a, *p));
-            let c = scale(c, 1.0 / rings[0].len() as f64);
-            let off = rings
-                .iter()
-                .flatten()
-                .map(|p| dot(n, sub(*p, c)).abs())
-                .fold(0.0, f64::max);
-            let Some(tris) = triangulate(&rings, n) else {
-                rep.untriangulable += 1;
-                continue;
-            };
-            let all: Vec<V3> = rings.iter().flatten().copied().collect();
-            let tris: Vec<[V3; 3]> = tris
-                .iter()
-                .map(|t| [all[t[0]], all[t[1]], all[t[2]]])
-                .filter(|t| {
-                    let a = 0.5 * norm(cross(sub(t[1], t[0]), sub(t[2], t[0])));
-                    a >= MIN_TRIANGLE_AREA_M2
-                })
-                .collect();
-            if tris.is_empty() {
-                rep.degenerate += 1;
-                continue;
-            }
-            if off > PLANAR_TOL_M {
-                rep.non_planar_split += 1;
-                for t in tris {
-                    let tn = cross(sub(t[1], t[0]), sub(t[2], t[0]));
-                    let tn = scale(tn, 1.0 / norm(tn));
-                    faces.push(MeshFace {
-                        outer: t.to_vec(),
-                        holes: Vec::new(),
-                        normal: tn,
-                        class: SurfaceClass::Wall,
-                        shell: poly.shell,
-                    });
-                    tri_faces.push((faces.len() - 1, t));
-                }
-            } else {
-                faces.push(MeshFace {
-                    outer: rings[0].clone(),
-                    holes: rings[1..].to_vec(),
-                    normal: n,
-                    class: SurfaceClass::Wall,
-                    shell: poly.shell,
-                });
-                for t in tris {
-                    tri_faces.push((faces.len() - 1, t));
-                }
-            }
+            faces.add(poly, &mut rep);
         }
+        let Faces {
+            faces, tri_faces, ..
+        } = faces;
         if tri_faces.is_empty() {
             return (None, rep);
         }
@@ -300,10 +318,15 @@ impl Mesh {
             bbox,
             trimesh,
         };
-        // Outward normals: the side of each face that is not inside its shell (probed on the face's
-        // largest triangle, which lies on the face whatever its shape).
-        let mut probe: Vec<Option<(f64, V3)>> = vec![None; mesh.faces.len()];
-        for (f, v) in &tri_faces {
+        mesh.orient(&tri_faces);
+        (Some(mesh), rep)
+    }
+
+    /// Outward normals: the side of each face that is not inside its shell (probed on the face's
+    /// largest triangle, which lies on the face whatever its shape), and the class that follows.
+    fn orient(&mut self, tri_faces: &[(usize, [V3; 3])]) {
+        let mut probe: Vec<Option<(f64, V3)>> = vec![None; self.faces.len()];
+        for (f, v) in tri_faces {
             let a = norm(cross(sub(v[1], v[0]), sub(v[2], v[0])));
             if probe[*f].is_none_or(|(b, _)| a > b) {
                 let c = scale(add(add(v[0], v[1]), v[2]), 1.0 / 3.0);
@@ -312,9 +335,9 @@ impl Mesh {
         }
         for (fi, p) in probe.iter().enumerate() {
             let Some((_, c)) = p else { continue };
-            let f = &mesh.faces[fi];
+            let f = &self.faces[fi];
             let q = add(*c, scale(f.normal, ORIENT_PROBE_M));
-            let inside = mesh.shell_contains(f.shell, q);
+            let inside = self.shell_contains(f.shell, q);
             let n = if inside {
                 scale(f.normal, -1.0)
             } else {
@@ -327,11 +350,10 @@ impl Mesh {
             } else {
                 SurfaceClass::Underside
             };
-            let f = &mut mesh.faces[fi];
+            let f = &mut self.faces[fi];
             f.normal = n;
             f.class = class;
         }
-        (Some(mesh), rep)
     }
 
     /// The prism `rings` (outer + holes, 2-D) extruded from `z0` to `z1`, as a mesh.
