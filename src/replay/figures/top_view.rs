@@ -6,8 +6,9 @@ use super::canvas::{round_step, text_size, Canvas, GREY_TEXT, INK, TEXT, TITLE, 
 use super::{legend_route, legend_state, samples, Outcome};
 use crate::error::{Error, Result};
 use crate::replay::link_state::LinkState;
-use crate::replay::Route;
-use planner::building::V3;
+use crate::replay::scenario::ScenarioFile;
+use crate::replay::{Route, RouteOutcome};
+use planner::building::{Building, V3};
 
 /// The map is drawn about this many pixels along its longer side.
 const MAP_PX: f64 = 1000.0;
@@ -59,48 +60,108 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
         .iter()
         .filter_map(|r| o.routes.iter().find(|x| x.route == *r))
         .collect();
-    // The extent: every building, tower, the base and both routes.
-    let mut pts: Vec<[f64; 2]> = Vec::new();
-    for b in &s.map.buildings {
-        let bb = b.footprint.bbox;
-        pts.push([bb[0], bb[1]]);
-        pts.push([bb[2], bb[3]]);
-    }
-    for t in &f.towers {
-        pts.push([t.position[0], t.position[1]]);
-    }
-    pts.push([f.base.position[0], f.base.position[1]]);
-    for r in &routes {
-        pts.extend(r.waypoints.iter().map(|p| [p[0], p[1]]));
-    }
-    let lo = pts
-        .iter()
-        .fold([f64::INFINITY; 2], |a, p| [a[0].min(p[0]), a[1].min(p[1])]);
-    let hi = pts.iter().fold([f64::NEG_INFINITY; 2], |a, p| {
-        [a[0].max(p[0]), a[1].max(p[1])]
-    });
-    let (x0, y0) = (lo[0] - MARGIN_M, lo[1] - MARGIN_M);
-    let (wm, hm) = (
-        hi[0] - lo[0] + 2.0 * MARGIN_M,
-        hi[1] - lo[1] + 2.0 * MARGIN_M,
-    );
-    if !(wm.is_finite() && hm.is_finite()) {
-        return Err(Error::Invalid("top view: nothing to draw".into()));
-    }
-    let ppm = MAP_PX / wm.max(hm);
-    let (mw, mh) = ((wm * ppm).ceil() as usize, (hm * ppm).ceil() as usize);
-    let w = mw.max(1000);
-    let ox = ((w - mw) / 2) as f64;
-    let mut cv = Canvas::new(w, TITLE_PX + mh + LEGEND_PX);
-    let top = TITLE_PX as f64;
-    let to_px = |p: V3| (ox + (p[0] - x0) * ppm, top + (hm - (p[1] - y0)) * ppm);
-
-    // Buildings: filled by height, outlined, labelled with id and height.
+    let v = View::new(o, &routes)?;
+    let mut cv = Canvas::new(v.w, TITLE_PX + v.mh + LEGEND_PX);
     let tallest = s.map.buildings.iter().map(|b| b.z_max).fold(0.0, f64::max);
-    for b in &s.map.buildings {
+    draw_buildings(&mut cv, &v, &s.map.buildings, tallest);
+    draw_routes(&mut cv, &v, o, &routes);
+    draw_markers(&mut cv, &v, f);
+    draw_north_and_scale(&mut cv, &v);
+    draw_legend(&mut cv, &v, f, &routes, tallest);
+    Ok(cv)
+}
+
+/// The map's place on the canvas: metres to pixels, the map's pixel size and offsets.
+struct View {
+    /// The south-west corner drawn, metres.
+    x0: f64,
+    y0: f64,
+    /// The extent drawn, metres.
+    wm: f64,
+    hm: f64,
+    /// Pixels per metre.
+    ppm: f64,
+    /// The map's size in pixels, the canvas width and the map's left edge.
+    mw: usize,
+    mh: usize,
+    w: usize,
+    ox: f64,
+    top: f64,
+}
+
+impl View {
+    /// The extent of every building, tower, the base and both routes, with a margin.
+    fn new(o: &Outcome, routes: &[&RouteOutcome]) -> Result<View> {
+        let s = &o.scenario;
+        let f = &s.file;
+        let mut pts: Vec<[f64; 2]> = Vec::new();
+        for b in &s.map.buildings {
+            let bb = b.footprint.bbox;
+            pts.push([bb[0], bb[1]]);
+            pts.push([bb[2], bb[3]]);
+        }
+        for t in &f.towers {
+            pts.push([t.position[0], t.position[1]]);
+        }
+        pts.push([f.base.position[0], f.base.position[1]]);
+        for r in routes {
+            pts.extend(r.waypoints.iter().map(|p| [p[0], p[1]]));
+        }
+        let lo = pts
+            .iter()
+            .fold([f64::INFINITY; 2], |a, p| [a[0].min(p[0]), a[1].min(p[1])]);
+        let hi = pts.iter().fold([f64::NEG_INFINITY; 2], |a, p| {
+            [a[0].max(p[0]), a[1].max(p[1])]
+        });
+        let (x0, y0) = (lo[0] - MARGIN_M, lo[1] - MARGIN_M);
+        let (wm, hm) = (
+            hi[0] - lo[0] + 2.0 * MARGIN_M,
+            hi[1] - lo[1] + 2.0 * MARGIN_M,
+        );
+        if !(wm.is_finite() && hm.is_finite()) {
+            return Err(Error::Invalid("top view: nothing to draw".into()));
+        }
+        let ppm = MAP_PX / wm.max(hm);
+        let (mw, mh) = ((wm * ppm).ceil() as usize, (hm * ppm).ceil() as usize);
+        let w = mw.max(1000);
+        let ox = ((w - mw) / 2) as f64;
+        Ok(View {
+            x0,
+            y0,
+            wm,
+            hm,
+            ppm,
+            mw,
+            mh,
+            w,
+            ox,
+            top: TITLE_PX as f64,
+        })
+    }
+
+    fn to_px(&self, p: V3) -> (f64, f64) {
+        (
+            self.ox + (p[0] - self.x0) * self.ppm,
+            self.top + (self.hm - (p[1] - self.y0)) * self.ppm,
+        )
+    }
+}
+
+/// Buildings: filled by height, outlined, labelled with id and height (on maps small enough).
+fn draw_buildings(cv: &mut Canvas, v: &View, buildings: &[Building], tallest: f64) {
+    let View {
+        x0,
+        y0,
+        hm,
+        ppm,
+        ox,
+        top,
+        ..
+    } = *v;
+    for b in buildings {
         let bb = b.footprint.bbox;
-        let (px0, py1) = to_px([bb[0], bb[1], 0.0]);
-        let (px1, py0) = to_px([bb[2], bb[3], 0.0]);
+        let (px0, py1) = v.to_px([bb[0], bb[1], 0.0]);
+        let (px1, py0) = v.to_px([bb[2], bb[3], 0.0]);
         let grey = building_grey(b.z_max, tallest);
         for py in py0.floor() as i64..=py1.ceil() as i64 {
             for px in px0.floor() as i64..=px1.ceil() as i64 {
@@ -115,8 +176,8 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             for (k, a) in ring.iter().enumerate() {
                 let c = ring[(k + 1) % ring.len()];
                 cv.line(
-                    to_px([a[0], a[1], 0.0]),
-                    to_px([c[0], c[1], 0.0]),
+                    v.to_px([a[0], a[1], 0.0]),
+                    v.to_px([c[0], c[1], 0.0]),
                     1.0,
                     GREY_TEXT,
                     None,
@@ -125,10 +186,10 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             }
         }
     }
-    if s.map.buildings.len() <= MAX_LABELLED_BUILDINGS {
-        for b in &s.map.buildings {
+    if buildings.len() <= MAX_LABELLED_BUILDINGS {
+        for b in buildings {
             let bb = b.footprint.bbox;
-            let (cx, cy) = to_px([0.5 * (bb[0] + bb[2]), 0.5 * (bb[1] + bb[3]), 0.0]);
+            let (cx, cy) = v.to_px([0.5 * (bb[0] + bb[2]), 0.5 * (bb[1] + bb[3]), 0.0]);
             // Name and height, else the height alone where the name does not fit.
             let width = (bb[2] - bb[0]) * ppm - 6.0;
             let fits = [
@@ -143,19 +204,21 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             }
         }
     }
+}
 
-    // Routes: the shortest first, the planned on top; where they overlap the planned one shows.
-    for r in &routes {
+/// Routes: the shortest first, the planned on top; where they overlap the planned one shows.
+fn draw_routes(cv: &mut Canvas, v: &View, o: &Outcome, routes: &[&RouteOutcome]) {
+    for r in routes {
         let pts: Vec<_> = samples(o, r)
             .into_iter()
-            .map(|(p, st)| (to_px(p), st))
+            .map(|(p, st)| (v.to_px(p), st))
             .collect();
         let side = match r.route {
             Route::Shortest => -SIDE_PX,
             Route::Planned => SIDE_PX,
         };
         let pts = offset(&pts, side);
-        super::draw_route(&mut cv, r.route, &pts);
+        super::draw_route(cv, r.route, &pts);
         // The route's name beside it, a quarter of the way along, on its own side.
         if let Some(((x, y), _)) = pts.get(pts.len() / 4) {
             let (tw, th) = text_size("SHORTEST", TEXT);
@@ -181,10 +244,12 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             );
         }
     }
+}
 
-    // Tower(s), base, start and target, labelled.
+/// Tower(s), base, start and target, labelled.
+fn draw_markers(cv: &mut Canvas, v: &View, f: &ScenarioFile) {
     for t in &f.towers {
-        let (x, y) = to_px(t.position);
+        let (x, y) = v.to_px(t.position);
         for dy in -9i64..=9 {
             let half = (dy + 9) / 2;
             for dx in -half..=half {
@@ -199,7 +264,7 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             TOWER,
         );
     }
-    let (bx, by) = to_px(f.base.position);
+    let (bx, by) = v.to_px(f.base.position);
     cv.fill(
         bx as i64 - 7,
         by as i64 - 7,
@@ -212,13 +277,23 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
         (f.flight.start, "START", -70i64),
         (f.flight.target, "TARGET", 14),
     ] {
-        let (x, y) = to_px(p);
+        let (x, y) = v.to_px(p);
         cv.disc(x, y, 9.0, INK);
         cv.disc(x, y, 6.0, WHITE);
         cv.label(name, x as i64 + dx, y as i64 - 26, TEXT, INK);
     }
+}
 
-    // North arrow (top right of the map) and scale bar (bottom left).
+/// North arrow (top right of the map), scale bar (bottom left) and the map's frame.
+fn draw_north_and_scale(cv: &mut Canvas, v: &View) {
+    let View {
+        wm,
+        ppm,
+        mw,
+        mh,
+        ox,
+        ..
+    } = *v;
     let (nx, ny) = (ox as i64 + mw as i64 - 40, TITLE_PX as i64 + 20);
     cv.line(
         (nx as f64, ny as f64 + 50.0),
@@ -253,8 +328,17 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
         TITLE_PX as i64 + mh as i64 - 1,
         INK,
     );
+}
 
-    // Title and legend.
+/// Title and legend.
+fn draw_legend(
+    cv: &mut Canvas,
+    v: &View,
+    f: &ScenarioFile,
+    routes: &[&RouteOutcome],
+    tallest: f64,
+) {
+    let (mh, ppm) = (v.mh, v.ppm);
     cv.text(
         "TOP VIEW: THE SHORTEST AND THE PLANNED ROUTE",
         12,
@@ -294,14 +378,14 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             .map_or(0.0, |x| x.length_m)
     };
     let x = legend_route(
-        &mut cv,
+        cv,
         Route::Shortest,
         14,
         ly,
         &format!("SHORTEST ROUTE ({:.0} M)", len(Route::Shortest)),
     );
     legend_route(
-        &mut cv,
+        cv,
         Route::Planned,
         x,
         ly,
@@ -316,22 +400,16 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
         INK,
     );
     let b_max = f.planner.b_max_m;
+    let x = legend_state(cv, LinkState::Clean, 14, ly + 56, "CLEAN LINE OF SIGHT");
     let x = legend_state(
-        &mut cv,
-        LinkState::Clean,
-        14,
-        ly + 56,
-        "CLEAN LINE OF SIGHT",
-    );
-    let x = legend_state(
-        &mut cv,
+        cv,
         LinkState::Multipath,
         x,
         ly + 56,
         &format!("MULTIPATH BIAS > {b_max:.0} M"),
     );
     legend_state(
-        &mut cv,
+        cv,
         LinkState::Nlos,
         x,
         ly + 56,
@@ -362,5 +440,4 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
         TEXT,
         GREY_TEXT,
     );
-    Ok(cv)
 }
