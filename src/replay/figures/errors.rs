@@ -64,8 +64,14 @@ pub fn draw(o: &Outcome) -> Result<Vec<(Route, Canvas)>> {
         .fold(1.0, f64::max)
         * ERROR_HEADROOM;
     let e_step = round_step(e_top, 3.0);
-    let e_max = (e_top / e_step).ceil() * e_step;
-    let t_step = round_step(t_max, 10.0);
+    let sc = Scales {
+        hover,
+        t0,
+        t_max,
+        e_max: (e_top / e_step).ceil() * e_step,
+        e_step,
+        t_step: round_step(t_max, 10.0),
+    };
     let n_runs = |r: &RouteOutcome| {
         if level == "signal" {
             r.signal.len()
@@ -101,118 +107,147 @@ pub fn draw(o: &Outcome) -> Result<Vec<(Route, Canvas)>> {
             TEXT,
             GREY_TEXT,
         );
-        let pw = W as f64 - LEFT - RIGHT;
         for (k, axis) in ["X (EAST) ERROR (M)", "Y (NORTH) ERROR (M)"]
             .iter()
             .enumerate()
         {
-            let top = (TITLE_PX + k * PANEL_H) as f64 + PANEL_TOP;
-            let ph = PANEL_H as f64 - PANEL_TOP - PANEL_BOTTOM;
-            let to_px = |t: f64, e: f64| {
-                (
-                    LEFT + t.clamp(0.0, t_max) / t_max * pw,
-                    top + ph * 0.5 * (1.0 - e.clamp(-e_max, e_max) / e_max),
-                )
-            };
-            // The receiver's situation in the background.
-            for (tk, st) in r.track.t.iter().zip(&r.states) {
-                if let Some(c) = shade(*st) {
-                    let (xa, ya) = to_px(tk - hover - 0.05, e_max);
-                    let (xb, yb) = to_px(tk - hover + 0.05, -e_max);
-                    if tk - hover >= -0.05 {
-                        cv.fill(xa as i64, ya as i64, xb as i64, yb as i64, c);
-                    }
-                }
-            }
-            let (x0, ytop) = to_px(0.0, e_max);
-            let (x1, ybot) = to_px(t_max, -e_max);
-            let (_, yz) = to_px(0.0, 0.0);
-            cv.fill(x0 as i64, yz as i64, x1 as i64, yz as i64, GREY_TEXT);
-            let mut e = -e_max;
-            while e <= e_max + 1e-9 {
-                let (_, y) = to_px(0.0, e);
-                cv.fill(x0 as i64 - 6, y as i64, x0 as i64, y as i64, INK);
-                let t = tick_label(e, e_step);
-                let (tw, _) = text_size(&t, TEXT);
-                cv.text(&t, x0 as i64 - 10 - tw, y as i64 - 7, TEXT, INK);
-                e += e_step;
-            }
-            let mut t = 0.0;
-            while t <= t_max + 1e-9 {
-                let (x, _) = to_px(t, 0.0);
-                cv.fill(x as i64, ybot as i64, x as i64, ybot as i64 + 6, INK);
-                cv.text_centred(
-                    &tick_label(t, t_step),
-                    x as i64,
-                    ybot as i64 + 10,
-                    TEXT,
-                    INK,
-                );
-                t += t_step;
-            }
-            cv.text_centred(
-                "TIME SINCE THE HOVER ENDED (S)",
-                (LEFT + 0.5 * pw) as i64,
-                ybot as i64 + 30,
-                TEXT,
-                INK,
-            );
-            cv.text(axis, LEFT as i64, top as i64 - 22, TEXT, INK);
-            let pts: Vec<_> = run
-                .errors
-                .iter()
-                .filter(|e| e.err_m[k].is_finite() && e.sigma_m[k].is_finite())
-                .map(|e| (e.t_s - t0, e.err_m[k], 3.0 * e.sigma_m[k]))
-                .collect();
-            for sign in [1.0, -1.0] {
-                let mut phase = 0.0;
-                for w in pts.windows(2) {
-                    phase = cv.line(
-                        to_px(w[0].0, sign * w[0].2),
-                        to_px(w[1].0, sign * w[1].2),
-                        2.0,
-                        SIGMA,
-                        Some(SIGMA_DASH),
-                        phase,
-                    );
-                }
-            }
-            for w in pts.windows(2) {
-                cv.line(
-                    to_px(w[0].0, w[0].1),
-                    to_px(w[1].0, w[1].1),
-                    2.0,
-                    INK,
-                    None,
-                    0.0,
-                );
-            }
-            cv.frame(x0 as i64, ytop as i64, x1 as i64, ybot as i64, INK);
+            panel(&mut cv, &sc, r, run, k, axis);
         }
-        let ly = (TITLE_PX + 2 * PANEL_H + 8) as i64;
+        legend(&mut cv);
+        out.push((r.route, cv));
+    }
+    Ok(out)
+}
+
+/// The scales both routes' pictures share: hover time and time origin, the time axis' end, the
+/// error axis' half-height and the ticks' steps.
+struct Scales {
+    hover: f64,
+    t0: f64,
+    t_max: f64,
+    e_max: f64,
+    e_step: f64,
+    t_step: f64,
+}
+
+/// Panel `k` (0: east, 1: north): the receiver's situation shaded behind the error and its +-3 sigma.
+fn panel(cv: &mut Canvas, sc: &Scales, r: &RouteOutcome, run: &RouteRun, k: usize, axis: &str) {
+    let Scales {
+        hover,
+        t0,
+        t_max,
+        e_max,
+        e_step,
+        t_step,
+    } = *sc;
+    let pw = W as f64 - LEFT - RIGHT;
+    let top = (TITLE_PX + k * PANEL_H) as f64 + PANEL_TOP;
+    let ph = PANEL_H as f64 - PANEL_TOP - PANEL_BOTTOM;
+    let to_px = |t: f64, e: f64| {
+        (
+            LEFT + t.clamp(0.0, t_max) / t_max * pw,
+            top + ph * 0.5 * (1.0 - e.clamp(-e_max, e_max) / e_max),
+        )
+    };
+    // The receiver's situation in the background.
+    for (tk, st) in r.track.t.iter().zip(&r.states) {
+        if let Some(c) = shade(*st) {
+            let (xa, ya) = to_px(tk - hover - 0.05, e_max);
+            let (xb, yb) = to_px(tk - hover + 0.05, -e_max);
+            if tk - hover >= -0.05 {
+                cv.fill(xa as i64, ya as i64, xb as i64, yb as i64, c);
+            }
+        }
+    }
+    let (x0, ytop) = to_px(0.0, e_max);
+    let (x1, ybot) = to_px(t_max, -e_max);
+    let (_, yz) = to_px(0.0, 0.0);
+    cv.fill(x0 as i64, yz as i64, x1 as i64, yz as i64, GREY_TEXT);
+    let mut e = -e_max;
+    while e <= e_max + 1e-9 {
+        let (_, y) = to_px(0.0, e);
+        cv.fill(x0 as i64 - 6, y as i64, x0 as i64, y as i64, INK);
+        let t = tick_label(e, e_step);
+        let (tw, _) = text_size(&t, TEXT);
+        cv.text(&t, x0 as i64 - 10 - tw, y as i64 - 7, TEXT, INK);
+        e += e_step;
+    }
+    let mut t = 0.0;
+    while t <= t_max + 1e-9 {
+        let (x, _) = to_px(t, 0.0);
+        cv.fill(x as i64, ybot as i64, x as i64, ybot as i64 + 6, INK);
+        cv.text_centred(
+            &tick_label(t, t_step),
+            x as i64,
+            ybot as i64 + 10,
+            TEXT,
+            INK,
+        );
+        t += t_step;
+    }
+    cv.text_centred(
+        "TIME SINCE THE HOVER ENDED (S)",
+        (LEFT + 0.5 * pw) as i64,
+        ybot as i64 + 30,
+        TEXT,
+        INK,
+    );
+    cv.text(axis, LEFT as i64, top as i64 - 22, TEXT, INK);
+    let pts: Vec<_> = run
+        .errors
+        .iter()
+        .filter(|e| e.err_m[k].is_finite() && e.sigma_m[k].is_finite())
+        .map(|e| (e.t_s - t0, e.err_m[k], 3.0 * e.sigma_m[k]))
+        .collect();
+    for sign in [1.0, -1.0] {
+        let mut phase = 0.0;
+        for w in pts.windows(2) {
+            phase = cv.line(
+                to_px(w[0].0, sign * w[0].2),
+                to_px(w[1].0, sign * w[1].2),
+                2.0,
+                SIGMA,
+                Some(SIGMA_DASH),
+                phase,
+            );
+        }
+    }
+    for w in pts.windows(2) {
         cv.line(
-            (14.0, ly as f64 + 7.0),
-            (64.0, ly as f64 + 7.0),
+            to_px(w[0].0, w[0].1),
+            to_px(w[1].0, w[1].1),
             2.0,
             INK,
             None,
             0.0,
         );
-        cv.text("ERROR", 72, ly, TEXT, INK);
-        cv.line(
-            (160.0, ly as f64 + 7.0),
-            (210.0, ly as f64 + 7.0),
-            2.0,
-            SIGMA,
-            Some(SIGMA_DASH),
-            0.0,
-        );
-        cv.text("+-3 SIGMA (CLIPPED)", 218, ly, TEXT, INK);
-        cv.fill(470, ly + 1, 500, ly + 13, SHADE_MULTIPATH);
-        cv.text("MULTIPATH", 508, ly, TEXT, INK);
-        cv.fill(640, ly + 1, 670, ly + 13, SHADE_NLOS);
-        cv.text("NLOS (NO LINE OF SIGHT)", 678, ly, TEXT, INK);
-        out.push((r.route, cv));
     }
-    Ok(out)
+    cv.frame(x0 as i64, ytop as i64, x1 as i64, ybot as i64, INK);
+}
+
+/// The legend under both panels.
+fn legend(cv: &mut Canvas) {
+    let ly = (TITLE_PX + 2 * PANEL_H + 8) as i64;
+    cv.line(
+        (14.0, ly as f64 + 7.0),
+        (64.0, ly as f64 + 7.0),
+        2.0,
+        INK,
+        None,
+        0.0,
+    );
+    cv.text("ERROR", 72, ly, TEXT, INK);
+    cv.line(
+        (160.0, ly as f64 + 7.0),
+        (210.0, ly as f64 + 7.0),
+        2.0,
+        SIGMA,
+        Some(SIGMA_DASH),
+        0.0,
+    );
+    cv.text("+-3 SIGMA (CLIPPED)", 218, ly, TEXT, INK);
+    cv.fill(470, ly + 1, 500, ly + 13, SHADE_MULTIPATH);
+    cv.text("MULTIPATH", 508, ly, TEXT, INK);
+    cv.fill(640, ly + 1, 670, ly + 13, SHADE_NLOS);
+    cv.text("NLOS (NO LINE OF SIGHT)", 678, ly, TEXT, INK);
 }
