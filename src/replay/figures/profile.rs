@@ -70,8 +70,11 @@ fn at_distance(w: &[V3], d: f64) -> V3 {
     w.last().copied().unwrap_or([0.0; 3])
 }
 
-/// The buildings beneath the route: (distance, roof height, building index) every GROUND_STEP_M.
-fn ground(o: &Outcome, r: &RouteOutcome) -> Vec<(f64, f64, Option<usize>)> {
+/// A point of the ground beneath a route: distance along it, roof height (0: none), building index.
+type Ground = (f64, f64, Option<usize>);
+
+/// The buildings beneath the route every GROUND_STEP_M.
+fn ground(o: &Outcome, r: &RouteOutcome) -> Vec<Ground> {
     let n = (r.length_m / GROUND_STEP_M).ceil() as usize;
     (0..=n)
         .map(|k| {
@@ -109,8 +112,6 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
         .fold(1.0, f64::max)
         + 8.0;
     let z_step = round_step(z_top, 5.0);
-    let z_max = (z_top / z_step).ceil() * z_step;
-    let d_step = round_step(d_max, 8.0);
     let mut cv = Canvas::new(W, TITLE_PX + routes.len() * PANEL_H + LEGEND_PX);
     cv.text(
         "SIDE PROFILES: ALTITUDE ALONG EACH ROUTE",
@@ -126,11 +127,17 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
         TEXT,
         GREY_TEXT,
     );
-    let pw = W as f64 - LEFT - RIGHT;
     for (n, r) in routes.iter().enumerate() {
         let top = (TITLE_PX + n * PANEL_H) as f64 + PANEL_TOP;
-        let ph = PANEL_H as f64 - PANEL_TOP - PANEL_BOTTOM;
-        let to_px = |d: f64, z: f64| (LEFT + d / d_max * pw, top + ph * (1.0 - z / z_max));
+        let p = Panel {
+            top,
+            ph: PANEL_H as f64 - PANEL_TOP - PANEL_BOTTOM,
+            pw: W as f64 - LEFT - RIGHT,
+            d_max,
+            z_max: (z_top / z_step).ceil() * z_step,
+            d_step: round_step(d_max, 8.0),
+            z_step,
+        };
         let name = match r.route {
             Route::Shortest => "SHORTEST ROUTE",
             Route::Planned => "PLANNED ROUTE",
@@ -142,6 +149,47 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             TEXT,
             super::route_colour(r.route),
         );
+        let g = &grounds[n];
+        p.background(&mut cv, o, r, g)?;
+        p.building_labels(&mut cv, o, g);
+        p.axes(&mut cv);
+        p.route(&mut cv, o, r);
+    }
+    let ly = (TITLE_PX + routes.len() * PANEL_H + 10) as i64;
+    let beneath = grounds.iter().flatten().any(|g| g.1 > 0.0);
+    legend(&mut cv, o, ly, beneath);
+    Ok(cv)
+}
+
+/// One route's panel: its place on the canvas and the scales both panels share.
+struct Panel {
+    top: f64,
+    ph: f64,
+    pw: f64,
+    d_max: f64,
+    z_max: f64,
+    d_step: f64,
+    z_step: f64,
+}
+
+impl Panel {
+    /// Distance along the route and altitude to pixels.
+    fn to_px(&self, d: f64, z: f64) -> (f64, f64) {
+        (
+            LEFT + d / self.d_max * self.pw,
+            self.top + self.ph * (1.0 - z / self.z_max),
+        )
+    }
+
+    /// The state field, then the buildings beneath.
+    fn background(
+        &self,
+        cv: &mut Canvas,
+        o: &Outcome,
+        r: &RouteOutcome,
+        g: &[Ground],
+    ) -> Result<()> {
+        let z_max = self.z_max;
         // The state field, then the buildings beneath with their names over their stretch.
         for (d, z, st) in field(o, r, z_max)? {
             let c = match st {
@@ -150,18 +198,22 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
                 LinkState::Nlos => FIELD_NLOS,
             };
             let h = 0.5 * FIELD_STEP_M;
-            let (xa, ya) = to_px((d - h).max(0.0), z + h);
-            let (xb, yb) = to_px(d + h, z - h);
+            let (xa, ya) = self.to_px((d - h).max(0.0), z + h);
+            let (xb, yb) = self.to_px(d + h, z - h);
             cv.fill(xa as i64, ya as i64, xb as i64, yb as i64, c);
         }
-        let g = &grounds[n];
         for w in g.windows(2) {
             if w[0].1 > 0.0 {
-                let (xa, ya) = to_px(w[0].0, w[0].1);
-                let (xb, yb) = to_px(w[1].0, 0.0);
+                let (xa, ya) = self.to_px(w[0].0, w[0].1);
+                let (xb, yb) = self.to_px(w[1].0, 0.0);
                 cv.fill(xa as i64, ya as i64, xb as i64, yb as i64, BUILDING);
             }
         }
+        Ok(())
+    }
+
+    /// The names of the buildings beneath, over their stretch where they fit.
+    fn building_labels(&self, cv: &mut Canvas, o: &Outcome, g: &[Ground]) {
         let mut k = 0;
         while k < g.len() {
             let Some(b) = g[k].2 else {
@@ -175,8 +227,8 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             let bld = &o.scenario.map.buildings[b];
             let t = format!("{} {:.0} M", bld.id, bld.z_max);
             let (tw, _) = text_size(&t, TEXT);
-            let (xa, _) = to_px(g[k].0, 0.0);
-            let (xb, yb) = to_px(g[e].0, bld.z_max);
+            let (xa, _) = self.to_px(g[k].0, 0.0);
+            let (xb, yb) = self.to_px(g[e].0, bld.z_max);
             if ((xb - xa) as i64) > tw + 6 {
                 cv.text(
                     &t,
@@ -188,13 +240,25 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             }
             k = e + 1;
         }
-        // Axes and ticks.
-        let (x0, y0) = to_px(0.0, 0.0);
-        let (x1, y1) = to_px(d_max, z_max);
+    }
+
+    /// Frame, ticks and axis titles.
+    fn axes(&self, cv: &mut Canvas) {
+        let Panel {
+            top,
+            ph,
+            pw,
+            d_max,
+            z_max,
+            d_step,
+            z_step,
+        } = *self;
+        let (x0, y0) = self.to_px(0.0, 0.0);
+        let (x1, y1) = self.to_px(d_max, z_max);
         cv.frame(x0 as i64, y1 as i64, x1 as i64, y0 as i64, INK);
         let mut z = 0.0;
         while z <= z_max + 1e-9 {
-            let (_, y) = to_px(0.0, z);
+            let (_, y) = self.to_px(0.0, z);
             cv.fill(x0 as i64 - 6, y as i64, x0 as i64, y as i64, INK);
             let t = tick_label(z, z_step);
             let (tw, _) = text_size(&t, TEXT);
@@ -203,7 +267,7 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
         }
         let mut d = 0.0;
         while d <= d_max + 1e-9 {
-            let (x, _) = to_px(d, 0.0);
+            let (x, _) = self.to_px(d, 0.0);
             cv.fill(x as i64, y0 as i64, x as i64, y0 as i64 + 6, INK);
             cv.text_centred(&tick_label(d, d_step), x as i64, y0 as i64 + 10, TEXT, INK);
             d += d_step;
@@ -216,7 +280,10 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             INK,
         );
         cv.text_vertical("ALTITUDE (M)", 18, (top + 0.5 * ph) as i64, TEXT, INK);
-        // The route: distance flown against altitude.
+    }
+
+    /// The route: distance flown against altitude.
+    fn route(&self, cv: &mut Canvas, o: &Outcome, r: &RouteOutcome) {
         let mut pts = Vec::new();
         let mut along = 0.0;
         let mut prev: Option<V3> = None;
@@ -225,30 +292,27 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
                 along += dist(p, q);
             }
             prev = Some(p);
-            pts.push((to_px(along.min(r.length_m), p[2]), st));
+            pts.push((self.to_px(along.min(r.length_m), p[2]), st));
         }
-        super::draw_route(&mut cv, r.route, &pts);
+        super::draw_route(cv, r.route, &pts);
     }
-    let ly = (TITLE_PX + routes.len() * PANEL_H + 10) as i64;
-    let x = legend_route(&mut cv, Route::Shortest, 14, ly, "SHORTEST");
-    legend_route(&mut cv, Route::Planned, x, ly, "PLANNED");
+}
+
+/// The legend: routes, link states, the background and (where any is drawn) the buildings.
+fn legend(cv: &mut Canvas, o: &Outcome, ly: i64, buildings_beneath: bool) {
+    let x = legend_route(cv, Route::Shortest, 14, ly, "SHORTEST");
+    legend_route(cv, Route::Planned, x, ly, "PLANNED");
     let b_max = o.scenario.file.planner.b_max_m;
+    let x = legend_state(cv, LinkState::Clean, 14, ly + 32, "CLEAN LINE OF SIGHT");
     let x = legend_state(
-        &mut cv,
-        LinkState::Clean,
-        14,
-        ly + 32,
-        "CLEAN LINE OF SIGHT",
-    );
-    let x = legend_state(
-        &mut cv,
+        cv,
         LinkState::Multipath,
         x,
         ly + 32,
         &format!("MULTIPATH BIAS > {b_max:.0} M"),
     );
     legend_state(
-        &mut cv,
+        cv,
         LinkState::Nlos,
         x,
         ly + 32,
@@ -260,9 +324,8 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
     cv.text("BACKGROUND: MULTIPATH / NLOS THERE", 84, y, TEXT, INK);
     // A swatch for buildings beneath a route only where one is: a legend entry for nothing drawn
     // sends a reader looking for it.
-    if grounds.iter().flatten().any(|g| g.1 > 0.0) {
+    if buildings_beneath {
         cv.fill(560, y + 2, 590, y + 12, BUILDING);
         cv.text("BUILDING BENEATH THE ROUTE", 598, y, TEXT, INK);
     }
-    Ok(cv)
 }
