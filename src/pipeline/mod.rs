@@ -329,30 +329,21 @@ pub fn run_with(
             r
         });
         // Base link.
-        let mut base_rows: Vec<TrackRow> = Vec::new();
-        let mut h_base = None;
-        match base_input {
-            Some(BaseInput::Rows(r)) => base_rows = r,
+        let (base_rows, h_base) = match base_input {
+            Some(BaseInput::Rows(r)) => (r, None),
             Some(BaseInput::Tcp(sub)) => {
-                let tx = nav_tx.clone();
-                let d = done.clone();
-                let st = stats.clone();
-                let stop = stop.clone();
-                let newest = uav_newest_ref;
-                h_base =
-                    Some(s.spawn(move || {
-                        base_subscriber::base_thread(&sub, tx, &d, &stop, &st, newest)
-                    }));
+                let (tx, d, st, stop) = (nav_tx.clone(), done.clone(), stats.clone(), stop.clone());
+                let h = s.spawn(move || {
+                    base_subscriber::base_thread(&sub, tx, &d, &stop, &st, uav_newest_ref)
+                });
+                (Vec::new(), Some(h))
             }
-            None => {}
-        }
+            None => (Vec::new(), None),
+        };
         let base_is_link = h_base.is_some();
         // Live GNSS.
         let h_gnss = gnss_io.map(|(transport, reader)| {
-            let tx = nav_tx.clone();
-            let d = done.clone();
-            let st = stop.clone();
-            let gs = stats.clone();
+            let (tx, d, st, gs) = (nav_tx.clone(), done.clone(), stop.clone(), stats.clone());
             s.spawn(move || gnss_thread(transport, reader, tx, &d, &st, &gs))
         });
         drop(nav_tx);
