@@ -7,7 +7,7 @@ use crate::error::Result;
 use crate::replay::flight::dist;
 use crate::replay::link_state::{self, LinkState};
 use crate::replay::{Route, RouteOutcome};
-use planner::building::V3;
+use planner::building::{Building, V3};
 
 const W: usize = 1000;
 const PANEL_H: usize = 290;
@@ -73,17 +73,23 @@ fn at_distance(w: &[V3], d: f64) -> V3 {
 /// A point of the ground beneath a route: distance along it, roof height (0: none), building index.
 type Ground = (f64, f64, Option<usize>);
 
-/// The buildings beneath the route every GROUND_STEP_M.
+/// The buildings of the world flown: the scenario's map, or the world that differs from the planner's
+/// map under `[world]`.
+pub(super) fn flown(o: &Outcome) -> &[Building] {
+    o.scenario
+        .world
+        .as_ref()
+        .map_or(&o.scenario.map.buildings, |w| &w.map.buildings)
+}
+
+/// The buildings of the world flown beneath the route every GROUND_STEP_M.
 fn ground(o: &Outcome, r: &RouteOutcome) -> Vec<Ground> {
     let n = (r.length_m / GROUND_STEP_M).ceil() as usize;
     (0..=n)
         .map(|k| {
             let d = k as f64 * GROUND_STEP_M;
             let p = at_distance(&r.waypoints, d);
-            let under = o
-                .scenario
-                .map
-                .buildings
+            let under = flown(o)
                 .iter()
                 .enumerate()
                 .filter(|(_, b)| b.footprint.contains([p[0], p[1]]))
@@ -224,7 +230,7 @@ impl Panel {
             while e + 1 < g.len() && g[e + 1].2 == Some(b) {
                 e += 1;
             }
-            let bld = &o.scenario.map.buildings[b];
+            let bld = &flown(o)[b];
             let t = format!("{} {:.0} M", bld.id, bld.z_max);
             let (tw, _) = text_size(&t, TEXT);
             let (xa, _) = self.to_px(g[k].0, 0.0);

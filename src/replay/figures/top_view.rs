@@ -2,7 +2,7 @@
 //! both routes in their own colour and line style with each stretch coloured by what the receiver meets
 //! there, a scale bar and north.
 
-use super::canvas::{round_step, text_size, Canvas, GREY_TEXT, INK, TEXT, TITLE, WHITE};
+use super::canvas::{round_step, text_size, Canvas, Dash, GREY_TEXT, INK, TEXT, TITLE, WHITE};
 use super::{legend_route, legend_state, samples, Outcome};
 use crate::error::{Error, Result};
 use crate::replay::link_state::LinkState;
@@ -25,6 +25,12 @@ const BASE: [u8; 3] = [0, 125, 125];
 /// Each route is drawn this far to its own side of its track, pixels (the planned one to the left of the
 /// direction of flight, the shortest to the right), so that where they run together both show.
 const SIDE_PX: f64 = 6.0;
+/// The planner's map where the world flown differs from it (`[world]`): dashed, in a blue-green no
+/// route, state or marker uses.
+const PLANNER_MAP: [u8; 3] = [0, 150, 190];
+const PLANNER_MAP_DASH: Dash = Dash { on: 7.0, off: 5.0 };
+/// The legend's extra line for a world that differs from the planner's map, pixels.
+const WORLD_LEGEND_PX: usize = 56;
 
 /// `pts` moved `by` pixels to the left of the direction of travel (negative: to the right).
 fn offset(pts: &[((f64, f64), LinkState)], by: f64) -> Vec<((f64, f64), LinkState)> {
@@ -61,13 +67,61 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
         .filter_map(|r| o.routes.iter().find(|x| x.route == *r))
         .collect();
     let v = View::new(o, &routes)?;
-    let mut cv = Canvas::new(v.w, TITLE_PX + v.mh + LEGEND_PX);
-    let tallest = s.map.buildings.iter().map(|b| b.z_max).fold(0.0, f64::max);
-    draw_buildings(&mut cv, &v, &s.map.buildings, tallest);
+    let extra = if s.world.is_some() {
+        WORLD_LEGEND_PX
+    } else {
+        0
+    };
+    let mut cv = Canvas::new(v.w, TITLE_PX + v.mh + LEGEND_PX + extra);
+    // The world flown is filled; where it differs from the planner's map, that map is outlined.
+    let buildings = super::profile::flown(o);
+    let tallest = buildings.iter().map(|b| b.z_max).fold(0.0, f64::max);
+    draw_buildings(&mut cv, &v, buildings, tallest);
+    if s.world.is_some() {
+        draw_outlines(
+            &mut cv,
+            &v,
+            &s.map.buildings,
+            PLANNER_MAP,
+            Some(PLANNER_MAP_DASH),
+        );
+    }
     draw_routes(&mut cv, &v, o, &routes);
     draw_markers(&mut cv, &v, f);
     draw_north_and_scale(&mut cv, &v);
     draw_legend(&mut cv, &v, f, &routes, tallest);
+    if let Some(w) = &s.world {
+        let ly = (TITLE_PX + v.mh + LEGEND_PX) as i64 - 8;
+        cv.line(
+            (14.0, ly as f64 + 7.0),
+            (74.0, ly as f64 + 7.0),
+            2.0,
+            PLANNER_MAP,
+            Some(PLANNER_MAP_DASH),
+            0.0,
+        );
+        let ws = &w.summary;
+        cv.text(
+            "DASHED: THE PLANNER'S MAP. FILLED: THE WORLD FLOWN, WHICH DIFFERS FROM IT:",
+            84,
+            ly,
+            TEXT,
+            INK,
+        );
+        cv.text(
+            &format!(
+                "HEIGHT SIGMA {:.1} M, SHIFT SIGMA {:.1} M, {} OF {} BUILDINGS MISSING FROM THE MAP",
+                ws.height_sigma_m,
+                ws.shift_sigma_m,
+                ws.missing.len(),
+                ws.world_buildings
+            ),
+            84,
+            ly + 26,
+            TEXT,
+            INK,
+        );
+    }
     Ok(cv)
 }
 
@@ -95,7 +149,7 @@ impl View {
         let s = &o.scenario;
         let f = &s.file;
         let mut pts: Vec<[f64; 2]> = Vec::new();
-        for b in &s.map.buildings {
+        for b in s.map.buildings.iter().chain(super::profile::flown(o)) {
             let bb = b.footprint.bbox;
             pts.push([bb[0], bb[1]]);
             pts.push([bb[2], bb[3]]);
@@ -172,20 +226,8 @@ fn draw_buildings(cv: &mut Canvas, v: &View, buildings: &[Building], tallest: f6
                 }
             }
         }
-        for ring in &b.footprint.rings {
-            for (k, a) in ring.iter().enumerate() {
-                let c = ring[(k + 1) % ring.len()];
-                cv.line(
-                    v.to_px([a[0], a[1], 0.0]),
-                    v.to_px([c[0], c[1], 0.0]),
-                    1.0,
-                    GREY_TEXT,
-                    None,
-                    0.0,
-                );
-            }
-        }
     }
+    draw_outlines(cv, v, buildings, GREY_TEXT, None);
     if buildings.len() <= MAX_LABELLED_BUILDINGS {
         for b in buildings {
             let bb = b.footprint.bbox;
@@ -281,6 +323,32 @@ fn draw_markers(cv: &mut Canvas, v: &View, f: &ScenarioFile) {
         cv.disc(x, y, 9.0, INK);
         cv.disc(x, y, 6.0, WHITE);
         cv.label(name, x as i64 + dx, y as i64 - 26, TEXT, INK);
+    }
+}
+
+/// The footprints' outlines in `colour` (dashed: continued dash phase along each ring).
+fn draw_outlines(
+    cv: &mut Canvas,
+    v: &View,
+    buildings: &[Building],
+    colour: [u8; 3],
+    dash: Option<Dash>,
+) {
+    for b in buildings {
+        for ring in &b.footprint.rings {
+            let mut phase = 0.0;
+            for (k, a) in ring.iter().enumerate() {
+                let c = ring[(k + 1) % ring.len()];
+                phase = cv.line(
+                    v.to_px([a[0], a[1], 0.0]),
+                    v.to_px([c[0], c[1], 0.0]),
+                    if dash.is_some() { 2.0 } else { 1.0 },
+                    colour,
+                    dash,
+                    phase,
+                );
+            }
+        }
     }
 }
 
