@@ -78,7 +78,8 @@ fn main() {
         pts.len(),
         rayon::current_num_threads()
     );
-    // `CHANNEL_SPEED_ONLY=2d` runs only order 2 with diffraction (for profiling).
+    // `CHANNEL_SPEED_ONLY=2d` runs only order 2 with diffraction, without the exhaustive baseline (for
+    // profiling the culled tracer alone).
     let only_2d = std::env::var("CHANNEL_SPEED_ONLY").is_ok_and(|v| v == "2d");
     for (order, diffraction) in [(1u8, false), (2, false), (2, true)] {
         if only_2d && !(order == 2 && diffraction) {
@@ -113,7 +114,7 @@ fn main() {
         // The same tracer trying every candidate (what `trace` did before culling), on every 10th point.
         let sub: Vec<V3> = pts.iter().step_by(10).copied().collect();
         let mut before = Vec::new();
-        for &tx in &towers {
+        for &tx in towers.iter().filter(|_| !only_2d) {
             let t1 = Instant::now();
             let n: usize = sub
                 .par_iter()
@@ -127,6 +128,9 @@ fn main() {
         }
         before.sort_by(f64::total_cmp);
         rates.sort_by(f64::total_cmp);
+        if before.is_empty() {
+            before.push(f64::NAN);
+        }
         println!(
             "order {order}, diffraction {diffraction}: {:.0} points/s/tower (median of {}; min {:.0}, max {:.0}), \
              {:.1} paths per point, image tree {:.3} s per tower (target >= 20000 points/s/tower at order 2 with diffraction)",
