@@ -10,11 +10,12 @@ use crate::error::{Error, Result};
 use ::channel::RayTracer;
 use navigator::track::TrackRow;
 use num_complex::Complex32;
-use receiver::acquire::{acquire, AcquireConfig};
+use receiver::acquire::{acquire, AcquireConfig, CellReport};
 use receiver::iq::SampleChunk;
 use receiver::synth::{build, lte_source, Awgn, CellSpec, StaticChannel, SynthCell, Synthesizer};
 use receiver::time::Timestamp;
 use receiver::track::buffer::SampleWindow;
+use receiver::track::offline::serve_earliest;
 use receiver::track::{CellTracker, TrackCell, TrackConfig};
 use std::sync::Arc;
 
@@ -89,16 +90,8 @@ fn noise_variance(spec: &CaptureSpec, fs: f64) -> Result<f64> {
     Ok(p / 10f64.powf(spec.snr_db_at_reference / 10.0))
 }
 
-/// Synthesises the capture and runs acquisition and tracking on it; `progress(done, total)` in samples.
-pub fn run_capture(
-    spec: &CaptureSpec,
-    tracer: &Arc<RayTracer>,
-    progress: &(dyn Fn(u64, u64) + Sync),
-) -> Result<CaptureResult> {
-    let started = std::time::Instant::now();
-    let fs = sample_rate(&spec.towers)?;
-    let fft = receiver::synth::capture_fft_size(fs)?;
-    let sfn0 = (spec.t0_s * 100).rem_euclid(1024) as u16;
+/// One synthesised cell per tower, each through its own ray-traced channel to the receiver's track.
+fn synth_cells(spec: &CaptureSpec, tracer: &Arc<RayTracer>, sfn0: u16) -> Result<Vec<SynthCell>> {
     let mut cells = Vec::with_capacity(spec.towers.len());
     for t in &spec.towers {
         let ch = RayChannel::new(
@@ -119,6 +112,47 @@ pub fn run_capture(
             sfn: sfn0,
         });
     }
+    Ok(cells)
+}
+
+/// A tracker for every acquired cell that is one of the towers and has its SFN (the towers' PCIs
+/// tracked, in acquisition order); a cell that is no tower is logged and ignored.
+fn trackers_for(
+    spec: &CaptureSpec,
+    reports: &[CellReport],
+    fs: f64,
+    t0: Timestamp,
+) -> Result<(Vec<CellTracker>, Vec<u16>)> {
+    let cfg = TrackConfig::default();
+    let mut trackers = Vec::new();
+    let mut acquired = Vec::new();
+    for r in reports {
+        if !spec.towers.iter().any(|t| t.pci == r.pci) {
+            tracing::warn!(
+                "replay: acquisition reported PCI {}, which is no tower: ignored",
+                r.pci
+            );
+            continue;
+        }
+        if let Some(tc) = TrackCell::from_acquired(r) {
+            acquired.push(r.pci);
+            trackers.push(CellTracker::new(&cfg, &tc, fs, Some(spec.carrier_hz), t0)?);
+        }
+    }
+    Ok((trackers, acquired))
+}
+
+/// Synthesises the capture and runs acquisition and tracking on it; `progress(done, total)` in samples.
+pub fn run_capture(
+    spec: &CaptureSpec,
+    tracer: &Arc<RayTracer>,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<CaptureResult> {
+    let started = std::time::Instant::now();
+    let fs = sample_rate(&spec.towers)?;
+    let fft = receiver::synth::capture_fft_size(fs)?;
+    let sfn0 = (spec.t0_s * 100).rem_euclid(1024) as u16;
+    let cells = synth_cells(spec, tracer, sfn0)?;
     let total = (spec.duration_s * fs).ceil() as u64;
     let noise = Awgn::new(noise_variance(spec, fs)?, build::noise_seed(spec.seed));
     let mut synth = Synthesizer::new(fs, fft, 0, total, cells, Some(noise))?;
@@ -153,45 +187,15 @@ pub fn run_capture(
     let head = win.slice(0, emitted).unwrap_or(&[]);
     let reports = acquire(head, fs, &acfg)?;
     phases.acquisition_s += clock.elapsed().as_secs_f64();
-    let cfg = TrackConfig::default();
-    let mut trackers = Vec::new();
-    let mut acquired = Vec::new();
-    for r in &reports {
-        if !spec.towers.iter().any(|t| t.pci == r.pci) {
-            tracing::warn!(
-                "replay: acquisition reported PCI {}, which is no tower: ignored",
-                r.pci
-            );
-            continue;
-        }
-        if let Some(tc) = TrackCell::from_acquired(r) {
-            acquired.push(r.pci);
-            trackers.push(CellTracker::new(&cfg, &tc, fs, Some(spec.carrier_hz), t0)?);
-        }
-    }
+    let (mut trackers, acquired) = trackers_for(spec, &reports, fs, t0)?;
     let mut rows = Vec::new();
     let mut eof = false;
     loop {
-        let ready = trackers
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| t.needs().1 <= win.end())
-            .min_by_key(|(_, t)| t.needs().0)
-            .map(|(i, _)| i);
-        if let Some(i) = ready {
-            let (a, _) = trackers[i].needs();
-            let a = a.max(win.start());
-            let clock = std::time::Instant::now();
-            let (epoch, _event) = match win.slice(a, win.end()) {
-                Some(buf) => trackers[i].process_frame(buf, a),
-                None => trackers[i].process_frame(&[], 0),
-            };
+        let clock = std::time::Instant::now();
+        if let Some((epoch, _event)) = serve_earliest(&mut trackers, &mut win) {
             phases.tracking_s += clock.elapsed().as_secs_f64();
             if let Some(e) = epoch {
                 rows.push(crate::pipeline::navigation::track_row(&e));
-            }
-            if let Some(lo) = trackers.iter().map(|t| t.needs().0).min() {
-                win.discard_before(lo);
             }
             continue;
         }

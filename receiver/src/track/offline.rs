@@ -56,20 +56,11 @@ pub fn track_capture<E: From<Error>>(
     let mut rows = 0usize;
     let mut eof = false;
     loop {
-        // Serve the tracker whose next frame starts earliest, so epochs come out in time order.
-        let ready = trackers
-            .iter()
-            .enumerate()
-            .filter(|(_, t)| t.needs().1 <= win.end())
-            .min_by_key(|(_, t)| t.needs().0)
-            .map(|(i, _)| i);
-        if let Some(i) = ready {
-            if let Some(e) = serve(&mut trackers[i], &win) {
+        if let Some((epoch, event)) = serve_earliest(&mut trackers, &mut win) {
+            log_event(event);
+            if let Some(e) = epoch {
                 sink(&e)?;
                 rows += 1;
-            }
-            if let Some(lo) = trackers.iter().map(|t| t.needs().0).min() {
-                win.discard_before(lo);
             }
             continue;
         }
@@ -114,14 +105,33 @@ fn search_start(name: &str, reader: &mut CaptureReader) -> Result<Vec<CellReport
     acquire(&x, info.sample_rate, &acfg).map_err(|e| e.context(name))
 }
 
-/// One frame of tracker `t` from the samples in `win` (none when they have been discarded), with its
-/// lock events logged.
-fn serve(t: &mut CellTracker, win: &SampleWindow) -> Option<Epoch> {
-    let (a, _) = t.needs();
-    let (epoch, event) = match win.slice(a.max(win.start()), win.end()) {
-        Some(buf) => t.process_frame(buf, a.max(win.start())),
+/// Serves the tracker whose next frame starts earliest among those whose frame `win` holds, so epochs
+/// come out in time order, then drops the samples no tracker needs any more. None when no tracker is
+/// ready (more samples are needed, or there is no tracker).
+pub fn serve_earliest(
+    trackers: &mut [CellTracker],
+    win: &mut SampleWindow,
+) -> Option<(Option<Epoch>, Option<LockEvent>)> {
+    let i = trackers
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| t.needs().1 <= win.end())
+        .min_by_key(|(_, t)| t.needs().0)
+        .map(|(i, _)| i)?;
+    let t = &mut trackers[i];
+    let a = t.needs().0.max(win.start());
+    let out = match win.slice(a, win.end()) {
+        Some(buf) => t.process_frame(buf, a),
         None => t.process_frame(&[], 0),
     };
+    if let Some(lo) = trackers.iter().map(|t| t.needs().0).min() {
+        win.discard_before(lo);
+    }
+    Some(out)
+}
+
+/// A lock event in the log: locked at info, loss of lock at warn.
+fn log_event(event: Option<LockEvent>) {
     match event {
         Some(LockEvent::Locked {
             pci,
@@ -137,5 +147,4 @@ fn serve(t: &mut CellTracker, win: &SampleWindow) -> Option<Epoch> {
         }
         None => {}
     }
-    epoch
 }
