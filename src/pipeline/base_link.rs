@@ -427,52 +427,7 @@ pub fn publish(
     );
     loop {
         let now = Instant::now();
-        loop {
-            match listener.accept() {
-                Ok((sock, peer)) => {
-                    if subs.len() >= MAX_SUBSCRIBERS {
-                        tracing::warn!(
-                            "base: subscriber {peer} refused: {MAX_SUBSCRIBERS} already served"
-                        );
-                        continue;
-                    }
-                    if let Err(e) = sock.set_nonblocking(true) {
-                        tracing::warn!("base: subscriber {peer} dropped: {e}");
-                        continue;
-                    }
-                    let _ = sock.set_nodelay(true);
-                    #[cfg(unix)]
-                    let _ =
-                        rustix::net::sockopt::set_socket_send_buffer_size(&sock, SUBSCRIBER_SNDBUF);
-                    tracing::info!("base: subscriber {peer}");
-                    let (own, hs) = match key {
-                        None => (hello.clone(), Handshake::Plain),
-                        Some(_) => (
-                            notice.clone().into_bytes(),
-                            Handshake::Waiting {
-                                since: now,
-                                got: Vec::new(),
-                            },
-                        ),
-                    };
-                    subs.push(Subscriber {
-                        sock,
-                        peer: peer.to_string(),
-                        own,
-                        next: log.first,
-                        partial: 0,
-                        progress: now,
-                        hs,
-                    });
-                }
-                Err(e) if e.kind() == ErrorKind::WouldBlock => break,
-                Err(e) => {
-                    // Per-connection failures (reset before accept, out of descriptors): go on.
-                    tracing::warn!("base: accept: {e}");
-                    break;
-                }
-            }
-        }
+        accept_all(&listener, &mut subs, &log, now, key, (&hello, &notice));
         if ended_at.is_some_and(|t| t.elapsed() >= linger) || stop.load(Ordering::Relaxed) {
             break;
         }
@@ -526,6 +481,63 @@ pub fn publish(
     for s in &mut subs {
         let _ = s.write(&log, key, now);
         let _ = s.sock.flush();
+    }
+}
+
+/// Takes every connection waiting on the listener (up to [`MAX_SUBSCRIBERS`]): a plain link sends its
+/// hello first, a keyed one its `auth_required` notice, and waits for the subscribe line.
+fn accept_all(
+    listener: &TcpListener,
+    subs: &mut Vec<Subscriber>,
+    log: &Log,
+    now: Instant,
+    key: Option<&LinkKey>,
+    (hello, notice): (&[u8], &str),
+) {
+    loop {
+        match listener.accept() {
+            Ok((sock, peer)) => {
+                if subs.len() >= MAX_SUBSCRIBERS {
+                    tracing::warn!(
+                        "base: subscriber {peer} refused: {MAX_SUBSCRIBERS} already served"
+                    );
+                    continue;
+                }
+                if let Err(e) = sock.set_nonblocking(true) {
+                    tracing::warn!("base: subscriber {peer} dropped: {e}");
+                    continue;
+                }
+                let _ = sock.set_nodelay(true);
+                #[cfg(unix)]
+                let _ = rustix::net::sockopt::set_socket_send_buffer_size(&sock, SUBSCRIBER_SNDBUF);
+                tracing::info!("base: subscriber {peer}");
+                let (own, hs) = match key {
+                    None => (hello.to_vec(), Handshake::Plain),
+                    Some(_) => (
+                        notice.as_bytes().to_vec(),
+                        Handshake::Waiting {
+                            since: now,
+                            got: Vec::new(),
+                        },
+                    ),
+                };
+                subs.push(Subscriber {
+                    sock,
+                    peer: peer.to_string(),
+                    own,
+                    next: log.first,
+                    partial: 0,
+                    progress: now,
+                    hs,
+                });
+            }
+            Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+            Err(e) => {
+                // Per-connection failures (reset before accept, out of descriptors): go on.
+                tracing::warn!("base: accept: {e}");
+                break;
+            }
+        }
     }
 }
 
