@@ -251,67 +251,16 @@ fn towers(rng: &mut Rng, p: &CityParams, n: usize, pitch: f64) -> Vec<Tower> {
         .collect()
 }
 
-fn building(rng: &mut Rng, c: [f64; 2], pitch: f64, i: usize) -> Result<(Building, Lot)> {
-    let theta = rng.range([-MAX_ROTATION_RAD, MAX_ROTATION_RAD]);
-    let mut a = pitch * rng.range(HALF_SIZE_SHARE);
-    let mut b = pitch * rng.range(HALF_SIZE_SHARE);
-    // Ridge along the local x axis: make x the long side.
-    if b > a {
-        std::mem::swap(&mut a, &mut b);
-    }
-    let (cs, sn) = (theta.cos(), theta.sin());
-    let room = pitch / 2.0 - STREET_HALF_M;
-    let need = (a * cs.abs() + b * sn.abs()).max(a * sn.abs() + b * cs.abs());
-    if need > room {
-        let f = room / need;
-        a *= f;
-        b *= f;
-    }
-    let top = MIN_HEIGHT_M + (MAX_HEIGHT_M - MIN_HEIGHT_M) * rng.unit().powf(HEIGHT_SKEW);
-    let pick = rng.unit();
-    let slope = rng.range(ROOF_SLOPE);
-    let rise = slope * b;
-    let roof = if top > SLOPED_ROOF_MAX_M || top - rise < MIN_EAVES_M || pick < 0.3 {
-        Roof::Flat
-    } else if pick < 0.65 || a < 1.2 * b {
-        // A hip needs a ridge: a near-square plan gets a gable instead of a pyramid.
-        Roof::Gabled
-    } else {
-        Roof::Hipped
-    };
-    let to_world =
-        |x: f64, y: f64, z: f64| -> V3 { [c[0] + cs * x - sn * y, c[1] + sn * x + cs * y, z] };
-    let corners2 = [[-a, -b], [a, -b], [a, b], [-a, b]];
-    let ring2: Vec<[f64; 2]> = corners2
-        .iter()
-        .map(|q| {
-            let w = to_world(q[0], q[1], 0.0);
-            [w[0], w[1]]
-        })
-        .collect();
-    let footprint = Footprint::new(vec![ring2]).map_err(|e| {
-        Error::invalid(
-            "generated city",
-            format!("building {i}: footprint rejected ({e:?})"),
-        )
-    })?;
-    let id = format!("gen{i}");
-    let e = if roof == Roof::Flat { top } else { top - rise };
-    let lot = Lot {
-        centre: c,
-        half: [a, b],
-        angle_rad: theta,
-        eaves_m: e,
-        top_m: top,
-        roof,
-    };
-    if roof == Roof::Flat {
-        return Ok((
-            Building::prism(id, footprint, 0.0, top, Default::default()),
-            lot,
-        ));
-    }
-    let w = |x: f64, y: f64, z: f64| to_world(x, y, z);
+/// The faces of a building with a sloped roof over the plan [-a, a] x [-b, b] (ridge along x): floor,
+/// walls to the eaves at `e`, and the gabled or hipped roof to the ridge at `top`; `w` takes plan
+/// coordinates and a height to the world.
+fn sloped_polys(
+    roof: Roof,
+    [a, b]: [f64; 2],
+    e: f64,
+    top: f64,
+    w: &dyn Fn(f64, f64, f64) -> V3,
+) -> Vec<RawPolygon> {
     let poly = |r: Vec<V3>| RawPolygon {
         rings: vec![r],
         shell: 0,
@@ -380,6 +329,70 @@ fn building(rng: &mut Rng, c: [f64; 2], pitch: f64, i: usize) -> Result<(Buildin
             }
         }
     }
+    polys
+}
+
+fn building(rng: &mut Rng, c: [f64; 2], pitch: f64, i: usize) -> Result<(Building, Lot)> {
+    let theta = rng.range([-MAX_ROTATION_RAD, MAX_ROTATION_RAD]);
+    let mut a = pitch * rng.range(HALF_SIZE_SHARE);
+    let mut b = pitch * rng.range(HALF_SIZE_SHARE);
+    // Ridge along the local x axis: make x the long side.
+    if b > a {
+        std::mem::swap(&mut a, &mut b);
+    }
+    let (cs, sn) = (theta.cos(), theta.sin());
+    let room = pitch / 2.0 - STREET_HALF_M;
+    let need = (a * cs.abs() + b * sn.abs()).max(a * sn.abs() + b * cs.abs());
+    if need > room {
+        let f = room / need;
+        a *= f;
+        b *= f;
+    }
+    let top = MIN_HEIGHT_M + (MAX_HEIGHT_M - MIN_HEIGHT_M) * rng.unit().powf(HEIGHT_SKEW);
+    let pick = rng.unit();
+    let slope = rng.range(ROOF_SLOPE);
+    let rise = slope * b;
+    let roof = if top > SLOPED_ROOF_MAX_M || top - rise < MIN_EAVES_M || pick < 0.3 {
+        Roof::Flat
+    } else if pick < 0.65 || a < 1.2 * b {
+        // A hip needs a ridge: a near-square plan gets a gable instead of a pyramid.
+        Roof::Gabled
+    } else {
+        Roof::Hipped
+    };
+    let to_world =
+        |x: f64, y: f64, z: f64| -> V3 { [c[0] + cs * x - sn * y, c[1] + sn * x + cs * y, z] };
+    let corners2 = [[-a, -b], [a, -b], [a, b], [-a, b]];
+    let ring2: Vec<[f64; 2]> = corners2
+        .iter()
+        .map(|q| {
+            let w = to_world(q[0], q[1], 0.0);
+            [w[0], w[1]]
+        })
+        .collect();
+    let footprint = Footprint::new(vec![ring2]).map_err(|e| {
+        Error::invalid(
+            "generated city",
+            format!("building {i}: footprint rejected ({e:?})"),
+        )
+    })?;
+    let id = format!("gen{i}");
+    let e = if roof == Roof::Flat { top } else { top - rise };
+    let lot = Lot {
+        centre: c,
+        half: [a, b],
+        angle_rad: theta,
+        eaves_m: e,
+        top_m: top,
+        roof,
+    };
+    if roof == Roof::Flat {
+        return Ok((
+            Building::prism(id, footprint, 0.0, top, Default::default()),
+            lot,
+        ));
+    }
+    let polys = sloped_polys(roof, [a, b], e, top, &to_world);
     let mesh = Mesh::new(polys).0.ok_or_else(|| {
         Error::invalid(
             "generated city",
