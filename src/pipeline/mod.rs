@@ -673,6 +673,69 @@ fn acquisition_thread<'scope, 'env>(
     cells_found: &Mutex<Vec<CellReport>>,
 ) -> Result<()> {
     let fs = info.sample_rate;
+    let Some((mut cells, reports, mut collected, t0)) = search(cfg, info, &rx)? else {
+        tracing::warn!("{}: no cell to track", info.name);
+        let _ = nav_tx.send(NavMsg::Cells(0));
+        return Ok(());
+    };
+    if cfg.live_start {
+        let skipped = start_live(&mut cells, &mut collected, &rx, fs);
+        Stats::add(&stats.skipped_samples, skipped);
+        tracing::info!(
+            "{}: live start: tracking from the newest samples, {skipped} samples queued during \
+             acquisition skipped",
+            info.name
+        );
+    }
+    if let Ok(mut c) = cells_found.lock() {
+        *c = reports;
+    }
+    Stats::add(&stats.cells, cells.len() as u64);
+    let _ = nav_tx.send(NavMsg::Cells(cells.len()));
+    let mut txs = Vec::new();
+    let mut handles = Vec::new();
+    let n_cells = cells.len() as u64;
+    for (i, cell) in cells.iter().enumerate() {
+        let stage = TrackingStage::new(&cfg.track, cell, fs, info.center_frequency, t0)
+            .map_err(|e| Error::Invalid(format!("{}: PCI {}: {e}", info.name, cell.pci)))?;
+        let (tx, crx) = bounded::<Feed>(cap);
+        txs.push(tx);
+        let ntx = nav_tx.clone();
+        let name = info.name.clone();
+        handles.push((
+            cell.pci,
+            s.spawn(move || cell_thread(i, n_cells, stage, crx, ntx, stats, &name)),
+        ));
+    }
+    drop(nav_tx);
+    fan_out(fs, collected, &rx, &txs);
+    drop(txs);
+    let mut err = None;
+    for (pci, h) in handles {
+        if h.join().is_err() && err.is_none() {
+            err = Some(panicked(&format!("tracking (PCI {pci})")));
+        }
+    }
+    err.map_or(Ok(()), Err)
+}
+
+/// What acquisition found: the cells to track, their reports, the chunks collected meanwhile and the
+/// time of sample 0 (from the config or the first chunk).
+type Found = (
+    Vec<receiver::track::TrackCell>,
+    Vec<CellReport>,
+    Vec<Arc<Arrived>>,
+    Timestamp,
+);
+
+/// Runs acquisition on the stream until it finds cells (searching window after window), or on what
+/// there is when the stream ends first. None: no cell.
+fn search(
+    cfg: &Config,
+    info: &receiver::source::StreamInfo,
+    rx: &Queue<'_>,
+) -> Result<Option<Found>> {
+    let fs = info.sample_rate;
     let mut stage = AcquisitionStage::new(&cfg.acquire, fs, &info.name)?;
     let mut t0: Option<Timestamp> = cfg.start_time;
     let mut out: Option<AcqOutput> = None;
@@ -698,54 +761,21 @@ fn acquisition_thread<'scope, 'env>(
     }
     if out.is_none() {
         // The stream ended while collecting: search what there is.
-        match stage.finish()? {
-            found @ AcqOutput::Cells { .. } => out = Some(found),
-            _ => {
-                tracing::warn!("{}: no cell to track", info.name);
-                let _ = nav_tx.send(NavMsg::Cells(0));
-                return Ok(());
-            }
-        }
+        out = Some(stage.finish()?);
     }
-    let Some(AcqOutput::Cells {
-        mut cells,
-        reports,
-        mut collected,
-    }) = out
-    else {
-        return Ok(());
-    };
-    if cfg.live_start {
-        let skipped = start_live(&mut cells, &mut collected, &rx, fs);
-        Stats::add(&stats.skipped_samples, skipped);
-        tracing::info!(
-            "{}: live start: tracking from the newest samples, {skipped} samples queued during \
-             acquisition skipped",
-            info.name
-        );
-    }
-    let t0 = t0.unwrap_or_default();
-    if let Ok(mut c) = cells_found.lock() {
-        *c = reports;
-    }
-    Stats::add(&stats.cells, cells.len() as u64);
-    let _ = nav_tx.send(NavMsg::Cells(cells.len()));
-    let mut txs = Vec::new();
-    let mut handles = Vec::new();
-    let n_cells = cells.len() as u64;
-    for (i, cell) in cells.iter().enumerate() {
-        let stage = TrackingStage::new(&cfg.track, cell, fs, info.center_frequency, t0)
-            .map_err(|e| Error::Invalid(format!("{}: PCI {}: {e}", info.name, cell.pci)))?;
-        let (tx, crx) = bounded::<Feed>(cap);
-        txs.push(tx);
-        let ntx = nav_tx.clone();
-        let name = info.name.clone();
-        handles.push((
-            cell.pci,
-            s.spawn(move || cell_thread(i, n_cells, stage, crx, ntx, stats, &name)),
-        ));
-    }
-    drop(nav_tx);
+    Ok(match out {
+        Some(AcqOutput::Cells {
+            cells,
+            reports,
+            collected,
+        }) => Some((cells, reports, collected, t0.unwrap_or_default())),
+        _ => None,
+    })
+}
+
+/// Feeds every chunk, the collected ones first, to every cell's tracker through one shared window,
+/// until the stream ends or a tracker is gone.
+fn fan_out(fs: f64, collected: Vec<Arc<Arrived>>, rx: &Queue<'_>, txs: &[Sender<Feed>]) {
     let frame = (FRAME_S * fs).ceil() as usize;
     let mut shared = SharedWindow::new(
         SEGMENT_FRAMES as usize * frame,
@@ -766,7 +796,7 @@ fn acquisition_thread<'scope, 'env>(
         // A tracker gone (it panicked, or navigation ended) ends the run: the stages flush and the
         // error is reported, rather than the others running on without it.
         let mut all = true;
-        for tx in &txs {
+        for tx in txs {
             all &= tx.send(feed.clone()).is_ok();
         }
         all
@@ -782,14 +812,6 @@ fn acquisition_thread<'scope, 'env>(
             }
         }
     }
-    drop(txs);
-    let mut err = None;
-    for (pci, h) in handles {
-        if h.join().is_err() && err.is_none() {
-            err = Some(panicked(&format!("tracking (PCI {pci})")));
-        }
-    }
-    err.map_or(Ok(()), Err)
 }
 
 /// Live start: keeps only the newest chunk of those collected and queued while the window was
