@@ -173,24 +173,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let model = cfg.validate()?;
     let day = a.nmea_date.as_deref().map(day_from_date).transpose()?;
 
-    let gnss_file = io::read_gnss_meta(&a.gnss, frame.as_ref(), day)?;
-    if let Some(c) = &gnss_file.nmea {
-        if c.bad_checksum + c.malformed > 0 {
-            tracing::warn!(
-                "{}: {} NMEA sentences with a bad checksum and {} malformed, skipped",
-                a.gnss.display(),
-                c.bad_checksum,
-                c.malformed
-            );
-        }
-    }
-    let satellites: Vec<(f64, u8)> = gnss_file
-        .fixes
-        .iter()
-        .zip(&gnss_file.satellites)
-        .filter_map(|(f, s)| s.map(|n| (f.t_s, n)))
-        .collect();
-    let gnss = gnss_file.fixes;
+    let (gnss_file, satellites) = read_gnss(&a, frame.as_ref(), day)?;
+    let gnss = &gnss_file.fixes;
     let uav = read_pseudoranges(&a.uav)?;
     let base = read_pseudoranges(&a.base)?;
     let towers = io::read_towers(&a.towers, frame.as_ref())?;
@@ -209,7 +193,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 
     let run = navigate(
         &Inputs {
-            gnss: &gnss,
+            gnss,
             uav: &uav,
             base: &base,
             towers: &towers,
@@ -224,17 +208,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let c = &run.counters;
     write(&a.out, &export::nav_csv(&run.epochs))?;
 
-    let smoothed: Option<Vec<NavEpoch>> = if a.smooth {
-        smoother::rts(&run).map(|s| {
-            run.epochs
-                .iter()
-                .zip(s)
-                .map(|(e, (x, p))| NavEpoch { x, p, ..e.clone() })
-                .collect()
-        })
-    } else {
-        None
-    };
+    let smoothed = a.smooth.then(|| smoothed(&run)).flatten();
     if let (Some(s), false) = (&smoothed, a.out.as_os_str() == "-") {
         write(&sibling(&a.out, "smoothed.csv"), &export::nav_csv(s))?;
     }
@@ -283,6 +257,44 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         )?;
     }
     Ok(())
+}
+
+/// The GNSS fixes of `--gnss` (a bad NMEA sentence is counted and skipped, with one warning) and the
+/// satellites in use at each fix that gives them.
+fn read_gnss(
+    a: &Args,
+    frame: Option<&EnuFrame>,
+    day: Option<i64>,
+) -> anyhow::Result<(io::GnssFile, Vec<(f64, u8)>)> {
+    let gnss_file = io::read_gnss_meta(&a.gnss, frame, day)?;
+    if let Some(c) = &gnss_file.nmea {
+        if c.bad_checksum + c.malformed > 0 {
+            tracing::warn!(
+                "{}: {} NMEA sentences with a bad checksum and {} malformed, skipped",
+                a.gnss.display(),
+                c.bad_checksum,
+                c.malformed
+            );
+        }
+    }
+    let satellites: Vec<(f64, u8)> = gnss_file
+        .fixes
+        .iter()
+        .zip(&gnss_file.satellites)
+        .filter_map(|(f, s)| s.map(|n| (f.t_s, n)))
+        .collect();
+    Ok((gnss_file, satellites))
+}
+
+/// The run's epochs with the RTS smoother's states (None when the run cannot be smoothed).
+fn smoothed(run: &navigator::navigate::NavRun) -> Option<Vec<NavEpoch>> {
+    smoother::rts(run).map(|s| {
+        run.epochs
+            .iter()
+            .zip(s)
+            .map(|(e, (x, p))| NavEpoch { x, p, ..e.clone() })
+            .collect()
+    })
 }
 
 /// The filter's configuration: `--config`, else the default, with the flags' overrides.
