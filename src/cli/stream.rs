@@ -5,7 +5,7 @@
 use anyhow::Context;
 use cellnav::pipeline::base_auth::{LinkKey, REPLAY_WINDOW_S};
 use cellnav::pipeline::{self, sink::CsvSink, BaseInput, BaseSubscription, Config, NavSetup};
-use geodesy::{EnuFrame, Geodetic};
+use geodesy::EnuFrame;
 use navigator::model::{FilterConfig, OffTablePolicy};
 use navigator::online::OnlineNavigator;
 use navigator::{io, track::TrackRow};
@@ -273,6 +273,73 @@ fn base_rows(path: &Path) -> anyhow::Result<Vec<TrackRow>> {
     Ok(epochs.iter().map(pipeline::navigation::track_row).collect())
 }
 
+/// The fixes of a GNSS file (with the satellites at each), or a live source (its fixes come while
+/// streaming; lat/lon, so a frame is needed).
+#[allow(clippy::type_complexity)]
+fn gnss_input(
+    spec: cellnav::flight::gnss_spec::GnssSpec,
+    gnss: &str,
+    frame: Option<&EnuFrame>,
+    day: Option<i64>,
+) -> anyhow::Result<(
+    Vec<navigator::ekf::GnssFix>,
+    Vec<(f64, u8)>,
+    Option<cellnav::flight::gnss_spec::GnssSpec>,
+)> {
+    Ok(match spec {
+        cellnav::flight::gnss_spec::GnssSpec::File(p) => {
+            let g = io::read_gnss_meta(&p, frame, day)?;
+            if g.fixes.is_empty() {
+                anyhow::bail!(
+                    "{}: no GNSS fix: the filter initialises from the first one",
+                    p.display()
+                );
+            }
+            let sats = g
+                .fixes
+                .iter()
+                .zip(&g.satellites)
+                .filter_map(|(f, s)| s.map(|n| (f.t_s, n)))
+                .collect();
+            (g.fixes, sats, None)
+        }
+        live => {
+            if frame.is_none() {
+                anyhow::bail!("--gnss {gnss}: live fixes are lat/lon: give --origin or --frame");
+            }
+            (Vec::new(), Vec::new(), Some(live))
+        }
+    })
+}
+
+/// `--base`: a `tcp://` link (with `--base-key-file`, authenticated) or a file of base rows.
+fn base_input(a: &Args, base: &str, has_base_position: bool) -> anyhow::Result<BaseInput> {
+    let key = a
+        .base_key_file
+        .as_deref()
+        .map(|p| LinkKey::from_file(p).context("--base-key-file"))
+        .transpose()?;
+    if key.is_some() && !base.starts_with("tcp://") {
+        anyhow::bail!("--base-key-file is for a tcp:// base link; --base {base:?} is a file");
+    }
+    Ok(if let Some(hp) = base.strip_prefix("tcp://") {
+        SourceSpec::parse(base).with_context(|| "--base".to_string())?;
+        BaseInput::Tcp(BaseSubscription {
+            hostport: hp.trim_end_matches('/').to_string(),
+            policy: TcpPolicy::default(),
+            key,
+            window_s: REPLAY_WINDOW_S,
+        })
+    } else if base.contains("://") {
+        anyhow::bail!("--base {base:?}: expected tcp://HOST:PORT or a file");
+    } else {
+        if !has_base_position {
+            anyhow::bail!("--base {base}: a base file needs --base-position x,y,z");
+        }
+        BaseInput::Rows(base_rows(Path::new(base))?)
+    })
+}
+
 fn nav_setup(a: &Args) -> anyhow::Result<Option<Nav>> {
     if a.out.is_none() {
         for (set, flag) in [
@@ -289,19 +356,7 @@ fn nav_setup(a: &Args) -> anyhow::Result<Option<Nav>> {
     let (Some(gnss), Some(towers), Some(base)) = (&a.gnss, &a.towers, &a.base) else {
         anyhow::bail!("--out (navigation) needs --gnss, --towers and --base");
     };
-    let origin_frame = a
-        .origin
-        .as_deref()
-        .map(|s| {
-            super::numbers::floats::<3>(s, "--origin").map(|[lat, lon, alt]| {
-                EnuFrame::new(Geodetic {
-                    lat_deg: lat,
-                    lon_deg: lon,
-                    alt_m: alt,
-                })
-            })
-        })
-        .transpose()?;
+    let origin_frame = super::numbers::origin(a.origin.as_deref())?.map(EnuFrame::new);
     let frame = super::flight_args::frame(origin_frame, a.frame.as_deref())?;
     let mut cfg = match &a.config {
         Some(p) => serde_json::from_str::<FilterConfig>(&io::read_text(p)?)
@@ -324,30 +379,7 @@ fn nav_setup(a: &Args) -> anyhow::Result<Option<Nav>> {
         .as_deref()
         .map(super::navigate::day_from_date)
         .transpose()?;
-    let (gnss, satellites, live) = match spec {
-        cellnav::flight::gnss_spec::GnssSpec::File(p) => {
-            let g = io::read_gnss_meta(&p, frame.as_ref(), day)?;
-            if g.fixes.is_empty() {
-                anyhow::bail!(
-                    "{}: no GNSS fix: the filter initialises from the first one",
-                    p.display()
-                );
-            }
-            let sats = g
-                .fixes
-                .iter()
-                .zip(&g.satellites)
-                .filter_map(|(f, s)| s.map(|n| (f.t_s, n)))
-                .collect();
-            (g.fixes, sats, None)
-        }
-        live => {
-            if frame.is_none() {
-                anyhow::bail!("--gnss {gnss}: live fixes are lat/lon: give --origin or --frame");
-            }
-            (Vec::new(), Vec::new(), Some(live))
-        }
-    };
+    let (gnss, satellites, live) = gnss_input(spec, gnss, frame.as_ref(), day)?;
     let towers = io::read_towers(towers, frame.as_ref())?;
     let table = a.table.as_deref().map(io::read_table).transpose()?;
     let base_clock = a.base_clock_m.unwrap_or(0.0);
@@ -359,30 +391,7 @@ fn nav_setup(a: &Args) -> anyhow::Result<Option<Nav>> {
         .as_deref()
         .map(|s| super::numbers::floats::<3>(s, "--base-position"))
         .transpose()?;
-    let key = a
-        .base_key_file
-        .as_deref()
-        .map(|p| LinkKey::from_file(p).context("--base-key-file"))
-        .transpose()?;
-    if key.is_some() && !base.starts_with("tcp://") {
-        anyhow::bail!("--base-key-file is for a tcp:// base link; --base {base:?} is a file");
-    }
-    let input = if let Some(hp) = base.strip_prefix("tcp://") {
-        SourceSpec::parse(base).with_context(|| "--base".to_string())?;
-        BaseInput::Tcp(BaseSubscription {
-            hostport: hp.trim_end_matches('/').to_string(),
-            policy: TcpPolicy::default(),
-            key,
-            window_s: REPLAY_WINDOW_S,
-        })
-    } else if base.contains("://") {
-        anyhow::bail!("--base {base:?}: expected tcp://HOST:PORT or a file");
-    } else {
-        if base_pos.is_none() {
-            anyhow::bail!("--base {base}: a base file needs --base-position x,y,z");
-        }
-        BaseInput::Rows(base_rows(Path::new(base))?)
-    };
+    let input = base_input(a, base, base_pos.is_some())?;
     let navigator = OnlineNavigator::new(
         model,
         towers,
