@@ -143,7 +143,29 @@ pub fn write_png(
         cv.dot(sx as i64, sy as i64, 5, START);
         cv.dot(ex as i64, ey as i64, 5, TARGET);
     }
-    // Legend: a separator, the items, then the altitude and a scale bar.
+    let z = g.min[2] + g.res * k as f64;
+    draw_legend(
+        &mut cv,
+        &legend,
+        (h, per_row, item_w, legend_rows),
+        z,
+        scale_bar_m(wm),
+        ppm,
+    );
+    encode(path, &cv)
+}
+
+/// Legend: a separator under the map (`h` pixels high), the items (`per_row` of `item_w` pixels a row,
+/// `rows` rows with the last for the slice), then the slice's altitude and a scale bar of `bar_m`.
+fn draw_legend(
+    cv: &mut Canvas,
+    legend: &[(&str, [u8; 3])],
+    (h, per_row, item_w, legend_rows): (usize, usize, usize, usize),
+    z: f64,
+    bar_m: f64,
+    ppm: f64,
+) {
+    let w = cv.w;
     for x in 0..w {
         cv.set(x as i64, h as i64, INK);
     }
@@ -167,8 +189,6 @@ pub fn write_png(
         cv.text(label, x + 30, y, INK);
     }
     let y = (h + 8 + (legend_rows - 1) * LEGEND_ROW_PX) as i64;
-    let z = g.min[2] + g.res * k as f64;
-    let bar_m = scale_bar_m(wm);
     let bar_px = (bar_m * ppm) as i64;
     cv.text(&format!("SLICE AT {z:.0} M"), 6, y, INK);
     let bx = (font::text_width("SLICE AT 0000 M") as i64) * TEXT_SCALE + 30;
@@ -179,9 +199,12 @@ pub fn write_png(
         INK,
     );
     cv.text(&format!("{bar_m:.0} M"), bx + bar_px + 8, y, INK);
-    let h = total_h;
+}
+
+/// The canvas as an 8-bit RGB PNG at `path`.
+fn encode(path: &Path, cv: &Canvas) -> Result<()> {
     let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w as u32, h as u32);
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), cv.w as u32, cv.h as u32);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     let mut wr = enc
