@@ -150,6 +150,71 @@ pub struct SkyConfig<'a> {
     pub reflections: bool,
 }
 
+/// The sky over the site and one fix's work buffers: the observer (ECEF), its ENU axes, the
+/// satellites' positions, the ones received with their errors, and the tracer's paths.
+struct Sky {
+    obs: V3,
+    enu: [V3; 3],
+    sats: Vec<V3>,
+    used: Vec<(V3, f64)>,
+    errors: Vec<f64>,
+    paths: Vec<::channel::RayPath>,
+}
+
+impl Sky {
+    /// The fix at UNIX time `t_abs` and position `p` under the map: the satellites above the mask,
+    /// those received (in line of sight, or by reflection with `cfg.reflections`) and the fix's
+    /// geometry, offset by the received ones' errors.
+    fn fix(&mut self, cfg: &SkyConfig, tracer: &RayTracer, t_abs: f64, p: V3) -> FixGeometry {
+        self.sats.clear();
+        for c in cfg.constellations {
+            c.positions(t_abs, &mut self.sats);
+        }
+        // Directions (ENU unit vectors) and elevations of the satellites above the mask.
+        let all: Vec<(V3, f64)> = self
+            .sats
+            .iter()
+            .filter_map(|s| {
+                let d = [s[0] - self.obs[0], s[1] - self.obs[1], s[2] - self.obs[2]];
+                let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                let e = [
+                    dot3(self.enu[0], d) / l,
+                    dot3(self.enu[1], d) / l,
+                    dot3(self.enu[2], d) / l,
+                ];
+                let el = e[2].asin();
+                (el >= ELEVATION_MASK_DEG.to_radians()).then_some((e, el))
+            })
+            .collect();
+        self.used.clear();
+        self.errors.clear();
+        let mut nlos = 0;
+        for &(e, el) in &all {
+            let far = [
+                p[0] + SKY_RAY_M * e[0],
+                p[1] + SKY_RAY_M * e[1],
+                p[2] + SKY_RAY_M * e[2],
+            ];
+            let seen = if cfg.reflections {
+                observe(tracer, far, p, e, &mut self.paths)
+            } else {
+                (!tracer.segment_blocked(p, far)).then_some((0.0, false))
+            };
+            if let Some((err, is_nlos)) = seen {
+                self.used.push((e, el));
+                self.errors.push(err);
+                nlos += usize::from(is_nlos);
+            }
+        }
+        let mut g = FixGeometry::from_sky(cfg, &all, &self.used, t_abs, p);
+        if g.chol.is_some() {
+            g.bias = fix_offset(&self.used, &self.errors);
+            g.nlos = nlos;
+        }
+        g
+    }
+}
+
 impl GnssTrack {
     /// The geometry of every fix of `traj` at `rate_hz` over its duration; `t0_s` is the UNIX time of t = 0.
     pub fn new(cfg: &SkyConfig, traj: &Trajectory, t0_s: f64, tracer: &RayTracer) -> GnssTrack {
@@ -159,13 +224,15 @@ impl GnssTrack {
             lon_deg: cfg.site.1,
             alt_m: 0.0,
         };
-        let obs = geodetic_to_ecef(site);
-        let enu = enu_rows(cfg.site.0, cfg.site.1);
+        let mut sky = Sky {
+            obs: geodetic_to_ecef(site),
+            enu: enu_rows(cfg.site.0, cfg.site.1),
+            sats: Vec::new(),
+            used: Vec::new(),
+            errors: Vec::new(),
+            paths: Vec::new(),
+        };
         let open = FixGeometry::open(cfg);
-        let mut sats = Vec::new();
-        let mut used = Vec::new();
-        let mut errors = Vec::new();
-        let mut paths = Vec::new();
         let (mut sum_nlos, mut sum_b2, mut max_b) = (0usize, 0.0, 0.0f64);
         let (mut outages, mut sum_sats, mut min_sats, mut sum_ratio, mut fixes_out) =
             (0, 0usize, usize::MAX, 0.0, 0usize);
@@ -180,53 +247,10 @@ impl GnssTrack {
                         ..open
                     },
                     SkyModel::Map => {
-                        sats.clear();
-                        for c in cfg.constellations {
-                            c.positions(t0_s + t, &mut sats);
-                        }
-                        // Directions (ENU unit vectors) and elevations of the satellites above the mask.
-                        let all: Vec<(V3, f64)> = sats
-                            .iter()
-                            .filter_map(|s| {
-                                let d = [s[0] - obs[0], s[1] - obs[1], s[2] - obs[2]];
-                                let l = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                                let e = [
-                                    dot3(enu[0], d) / l,
-                                    dot3(enu[1], d) / l,
-                                    dot3(enu[2], d) / l,
-                                ];
-                                let el = e[2].asin();
-                                (el >= ELEVATION_MASK_DEG.to_radians()).then_some((e, el))
-                            })
-                            .collect();
-                        used.clear();
-                        errors.clear();
-                        let mut nlos = 0;
-                        for &(e, el) in &all {
-                            let far = [
-                                p[0] + SKY_RAY_M * e[0],
-                                p[1] + SKY_RAY_M * e[1],
-                                p[2] + SKY_RAY_M * e[2],
-                            ];
-                            let seen = if cfg.reflections {
-                                observe(tracer, far, p, e, &mut paths)
-                            } else {
-                                (!tracer.segment_blocked(p, far)).then_some((0.0, false))
-                            };
-                            if let Some((err, is_nlos)) = seen {
-                                used.push((e, el));
-                                errors.push(err);
-                                nlos += usize::from(is_nlos);
-                            }
-                        }
-                        let mut g = FixGeometry::from_sky(cfg, &all, &used, t0_s + t, p);
+                        let g = sky.fix(cfg, tracer, t0_s + t, p);
                         if g.chol.is_some() {
-                            g.bias = fix_offset(&used, &errors);
-                            g.nlos = nlos;
-                        }
-                        if g.chol.is_some() {
-                            sum_sats += used.len();
-                            min_sats = min_sats.min(used.len());
+                            sum_sats += sky.used.len();
+                            min_sats = min_sats.min(sky.used.len());
                         }
                         g
                     }
