@@ -198,8 +198,8 @@ fn norm3(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
-/// Runs the simulation.
-pub fn simulate(cfg: &SimConfig) -> Result<Vec<SimEpoch>> {
+/// Checks the configuration; returns the flight's duration, s.
+fn check_config(cfg: &SimConfig) -> Result<f64> {
     check(
         "dt_s must be a positive multiple of 10 ms",
         cfg.dt_s > 0.0 && ((cfg.dt_s / 0.01).round() * 0.01 - cfg.dt_s).abs() < 1e-9,
@@ -217,7 +217,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<Vec<SimEpoch>> {
         .iter()
         .all(|v| v.is_finite() && *v >= 0.0),
     )?;
-    let duration = match &cfg.trajectory {
+    Ok(match &cfg.trajectory {
         Trajectory::Waypoints { points, speed_mps } => {
             check(
                 "at least 2 waypoints and a positive speed",
@@ -229,10 +229,55 @@ pub fn simulate(cfg: &SimConfig) -> Result<Vec<SimEpoch>> {
             check("positive duration", *duration_s > 0.0)?;
             *duration_s
         }
-    };
+    })
+}
+
+/// One epoch's UAV and base rows for every tower at time `t` with the state `x`: ranges plus clocks,
+/// the biases in force, and white noise of sigma_cell.
+fn tower_rows(
+    cfg: &SimConfig,
+    rng: &mut Xoshiro256PlusPlus,
+    t: f64,
+    sfn: u16,
+    x: &State,
+) -> (Vec<TrackRow>, Vec<TrackRow>) {
+    let sigma_cell = cfg.sigma_cell2_m2.sqrt();
+    let r = [x[0], x[1], x[2]];
+    let mut uav = Vec::with_capacity(cfg.towers.len());
+    let mut base = Vec::with_capacity(cfg.towers.len());
+    for tw in &cfg.towers {
+        let bias: f64 = cfg
+            .biases
+            .iter()
+            .filter(|b| b.pci == tw.pci && t >= b.from_s)
+            .map(|b| b.bias_m)
+            .sum();
+        let tower_clock_m = C * tw.clock_offset_s;
+        let rho_u = norm3(r, tw.pos_m) + x[CLK] - tower_clock_m + sigma_cell * gauss(rng) + bias;
+        let rho_b = norm3(cfg.base_m, tw.pos_m) + cfg.base_clock_m - tower_clock_m
+            + sigma_cell * gauss(rng);
+        let row = |rho: f64| TrackRow {
+            t_s: t,
+            pci: tw.pci,
+            sfn,
+            frame_start_sample: 0.0,
+            pseudorange_m: wrap_range_m(rho),
+            doppler_hz: 0.0,
+            cn0_dbhz: 45.0,
+            locked: true,
+            sigma_m: sigma_cell,
+        };
+        uav.push(row(rho_u));
+        base.push(row(rho_b));
+    }
+    (uav, base)
+}
+
+/// Runs the simulation.
+pub fn simulate(cfg: &SimConfig) -> Result<Vec<SimEpoch>> {
+    let duration = check_config(cfg)?;
     let n_epochs = (duration / cfg.dt_s).floor() as usize + 1;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(cfg.seed);
-    let sigma_cell = cfg.sigma_cell2_m2.sqrt();
     let (s_clk, s_drift) = (C * C * cfg.s_wdt_s, C * C * cfg.s_wdtdot_per_s);
     let mut x = State::zeros();
     match &cfg.trajectory {
@@ -280,34 +325,7 @@ pub fn simulate(cfg: &SimConfig) -> Result<Vec<SimEpoch>> {
         }
         let r = [x[0], x[1], x[2]];
         let sfn = (frame0 + k as i64 * frames_per_epoch).rem_euclid(1024) as u16;
-        let mut uav = Vec::with_capacity(cfg.towers.len());
-        let mut base = Vec::with_capacity(cfg.towers.len());
-        for tw in &cfg.towers {
-            let bias: f64 = cfg
-                .biases
-                .iter()
-                .filter(|b| b.pci == tw.pci && t >= b.from_s)
-                .map(|b| b.bias_m)
-                .sum();
-            let tower_clock_m = C * tw.clock_offset_s;
-            let rho_u =
-                norm3(r, tw.pos_m) + x[CLK] - tower_clock_m + sigma_cell * gauss(&mut rng) + bias;
-            let rho_b = norm3(cfg.base_m, tw.pos_m) + cfg.base_clock_m - tower_clock_m
-                + sigma_cell * gauss(&mut rng);
-            let row = |rho: f64| TrackRow {
-                t_s: t,
-                pci: tw.pci,
-                sfn,
-                frame_start_sample: 0.0,
-                pseudorange_m: wrap_range_m(rho),
-                doppler_hz: 0.0,
-                cn0_dbhz: 45.0,
-                locked: true,
-                sigma_m: sigma_cell,
-            };
-            uav.push(row(rho_u));
-            base.push(row(rho_b));
-        }
+        let (uav, base) = tower_rows(cfg, &mut rng, t, sfn, &x);
         let in_outage = cfg.gnss_outages.iter().any(|(a, b)| t >= *a && t < *b);
         let gnss = (k % cfg.gnss_every == 0 && !in_outage).then(|| GnssFix {
             t_s: t,
