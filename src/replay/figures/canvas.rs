@@ -122,6 +122,32 @@ impl Canvas {
     }
 
     /// `text` centred on x.
+    /// Ticks and their labels left of a vertical axis at column `x0`: values `lo`, `lo + step`, ... up
+    /// to `hi`, each at row `y(v)`.
+    pub fn y_ticks(&mut self, x0: i64, (lo, hi, step): (f64, f64, f64), y: impl Fn(f64) -> f64) {
+        let mut v = lo;
+        while v <= hi + 1e-9 {
+            let py = y(v) as i64;
+            self.fill(x0 - 6, py, x0, py, INK);
+            let t = tick_label(v, step);
+            let (tw, _) = text_size(&t, TEXT);
+            self.text(&t, x0 - 10 - tw, py - 7, TEXT, INK);
+            v += step;
+        }
+    }
+
+    /// Ticks and their labels under a horizontal axis at row `y0`: values `lo`, `lo + step`, ... up to
+    /// `hi`, each at column `x(v)`.
+    pub fn x_ticks(&mut self, y0: i64, (lo, hi, step): (f64, f64, f64), x: impl Fn(f64) -> f64) {
+        let mut v = lo;
+        while v <= hi + 1e-9 {
+            let px = x(v) as i64;
+            self.fill(px, y0, px, y0 + 6, INK);
+            self.text_centred(&tick_label(v, step), px, y0 + 10, TEXT, INK);
+            v += step;
+        }
+    }
+
     pub fn text_centred(&mut self, t: &str, x: i64, y: i64, scale: i64, c: Rgb) {
         let (w, _) = text_size(t, scale);
         self.text(t, x - w / 2, y, scale, c);

@@ -2,7 +2,7 @@
 //! their +-3 sigma, on a background shaded by what the receiver met at that time; both routes on the
 //! same scales.
 
-use super::canvas::{round_step, text_size, tick_label, Canvas, Dash, GREY_TEXT, INK, TEXT, TITLE};
+use super::canvas::{round_step, Canvas, Dash, GREY_TEXT, INK, TEXT, TITLE};
 use super::Outcome;
 use crate::error::Result;
 use crate::replay::link_state::LinkState;
@@ -163,28 +163,8 @@ fn panel(cv: &mut Canvas, sc: &Scales, r: &RouteOutcome, run: &RouteRun, k: usiz
     let (x1, ybot) = to_px(t_max, -e_max);
     let (_, yz) = to_px(0.0, 0.0);
     cv.fill(x0 as i64, yz as i64, x1 as i64, yz as i64, GREY_TEXT);
-    let mut e = -e_max;
-    while e <= e_max + 1e-9 {
-        let (_, y) = to_px(0.0, e);
-        cv.fill(x0 as i64 - 6, y as i64, x0 as i64, y as i64, INK);
-        let t = tick_label(e, e_step);
-        let (tw, _) = text_size(&t, TEXT);
-        cv.text(&t, x0 as i64 - 10 - tw, y as i64 - 7, TEXT, INK);
-        e += e_step;
-    }
-    let mut t = 0.0;
-    while t <= t_max + 1e-9 {
-        let (x, _) = to_px(t, 0.0);
-        cv.fill(x as i64, ybot as i64, x as i64, ybot as i64 + 6, INK);
-        cv.text_centred(
-            &tick_label(t, t_step),
-            x as i64,
-            ybot as i64 + 10,
-            TEXT,
-            INK,
-        );
-        t += t_step;
-    }
+    cv.y_ticks(x0 as i64, (-e_max, e_max, e_step), |e| to_px(0.0, e).1);
+    cv.x_ticks(ybot as i64, (0.0, t_max, t_step), |t| to_px(t, 0.0).0);
     cv.text_centred(
         "TIME SINCE THE HOVER ENDED (S)",
         (LEFT + 0.5 * pw) as i64,

@@ -1,7 +1,7 @@
 //! The side profiles: per route, altitude against distance along it, with the buildings beneath it
 //! and each stretch coloured by what the receiver meets there (the same colours as the top view).
 
-use super::canvas::{round_step, text_size, tick_label, Canvas, GREY_TEXT, INK, TEXT, TITLE};
+use super::canvas::{round_step, text_size, Canvas, GREY_TEXT, INK, TEXT, TITLE};
 use super::{legend_route, legend_state, samples, Outcome};
 use crate::error::Result;
 use crate::replay::flight::dist;
@@ -262,22 +262,8 @@ impl Panel {
         let (x0, y0) = self.to_px(0.0, 0.0);
         let (x1, y1) = self.to_px(d_max, z_max);
         cv.frame(x0 as i64, y1 as i64, x1 as i64, y0 as i64, INK);
-        let mut z = 0.0;
-        while z <= z_max + 1e-9 {
-            let (_, y) = self.to_px(0.0, z);
-            cv.fill(x0 as i64 - 6, y as i64, x0 as i64, y as i64, INK);
-            let t = tick_label(z, z_step);
-            let (tw, _) = text_size(&t, TEXT);
-            cv.text(&t, x0 as i64 - 10 - tw, y as i64 - 7, TEXT, INK);
-            z += z_step;
-        }
-        let mut d = 0.0;
-        while d <= d_max + 1e-9 {
-            let (x, _) = self.to_px(d, 0.0);
-            cv.fill(x as i64, y0 as i64, x as i64, y0 as i64 + 6, INK);
-            cv.text_centred(&tick_label(d, d_step), x as i64, y0 as i64 + 10, TEXT, INK);
-            d += d_step;
-        }
+        cv.y_ticks(x0 as i64, (0.0, z_max, z_step), |z| self.to_px(0.0, z).1);
+        cv.x_ticks(y0 as i64, (0.0, d_max, d_step), |d| self.to_px(d, 0.0).0);
         cv.text_centred(
             "DISTANCE ALONG THE ROUTE FROM START (M)",
             (LEFT + 0.5 * pw) as i64,
