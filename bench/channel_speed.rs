@@ -2,7 +2,7 @@
 //! as prisms), reflections to order 2, UTD diffraction and the ground, field vectors, ITU materials, on
 //! rayon's pool (2 threads on the reference machine). Target: >= 20,000 points/s/tower. Prints the rate and
 //! the one-off cost of each tower's image tree, and beside it the rate of the same tracer without culling
-//! (`trace_exhaustive`, the tracer before issue 18's speed work). Run: `cargo bench --bench channel_speed`.
+//! (`trace_exhaustive`, every image node and edge tried). Run: `cargo bench --bench channel_speed`.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
