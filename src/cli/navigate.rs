@@ -2,7 +2,7 @@
 //! navigation CSV, `NAV.summary.json`, and optionally NMEA, a GIS track, a truth comparison and its plot.
 
 use anyhow::Context;
-use geodesy::{EnuFrame, Geodetic};
+use geodesy::EnuFrame;
 use navigator::accuracy::{accuracy, epoch_errors, Accuracy};
 use navigator::model::{FilterConfig, NoiseSource, OffTablePolicy};
 use navigator::navigate::{navigate, Inputs, NavEpoch};
@@ -99,20 +99,6 @@ enum OffTableArg {
     ExcludeAll,
 }
 
-fn floats<const K: usize>(s: &str, flag: &str) -> anyhow::Result<[f64; K]> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| anyhow::anyhow!("{flag} {s:?}: expected {K} comma-separated numbers"))?;
-    if v.len() != K || v.iter().any(|x| !x.is_finite()) {
-        anyhow::bail!("{flag} {s:?}: expected {K} finite comma-separated numbers");
-    }
-    let mut out = [0.0; K];
-    out.copy_from_slice(&v);
-    Ok(out)
-}
-
 pub fn day_from_date(s: &str) -> anyhow::Result<i64> {
     let bad = || anyhow::anyhow!("--nmea-date {s:?}: expected YYYY-MM-DD");
     let p: Vec<&str> = s.split('-').collect();
@@ -154,20 +140,7 @@ fn write(path: &Path, text: &str) -> anyhow::Result<()> {
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let origin_frame = match &a.origin {
-        Some(s) => {
-            let [lat, lon, alt] = floats::<3>(s, "--origin")?;
-            if lat.abs() > 90.0 || lon.abs() > 180.0 {
-                anyhow::bail!("--origin {s:?}: latitude must be within +-90 and longitude within +-180 degrees");
-            }
-            Some(EnuFrame::new(Geodetic {
-                lat_deg: lat,
-                lon_deg: lon,
-                alt_m: alt,
-            }))
-        }
-        None => None,
-    };
+    let origin_frame = super::numbers::origin(a.origin.as_deref())?.map(EnuFrame::new);
     let frame = super::flight_args::frame(origin_frame, a.frame.as_deref())?;
     if (a.nmea.is_some() || a.track.is_some()) && frame.is_none() {
         anyhow::bail!("--nmea and --track write lon/lat: they need --origin lat,lon,alt or --frame summary.json");
@@ -192,10 +165,140 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             )
         })
         .transpose()?;
-    let base_m = floats::<3>(&a.base_position, "--base-position")?;
+    let base_m = super::numbers::floats::<3>(&a.base_position, "--base-position")?;
     if !a.base_clock_m.is_finite() {
         anyhow::bail!("--base-clock-m {}: must be finite", a.base_clock_m);
     }
+    let cfg = filter_config(&a)?;
+    let model = cfg.validate()?;
+    let day = a.nmea_date.as_deref().map(day_from_date).transpose()?;
+
+    let (gnss_file, satellites) = read_gnss(&a, frame.as_ref(), day)?;
+    let gnss = &gnss_file.fixes;
+    let uav = read_pseudoranges(&a.uav)?;
+    let base = read_pseudoranges(&a.base)?;
+    let towers = io::read_towers(&a.towers, frame.as_ref())?;
+    let table = a.table.as_deref().map(io::read_table).transpose()?;
+    let truth = a
+        .truth
+        .as_deref()
+        .map(|p| io::read_truth(p, frame.as_ref()))
+        .transpose()?;
+    if gnss.is_empty() {
+        anyhow::bail!(
+            "{}: no GNSS fix: the filter initialises from the first one",
+            a.gnss.display()
+        );
+    }
+
+    let run = navigate(
+        &Inputs {
+            gnss,
+            uav: &uav,
+            base: &base,
+            towers: &towers,
+            base_m,
+            base_clock_m: a.base_clock_m,
+            table: table.as_ref(),
+        },
+        &model,
+        a.smooth,
+    )?;
+    log_counters(&run, &a.towers);
+    let c = &run.counters;
+    write(&a.out, &export::nav_csv(&run.epochs))?;
+
+    let smoothed = a.smooth.then(|| smoothed(&run)).flatten();
+    if let (Some(s), false) = (&smoothed, a.out.as_os_str() == "-") {
+        write(&sibling(&a.out, "smoothed.csv"), &export::nav_csv(s))?;
+    }
+    let kept: Vec<NavEpoch> =
+        cellnav::flight::rate::decimate(run.epochs.iter().map(|e| e.t_s), a.rate)
+            .into_iter()
+            .map(|i| run.epochs[i].clone())
+            .collect();
+    write_exports(&a, &kept, frame.as_ref(), &satellites)?;
+    let mavlink = match (mav_sink, &mav) {
+        (Some(sink), Some(cfg)) => Some(send_mavlink(
+            sink,
+            &mav_report,
+            cfg,
+            &run.epochs,
+            &satellites,
+        )?),
+        _ => None,
+    };
+    let (acc, acc_smoothed) = match &truth {
+        Some(tr) => accuracy_and_plot(&a, &run.epochs, smoothed.as_deref(), tr)?,
+        None => (None, None),
+    };
+    let summary = serde_json::json!({
+        "epochs": run.epochs.len(),
+        "gnss_fixes": gnss.len(),
+        "uav_rows": uav.len(),
+        "base_rows": base.len(),
+        "towers": towers.len(),
+        "table_rows": table.as_ref().map(|t| t.rows().len()),
+        "counters": c,
+        "rejections": run.rejections.iter().take(SUMMARY_MAX_REJECTIONS).collect::<Vec<_>>(),
+        "accuracy": acc,
+        "accuracy_smoothed": acc_smoothed,
+        "config": cfg,
+        "origin": super::flight_args::origin_json(frame.as_ref()),
+        "nmea_input": gnss_file.nmea,
+        "mavlink": mavlink,
+    });
+    if a.out.as_os_str() == "-" {
+        eprintln!("{summary}");
+    } else {
+        write(
+            &sibling(&a.out, "summary.json"),
+            &serde_json::to_string_pretty(&summary)?,
+        )?;
+    }
+    Ok(())
+}
+
+/// The GNSS fixes of `--gnss` (a bad NMEA sentence is counted and skipped, with one warning) and the
+/// satellites in use at each fix that gives them.
+fn read_gnss(
+    a: &Args,
+    frame: Option<&EnuFrame>,
+    day: Option<i64>,
+) -> anyhow::Result<(io::GnssFile, Vec<(f64, u8)>)> {
+    let gnss_file = io::read_gnss_meta(&a.gnss, frame, day)?;
+    if let Some(c) = &gnss_file.nmea {
+        if c.bad_checksum + c.malformed > 0 {
+            tracing::warn!(
+                "{}: {} NMEA sentences with a bad checksum and {} malformed, skipped",
+                a.gnss.display(),
+                c.bad_checksum,
+                c.malformed
+            );
+        }
+    }
+    let satellites: Vec<(f64, u8)> = gnss_file
+        .fixes
+        .iter()
+        .zip(&gnss_file.satellites)
+        .filter_map(|(f, s)| s.map(|n| (f.t_s, n)))
+        .collect();
+    Ok((gnss_file, satellites))
+}
+
+/// The run's epochs with the RTS smoother's states (None when the run cannot be smoothed).
+fn smoothed(run: &navigator::navigate::NavRun) -> Option<Vec<NavEpoch>> {
+    smoother::rts(run).map(|s| {
+        run.epochs
+            .iter()
+            .zip(s)
+            .map(|(e, (x, p))| NavEpoch { x, p, ..e.clone() })
+            .collect()
+    })
+}
+
+/// The filter's configuration: `--config`, else the default, with the flags' overrides.
+fn filter_config(a: &Args) -> anyhow::Result<FilterConfig> {
     let mut cfg = match &a.config {
         Some(p) => {
             let text = io::read_text(p)?;
@@ -220,60 +323,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             RSourceArg::Larger => NoiseSource::Larger,
         };
     }
-    let model = cfg.validate()?;
-    let day = a.nmea_date.as_deref().map(day_from_date).transpose()?;
+    Ok(cfg)
+}
 
-    let gnss_file = io::read_gnss_meta(&a.gnss, frame.as_ref(), day)?;
-    if let Some(c) = &gnss_file.nmea {
-        if c.bad_checksum + c.malformed > 0 {
-            tracing::warn!(
-                "{}: {} NMEA sentences with a bad checksum and {} malformed, skipped",
-                a.gnss.display(),
-                c.bad_checksum,
-                c.malformed
-            );
-        }
-    }
-    let satellites: Vec<(f64, u8)> = gnss_file
-        .fixes
-        .iter()
-        .zip(&gnss_file.satellites)
-        .filter_map(|(f, s)| s.map(|n| (f.t_s, n)))
-        .collect();
-    let gnss = gnss_file.fixes;
-    let uav = read_pseudoranges(&a.uav)?;
-    let base = read_pseudoranges(&a.base)?;
-    let towers = io::read_towers(&a.towers, frame.as_ref())?;
-    let table = a.table.as_deref().map(io::read_table).transpose()?;
-    let truth = a
-        .truth
-        .as_deref()
-        .map(|p| io::read_truth(p, frame.as_ref()))
-        .transpose()?;
-    if gnss.is_empty() {
-        anyhow::bail!(
-            "{}: no GNSS fix: the filter initialises from the first one",
-            a.gnss.display()
-        );
-    }
-
-    let run = navigate(
-        &Inputs {
-            gnss: &gnss,
-            uav: &uav,
-            base: &base,
-            towers: &towers,
-            base_m,
-            base_clock_m: a.base_clock_m,
-            table: table.as_ref(),
-        },
-        &model,
-        a.smooth,
-    )?;
+/// The run's counts in the log: skipped towers and rows at warn, each gate rejection at debug, the
+/// totals at info.
+fn log_counters(run: &navigator::navigate::NavRun, towers_path: &std::path::Path) {
     for pci in &run.counters.unknown_towers {
         tracing::warn!(
             "PCI {pci} is in the pseudoranges but not in {}: skipped",
-            a.towers.display()
+            towers_path.display()
         );
     }
     let c = &run.counters;
@@ -302,39 +361,27 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         c.off_table_epochs,
         c.off_table_excluded
     );
-    write(&a.out, &export::nav_csv(&run.epochs))?;
+}
 
-    let smoothed: Option<Vec<NavEpoch>> = if a.smooth {
-        smoother::rts(&run).map(|s| {
-            run.epochs
-                .iter()
-                .zip(s)
-                .map(|(e, (x, p))| NavEpoch { x, p, ..e.clone() })
-                .collect()
-        })
-    } else {
-        None
-    };
-    if let (Some(s), false) = (&smoothed, a.out.as_os_str() == "-") {
-        write(&sibling(&a.out, "smoothed.csv"), &export::nav_csv(s))?;
+/// `--nmea` and `--track` (GPX, KML or GeoJSON by extension) of the decimated epochs.
+fn write_exports(
+    a: &Args,
+    kept: &[NavEpoch],
+    frame: Option<&EnuFrame>,
+    satellites: &[(f64, u8)],
+) -> anyhow::Result<()> {
+    if let (Some(path), Some(f)) = (&a.nmea, frame) {
+        write(path, &export::nmea(kept, f, satellites))?;
     }
-    let kept: Vec<NavEpoch> =
-        cellnav::flight::rate::decimate(run.epochs.iter().map(|e| e.t_s), a.rate)
-            .into_iter()
-            .map(|i| run.epochs[i].clone())
-            .collect();
-    if let (Some(path), Some(f)) = (&a.nmea, &frame) {
-        write(path, &export::nmea(&kept, f, &satellites))?;
-    }
-    if let (Some(path), Some(f)) = (&a.track, &frame) {
+    if let (Some(path), Some(f)) = (&a.track, frame) {
         let ext = path
             .extension()
             .map(|e| e.to_string_lossy().to_lowercase())
             .unwrap_or_default();
         let text = match ext.as_str() {
-            "gpx" => export::gpx(&kept, f),
-            "kml" => export::kml(&kept, f),
-            "geojson" | "json" => export::geojson(&kept, f),
+            "gpx" => export::gpx(kept, f),
+            "kml" => export::kml(kept, f),
+            "geojson" | "json" => export::geojson(kept, f),
             _ => anyhow::bail!(
                 "--track {}: extension must be .gpx, .kml or .geojson",
                 path.display()
@@ -342,60 +389,31 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         };
         write(path, &text)?;
     }
-    let mavlink = match (mav_sink, &mav) {
-        (Some(sink), Some(cfg)) => Some(send_mavlink(
-            sink,
-            &mav_report,
-            cfg,
-            &run.epochs,
-            &satellites,
-        )?),
-        _ => None,
-    };
-    let mut acc: Option<Accuracy> = None;
-    let mut acc_smoothed: Option<Accuracy> = None;
-    if let Some(tr) = &truth {
-        let errs = epoch_errors(&run.epochs, tr);
-        acc = accuracy(&errs);
-        if acc.is_none() {
-            tracing::warn!("no navigation epoch lies inside the truth's time span");
-        }
-        if let Some(s) = &smoothed {
-            acc_smoothed = accuracy(&epoch_errors(s, tr));
-        }
-        let plot_path = a
-            .plot
-            .clone()
-            .unwrap_or_else(|| sibling(&a.out, "errors.svg"));
-        if a.out.as_os_str() != "-" || a.plot.is_some() {
-            write(&plot_path, &plot::error_plot_svg(&errs))?;
-        }
-    }
-    let summary = serde_json::json!({
-        "epochs": run.epochs.len(),
-        "gnss_fixes": gnss.len(),
-        "uav_rows": uav.len(),
-        "base_rows": base.len(),
-        "towers": towers.len(),
-        "table_rows": table.as_ref().map(|t| t.rows().len()),
-        "counters": c,
-        "rejections": run.rejections.iter().take(SUMMARY_MAX_REJECTIONS).collect::<Vec<_>>(),
-        "accuracy": acc,
-        "accuracy_smoothed": acc_smoothed,
-        "config": cfg,
-        "origin": super::flight_args::origin_json(frame.as_ref()),
-        "nmea_input": gnss_file.nmea,
-        "mavlink": mavlink,
-    });
-    if a.out.as_os_str() == "-" {
-        eprintln!("{summary}");
-    } else {
-        write(
-            &sibling(&a.out, "summary.json"),
-            &serde_json::to_string_pretty(&summary)?,
-        )?;
-    }
     Ok(())
+}
+
+/// The accuracy against the truth of the epochs and of the smoothed ones, and the error plot
+/// (beside `--out` unless it is stdout, or at `--plot`).
+fn accuracy_and_plot(
+    a: &Args,
+    epochs: &[NavEpoch],
+    smoothed: Option<&[NavEpoch]>,
+    tr: &[(f64, [f64; 3])],
+) -> anyhow::Result<(Option<Accuracy>, Option<Accuracy>)> {
+    let errs = epoch_errors(epochs, tr);
+    let acc = accuracy(&errs);
+    if acc.is_none() {
+        tracing::warn!("no navigation epoch lies inside the truth's time span");
+    }
+    let acc_smoothed = smoothed.and_then(|s| accuracy(&epoch_errors(s, tr)));
+    let plot_path = a
+        .plot
+        .clone()
+        .unwrap_or_else(|| sibling(&a.out, "errors.svg"));
+    if a.out.as_os_str() != "-" || a.plot.is_some() {
+        write(&plot_path, &plot::error_plot_svg(&errs))?;
+    }
+    Ok((acc, acc_smoothed))
 }
 
 /// Pseudoranges from a `track` CSV, or from a capture run through the receiver.

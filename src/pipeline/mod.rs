@@ -271,20 +271,12 @@ pub fn run_with(
     if !(fs.is_finite() && fs > 0.0) {
         return Err(Error::Invalid(format!("{}: sample rate {fs}", info.name)));
     }
-    let chunk = if cfg.chunk_samples > 0 {
-        cfg.chunk_samples
-    } else {
-        ((CHUNK_S * fs) as usize).max(MIN_CHUNK_SAMPLES)
-    };
-    let cap = ((cfg.buffer_s * fs / chunk as f64).ceil() as usize).max(2);
-    let budget = ((cfg.buffer_s * fs).ceil() as u64).max(2 * chunk as u64);
-    // Blocking sources hand over whole chunks; dropping ones what each read returns (see the
-    // constant): their queue is bounded by `budget` samples, and by messages only loosely.
-    let src_cap = if cfg.drop_when_behind {
-        (budget as usize / QUEUE_MIN_CHUNK_SAMPLES).max(cap)
-    } else {
-        cap
-    };
+    let Sizing {
+        chunk,
+        cap,
+        budget,
+        src_cap,
+    } = Sizing::new(cfg, fs);
     let queued = AtomicU64::new(0);
     let queued_ref = &queued;
     let stats = Arc::new(Stats::default());
@@ -293,7 +285,6 @@ pub fn run_with(
     let (src_tx, src_rx) = bounded::<Arc<Arrived>>(src_cap);
     let (nav_tx, nav_rx) = bounded::<NavMsg>(cap.max(64));
     let (sink_tx, sink_rx) = bounded::<SinkMsg>(cfg.sink_queue.max(1));
-    let mut report = RunReport::default();
     let (gnss, base_input, navigator) = match nav {
         Some(n) => (n.gnss, Some(n.base), Some(n.navigator)),
         None => (Vec::new(), None, None),
@@ -338,30 +329,21 @@ pub fn run_with(
             r
         });
         // Base link.
-        let mut base_rows: Vec<TrackRow> = Vec::new();
-        let mut h_base = None;
-        match base_input {
-            Some(BaseInput::Rows(r)) => base_rows = r,
+        let (base_rows, h_base) = match base_input {
+            Some(BaseInput::Rows(r)) => (r, None),
             Some(BaseInput::Tcp(sub)) => {
-                let tx = nav_tx.clone();
-                let d = done.clone();
-                let st = stats.clone();
-                let stop = stop.clone();
-                let newest = uav_newest_ref;
-                h_base =
-                    Some(s.spawn(move || {
-                        base_subscriber::base_thread(&sub, tx, &d, &stop, &st, newest)
-                    }));
+                let (tx, d, st, stop) = (nav_tx.clone(), done.clone(), stats.clone(), stop.clone());
+                let h = s.spawn(move || {
+                    base_subscriber::base_thread(&sub, tx, &d, &stop, &st, uav_newest_ref)
+                });
+                (Vec::new(), Some(h))
             }
-            None => {}
-        }
+            None => (Vec::new(), None),
+        };
         let base_is_link = h_base.is_some();
         // Live GNSS.
         let h_gnss = gnss_io.map(|(transport, reader)| {
-            let tx = nav_tx.clone();
-            let d = done.clone();
-            let st = stop.clone();
-            let gs = stats.clone();
+            let (tx, d, st, gs) = (nav_tx.clone(), done.clone(), stop.clone(), stats.clone());
             s.spawn(move || gnss_thread(transport, reader, tx, &d, &st, &gs))
         });
         drop(nav_tx);
@@ -373,27 +355,13 @@ pub fn run_with(
             } else {
                 NavStage::new(navigator, &gnss)
             };
-            let mut watch = live.then(navigation::GnssWatch::default);
-            let file_base = !base_is_link;
-            for r in base_rows {
-                stage.base(r);
-            }
-            if file_base {
-                stage.advance_base(f64::INFINITY);
-            }
-            let r = nav_thread(
-                &mut stage,
-                nav_rx,
-                &sink_tx,
-                file_base,
-                watch.as_mut(),
-                &nav_stats,
-                uav_newest_ref,
-            );
-            let counters = stage
-                .navigator_mut()
-                .map(|n| (n.counters().clone(), n.rejections().to_vec()));
-            r.map(|()| (counters, watch.map(|w| w.report())))
+            let links = NavLinks {
+                rx: nav_rx,
+                sink: &sink_tx,
+                stats: &nav_stats,
+                uav_newest: uav_newest_ref,
+            };
+            navigation_stage(&mut stage, base_rows, !base_is_link, live, links)
         });
         // Sink.
         let sink_stats = stats.clone();
@@ -402,84 +370,192 @@ pub fn run_with(
         if let Some(every) = cfg.stats_every {
             let st = stats.clone();
             let d = done.clone();
-            s.spawn(move || {
-                let mut prev = st.snapshot();
-                let mut last = Instant::now();
-                while !d.load(Ordering::Relaxed) {
-                    thread::sleep(Duration::from_millis(50));
-                    if last.elapsed() >= every {
-                        let now = st.snapshot();
-                        eprintln!("{}", now.line(&prev, last.elapsed().as_secs_f64()));
-                        prev = now;
-                        last = Instant::now();
-                    }
-                }
-            });
+            s.spawn(move || print_stats(&st, &d, every));
         }
-        let r_src = h_src.join().map_err(|_| panicked("source"));
-        let r_acq = h_acq.join().map_err(|_| panicked("acquisition"));
-        let r_nav = h_nav.join().map_err(|_| panicked("navigation"));
+        let src = h_src.join().map_err(|_| panicked("source"));
+        let acq = h_acq.join().map_err(|_| panicked("acquisition"));
+        let nav = h_nav.join().map_err(|_| panicked("navigation"));
         done.store(true, Ordering::Relaxed);
-        let r_base = h_base.map(|h| h.join().map_err(|_| panicked("base link")));
-        let r_gnss = h_gnss.map(|h| h.join().map_err(|_| panicked("GNSS input")));
-        let r_sink = h_sink.join().map_err(|_| panicked("sink"));
-        (r_src, r_acq, r_nav, r_base, r_gnss, r_sink)
+        let base = h_base.map(|h| h.join().map_err(|_| panicked("base link")));
+        let gnss = h_gnss.map(|h| h.join().map_err(|_| panicked("GNSS input")));
+        let sink = h_sink.join().map_err(|_| panicked("sink"));
+        StageResults {
+            src,
+            acq,
+            nav,
+            base,
+            gnss,
+            sink,
+        }
     });
-    let (r_src, r_acq, r_nav, r_base, r_gnss, r_sink) = results;
-    let mut first_err: Option<Error> = None;
-    let mut keep = |e: Error| {
-        if first_err.is_none() {
-            first_err = Some(e);
-        } else {
-            tracing::error!("{e}");
-        }
-    };
-    match r_src {
-        Ok(Ok((end, interrupted))) => {
-            report.end = end;
-            report.interrupted = interrupted;
-        }
-        Ok(Err(e)) | Err(e) => keep(e),
-    }
-    if let Err(e) = r_acq.and_then(|r| r) {
-        keep(e);
-    }
-    match r_nav.and_then(|r| r) {
-        Ok((counters, watch)) => {
-            if let Some((c, rej)) = counters {
-                report.counters = Some(c);
-                report.rejections = rej;
-            }
-            if let Some(w) = watch {
-                report.gnss_live = Some(GnssLiveReport {
-                    watch: w,
-                    ..Default::default()
-                });
-            }
-        }
-        Err(e) => keep(e),
-    }
-    match r_gnss {
-        Some(Ok(counts)) => {
-            if let Some(g) = &mut report.gnss_live {
-                g.input = counts;
-            }
-        }
-        Some(Err(e)) => keep(e),
-        None => {}
-    }
-    if let Some(Err(e)) = r_base.map(|r| r.and_then(|r| r)) {
-        keep(e);
-    }
-    if let Err(e) = r_sink.and_then(|r| r) {
-        keep(e);
-    }
+    let (mut report, first_err) = results.into_report();
     report.stats = stats.snapshot();
     report.cells = cells_found.into_inner().unwrap_or_default();
     report.wall_s = t_start.elapsed().as_secs_f64();
     match first_err {
         Some(e) => Err(e),
         None => Ok(report),
+    }
+}
+
+/// Chunk and queue sizes: samples per chunk, messages per stage queue, the most samples a dropping
+/// source may queue, and the source queue's length in messages.
+struct Sizing {
+    chunk: usize,
+    cap: usize,
+    budget: u64,
+    src_cap: usize,
+}
+
+impl Sizing {
+    fn new(cfg: &Config, fs: f64) -> Sizing {
+        let chunk = if cfg.chunk_samples > 0 {
+            cfg.chunk_samples
+        } else {
+            ((CHUNK_S * fs) as usize).max(MIN_CHUNK_SAMPLES)
+        };
+        let cap = ((cfg.buffer_s * fs / chunk as f64).ceil() as usize).max(2);
+        let budget = ((cfg.buffer_s * fs).ceil() as u64).max(2 * chunk as u64);
+        // Blocking sources hand over whole chunks; dropping ones what each read returns (see the
+        // constant): their queue is bounded by `budget` samples, and by messages only loosely.
+        let src_cap = if cfg.drop_when_behind {
+            (budget as usize / QUEUE_MIN_CHUNK_SAMPLES).max(cap)
+        } else {
+            cap
+        };
+        Sizing {
+            chunk,
+            cap,
+            budget,
+            src_cap,
+        }
+    }
+}
+
+/// Prints the stats line every `every` until `done`.
+fn print_stats(st: &Stats, done: &AtomicBool, every: Duration) {
+    let mut prev = st.snapshot();
+    let mut last = Instant::now();
+    while !done.load(Ordering::Relaxed) {
+        thread::sleep(Duration::from_millis(50));
+        if last.elapsed() >= every {
+            let now = st.snapshot();
+            eprintln!("{}", now.line(&prev, last.elapsed().as_secs_f64()));
+            prev = now;
+            last = Instant::now();
+        }
+    }
+}
+
+/// The navigation thread's queues and shared figures.
+struct NavLinks<'a> {
+    rx: Receiver<NavMsg>,
+    sink: &'a Sender<SinkMsg>,
+    stats: &'a Stats,
+    uav_newest: &'a AtomicU64,
+}
+
+/// What the navigation stage leaves: the navigator's counters and rejections (None without a
+/// navigator) and the live GNSS watch (None for fixes from a file).
+type NavOutcome = (
+    Option<(Counters, Vec<Rejection>)>,
+    Option<navigation::GnssWatchReport>,
+);
+
+/// The navigation stage: the base rows of a file first (all of them released at once), then every
+/// message until the queue closes.
+fn navigation_stage(
+    stage: &mut NavStage,
+    base_rows: Vec<TrackRow>,
+    file_base: bool,
+    live: bool,
+    links: NavLinks,
+) -> Result<NavOutcome> {
+    let mut watch = live.then(navigation::GnssWatch::default);
+    for r in base_rows {
+        stage.base(r);
+    }
+    if file_base {
+        stage.advance_base(f64::INFINITY);
+    }
+    let r = nav_thread(
+        stage,
+        links.rx,
+        links.sink,
+        file_base,
+        watch.as_mut(),
+        links.stats,
+        links.uav_newest,
+    );
+    let counters = stage
+        .navigator_mut()
+        .map(|n| (n.counters().clone(), n.rejections().to_vec()));
+    r.map(|()| (counters, watch.map(|w| w.report())))
+}
+
+/// Every stage's end: a join error is a panic, the inner one the stage's own failure.
+struct StageResults {
+    src: Result<SourceResult>,
+    acq: Result<Result<()>>,
+    nav: Result<Result<NavOutcome>>,
+    base: Option<Result<Result<()>>>,
+    gnss: Option<Result<gnss_in::GnssInCounts>>,
+    sink: Result<Result<()>>,
+}
+
+impl StageResults {
+    /// The report's stage figures and the first error (in stage order; later ones are logged).
+    fn into_report(self) -> (RunReport, Option<Error>) {
+        let mut report = RunReport::default();
+        let mut first_err: Option<Error> = None;
+        let mut keep = |e: Error| {
+            if first_err.is_none() {
+                first_err = Some(e);
+            } else {
+                tracing::error!("{e}");
+            }
+        };
+        match self.src {
+            Ok(Ok((end, interrupted))) => {
+                report.end = end;
+                report.interrupted = interrupted;
+            }
+            Ok(Err(e)) | Err(e) => keep(e),
+        }
+        if let Err(e) = self.acq.and_then(|r| r) {
+            keep(e);
+        }
+        match self.nav.and_then(|r| r) {
+            Ok((counters, watch)) => {
+                if let Some((c, rej)) = counters {
+                    report.counters = Some(c);
+                    report.rejections = rej;
+                }
+                if let Some(w) = watch {
+                    report.gnss_live = Some(GnssLiveReport {
+                        watch: w,
+                        ..Default::default()
+                    });
+                }
+            }
+            Err(e) => keep(e),
+        }
+        match self.gnss {
+            Some(Ok(counts)) => {
+                if let Some(g) = &mut report.gnss_live {
+                    g.input = counts;
+                }
+            }
+            Some(Err(e)) => keep(e),
+            None => {}
+        }
+        if let Some(Err(e)) = self.base.map(|r| r.and_then(|r| r)) {
+            keep(e);
+        }
+        if let Err(e) = self.sink.and_then(|r| r) {
+            keep(e);
+        }
+        (report, first_err)
     }
 }
 
@@ -597,6 +673,69 @@ fn acquisition_thread<'scope, 'env>(
     cells_found: &Mutex<Vec<CellReport>>,
 ) -> Result<()> {
     let fs = info.sample_rate;
+    let Some((mut cells, reports, mut collected, t0)) = search(cfg, info, &rx)? else {
+        tracing::warn!("{}: no cell to track", info.name);
+        let _ = nav_tx.send(NavMsg::Cells(0));
+        return Ok(());
+    };
+    if cfg.live_start {
+        let skipped = start_live(&mut cells, &mut collected, &rx, fs);
+        Stats::add(&stats.skipped_samples, skipped);
+        tracing::info!(
+            "{}: live start: tracking from the newest samples, {skipped} samples queued during \
+             acquisition skipped",
+            info.name
+        );
+    }
+    if let Ok(mut c) = cells_found.lock() {
+        *c = reports;
+    }
+    Stats::add(&stats.cells, cells.len() as u64);
+    let _ = nav_tx.send(NavMsg::Cells(cells.len()));
+    let mut txs = Vec::new();
+    let mut handles = Vec::new();
+    let n_cells = cells.len() as u64;
+    for (i, cell) in cells.iter().enumerate() {
+        let stage = TrackingStage::new(&cfg.track, cell, fs, info.center_frequency, t0)
+            .map_err(|e| Error::Invalid(format!("{}: PCI {}: {e}", info.name, cell.pci)))?;
+        let (tx, crx) = bounded::<Feed>(cap);
+        txs.push(tx);
+        let ntx = nav_tx.clone();
+        let name = info.name.clone();
+        handles.push((
+            cell.pci,
+            s.spawn(move || cell_thread(i, n_cells, stage, crx, ntx, stats, &name)),
+        ));
+    }
+    drop(nav_tx);
+    fan_out(fs, collected, &rx, &txs);
+    drop(txs);
+    let mut err = None;
+    for (pci, h) in handles {
+        if h.join().is_err() && err.is_none() {
+            err = Some(panicked(&format!("tracking (PCI {pci})")));
+        }
+    }
+    err.map_or(Ok(()), Err)
+}
+
+/// What acquisition found: the cells to track, their reports, the chunks collected meanwhile and the
+/// time of sample 0 (from the config or the first chunk).
+type Found = (
+    Vec<receiver::track::TrackCell>,
+    Vec<CellReport>,
+    Vec<Arc<Arrived>>,
+    Timestamp,
+);
+
+/// Runs acquisition on the stream until it finds cells (searching window after window), or on what
+/// there is when the stream ends first. None: no cell.
+fn search(
+    cfg: &Config,
+    info: &receiver::source::StreamInfo,
+    rx: &Queue<'_>,
+) -> Result<Option<Found>> {
+    let fs = info.sample_rate;
     let mut stage = AcquisitionStage::new(&cfg.acquire, fs, &info.name)?;
     let mut t0: Option<Timestamp> = cfg.start_time;
     let mut out: Option<AcqOutput> = None;
@@ -622,54 +761,21 @@ fn acquisition_thread<'scope, 'env>(
     }
     if out.is_none() {
         // The stream ended while collecting: search what there is.
-        match stage.finish()? {
-            found @ AcqOutput::Cells { .. } => out = Some(found),
-            _ => {
-                tracing::warn!("{}: no cell to track", info.name);
-                let _ = nav_tx.send(NavMsg::Cells(0));
-                return Ok(());
-            }
-        }
+        out = Some(stage.finish()?);
     }
-    let Some(AcqOutput::Cells {
-        mut cells,
-        reports,
-        mut collected,
-    }) = out
-    else {
-        return Ok(());
-    };
-    if cfg.live_start {
-        let skipped = start_live(&mut cells, &mut collected, &rx, fs);
-        Stats::add(&stats.skipped_samples, skipped);
-        tracing::info!(
-            "{}: live start: tracking from the newest samples, {skipped} samples queued during \
-             acquisition skipped",
-            info.name
-        );
-    }
-    let t0 = t0.unwrap_or_default();
-    if let Ok(mut c) = cells_found.lock() {
-        *c = reports;
-    }
-    Stats::add(&stats.cells, cells.len() as u64);
-    let _ = nav_tx.send(NavMsg::Cells(cells.len()));
-    let mut txs = Vec::new();
-    let mut handles = Vec::new();
-    let n_cells = cells.len() as u64;
-    for (i, cell) in cells.iter().enumerate() {
-        let stage = TrackingStage::new(&cfg.track, cell, fs, info.center_frequency, t0)
-            .map_err(|e| Error::Invalid(format!("{}: PCI {}: {e}", info.name, cell.pci)))?;
-        let (tx, crx) = bounded::<Feed>(cap);
-        txs.push(tx);
-        let ntx = nav_tx.clone();
-        let name = info.name.clone();
-        handles.push((
-            cell.pci,
-            s.spawn(move || cell_thread(i, n_cells, stage, crx, ntx, stats, &name)),
-        ));
-    }
-    drop(nav_tx);
+    Ok(match out {
+        Some(AcqOutput::Cells {
+            cells,
+            reports,
+            collected,
+        }) => Some((cells, reports, collected, t0.unwrap_or_default())),
+        _ => None,
+    })
+}
+
+/// Feeds every chunk, the collected ones first, to every cell's tracker through one shared window,
+/// until the stream ends or a tracker is gone.
+fn fan_out(fs: f64, collected: Vec<Arc<Arrived>>, rx: &Queue<'_>, txs: &[Sender<Feed>]) {
     let frame = (FRAME_S * fs).ceil() as usize;
     let mut shared = SharedWindow::new(
         SEGMENT_FRAMES as usize * frame,
@@ -690,7 +796,7 @@ fn acquisition_thread<'scope, 'env>(
         // A tracker gone (it panicked, or navigation ended) ends the run: the stages flush and the
         // error is reported, rather than the others running on without it.
         let mut all = true;
-        for tx in &txs {
+        for tx in txs {
             all &= tx.send(feed.clone()).is_ok();
         }
         all
@@ -706,14 +812,6 @@ fn acquisition_thread<'scope, 'env>(
             }
         }
     }
-    drop(txs);
-    let mut err = None;
-    for (pci, h) in handles {
-        if h.join().is_err() && err.is_none() {
-            err = Some(panicked(&format!("tracking (PCI {pci})")));
-        }
-    }
-    err.map_or(Ok(()), Err)
 }
 
 /// Live start: keeps only the newest chunk of those collected and queued while the window was
@@ -910,123 +1008,192 @@ fn nav_thread(
     stats: &Stats,
     uav_newest: &AtomicU64,
 ) -> Result<()> {
-    let mut cells: Option<usize> = None;
-    let mut wms: Vec<f64> = Vec::new();
-    let mut base_wm = if file_base {
-        f64::INFINITY
-    } else {
-        f64::NEG_INFINITY
-    };
-    let mut base_done = file_base;
-    let mut last_uav_t = f64::NEG_INFINITY;
-    let mut uav_done_at: Option<Instant> = None;
-    let mut uav_end = false;
-    let mut last_progress = f64::NEG_INFINITY;
-    let mut disconnected = false;
+    let mut p = NavProgress::new(file_base);
     loop {
         let msg = match rx.recv_timeout(Duration::from_millis(POLL_MS)) {
             Ok(m) => Some(m),
             Err(RecvTimeoutError::Timeout) => None,
             Err(RecvTimeoutError::Disconnected) => {
-                disconnected = true;
+                p.disconnected = true;
                 None
             }
         };
-        match msg {
-            Some(NavMsg::Cells(n)) => {
-                cells = Some(n);
-                wms = vec![f64::NEG_INFINITY; n];
+        if let Some(m) = msg {
+            if p.on_message(m, stage, sink, watch.as_deref_mut(), uav_newest)
+                .is_err()
+            {
+                return Ok(());
             }
-            Some(NavMsg::Epochs {
+        }
+        let (uav_wm, finished) = p.advance(stage, watch.as_deref_mut());
+        let out = stage.poll()?;
+        if p.forward(out, uav_wm, sink, stats).is_err() {
+            return Ok(());
+        }
+        if finished {
+            return Ok(());
+        }
+    }
+}
+
+/// The sink no longer listens: the navigation thread ends quietly (the sink reports its own error).
+struct SinkGone;
+
+/// Sends one message to the sink.
+fn send(sink: &Sender<SinkMsg>, m: SinkMsg) -> std::result::Result<(), SinkGone> {
+    sink.send(m).map_err(|_| SinkGone)
+}
+
+/// How far the navigation thread's inputs have come: the UAV's trackers, the base and the stream.
+struct NavProgress {
+    /// The number of tracked cells, once acquisition has said.
+    cells: Option<usize>,
+    /// Per cell, the time up to which its tracker has reported (+infinity once it is done).
+    wms: Vec<f64>,
+    /// The base's watermark (+infinity for a file base or an ended link).
+    base_wm: f64,
+    base_done: bool,
+    /// The newest UAV row time.
+    last_uav_t: f64,
+    /// When the UAV side ended (its end message, or the queue closed).
+    uav_done_at: Option<Instant>,
+    uav_end: bool,
+    /// The last progress time sent to the sink.
+    last_progress: f64,
+    disconnected: bool,
+}
+
+impl NavProgress {
+    fn new(file_base: bool) -> NavProgress {
+        NavProgress {
+            cells: None,
+            wms: Vec::new(),
+            base_wm: if file_base {
+                f64::INFINITY
+            } else {
+                f64::NEG_INFINITY
+            },
+            base_done: file_base,
+            last_uav_t: f64::NEG_INFINITY,
+            uav_done_at: None,
+            uav_end: false,
+            last_progress: f64::NEG_INFINITY,
+            disconnected: false,
+        }
+    }
+
+    /// Applies one message to the stage and the watermarks; lock and track events go straight on to
+    /// the sink, and so do the GNSS fixes the navigator used.
+    fn on_message(
+        &mut self,
+        msg: NavMsg,
+        stage: &mut NavStage,
+        sink: &Sender<SinkMsg>,
+        watch: Option<&mut navigation::GnssWatch>,
+        uav_newest: &AtomicU64,
+    ) -> std::result::Result<(), SinkGone> {
+        match msg {
+            NavMsg::Cells(n) => {
+                self.cells = Some(n);
+                self.wms = vec![f64::NEG_INFINITY; n];
+            }
+            NavMsg::Epochs {
                 cell,
                 epochs,
                 events,
                 track_events,
                 at,
                 watermark_s,
-            }) => {
+            } => {
                 for ev in events {
-                    if sink.send(SinkMsg::Lock(ev)).is_err() {
-                        return Ok(());
-                    }
+                    send(sink, SinkMsg::Lock(ev))?;
                 }
                 for ev in track_events {
-                    if sink.send(SinkMsg::Track(ev)).is_err() {
-                        return Ok(());
-                    }
+                    send(sink, SinkMsg::Track(ev))?;
                 }
                 for e in epochs {
-                    last_uav_t = last_uav_t.max(e.t.as_f64());
+                    self.last_uav_t = self.last_uav_t.max(e.t.as_f64());
                     stage.uav(e, at);
                 }
-                uav_newest.store(last_uav_t.to_bits(), Ordering::Relaxed);
-                if let Some(w) = wms.get_mut(cell) {
+                uav_newest.store(self.last_uav_t.to_bits(), Ordering::Relaxed);
+                if let Some(w) = self.wms.get_mut(cell) {
                     *w = w.max(watermark_s);
                 }
             }
-            Some(NavMsg::CellDone(i)) => {
-                if let Some(w) = wms.get_mut(i) {
+            NavMsg::CellDone(i) => {
+                if let Some(w) = self.wms.get_mut(i) {
                     *w = f64::INFINITY;
                 }
             }
-            Some(NavMsg::Base(b)) => match b {
-                BaseLine::Alive | BaseLine::AuthRequired { .. } => {}
-                BaseLine::Hello {
-                    position, clock_m, ..
-                } => {
-                    if let Some(n) = stage.navigator_mut() {
-                        n.set_base_position(position);
-                        n.set_base_clock_m(clock_m);
-                    }
-                }
-                BaseLine::Pr { .. } => {
-                    if let Some(r) = b.row() {
-                        // Rows of one frame of several cells may come in either order: the base's
-                        // progress lines carry the exact watermark; a row bounds it loosely.
-                        stage.base(r);
-                    }
-                }
-                BaseLine::Progress { t_s } => {
-                    base_wm = base_wm.max(t_s);
-                    stage.advance_base(t_s);
-                }
-                BaseLine::End => {
-                    base_done = true;
-                    base_wm = f64::INFINITY;
-                    stage.advance_base(f64::INFINITY);
-                }
-            },
-            Some(NavMsg::UavEnd) => uav_end = true,
-            Some(NavMsg::Gnss(f)) => {
+            NavMsg::Base(b) => self.on_base(b, stage),
+            NavMsg::UavEnd => self.uav_end = true,
+            NavMsg::Gnss(f) => {
                 let used = stage.live_gnss(f.fix);
-                if let Some(w) = watch.as_deref_mut() {
+                if let Some(w) = watch {
                     w.fix(f.fix.t_s, f.latency_s, used, Instant::now());
                 }
-                if used
-                    && sink
-                        .send(SinkMsg::Gnss {
+                if used {
+                    send(
+                        sink,
+                        SinkMsg::Gnss {
                             t_s: f.fix.t_s,
                             satellites: f.satellites,
-                        })
-                        .is_err()
-                {
-                    return Ok(());
+                        },
+                    )?;
                 }
             }
-            Some(NavMsg::BaseGone) => {
-                base_done = true;
-                base_wm = f64::INFINITY;
-                stage.advance_base(f64::INFINITY);
-            }
-            None => {}
+            NavMsg::BaseGone => self.end_base(stage),
         }
-        let uav_wm = match cells {
-            Some(_) => wms.iter().copied().fold(f64::INFINITY, f64::min),
+        Ok(())
+    }
+
+    /// One line of the base link.
+    fn on_base(&mut self, b: BaseLine, stage: &mut NavStage) {
+        match b {
+            BaseLine::Alive | BaseLine::AuthRequired { .. } => {}
+            BaseLine::Hello {
+                position, clock_m, ..
+            } => {
+                if let Some(n) = stage.navigator_mut() {
+                    n.set_base_position(position);
+                    n.set_base_clock_m(clock_m);
+                }
+            }
+            BaseLine::Pr { .. } => {
+                if let Some(r) = b.row() {
+                    // Rows of one frame of several cells may come in either order: the base's
+                    // progress lines carry the exact watermark; a row bounds it loosely.
+                    stage.base(r);
+                }
+            }
+            BaseLine::Progress { t_s } => {
+                self.base_wm = self.base_wm.max(t_s);
+                stage.advance_base(t_s);
+            }
+            BaseLine::End => self.end_base(stage),
+        }
+    }
+
+    fn end_base(&mut self, stage: &mut NavStage) {
+        self.base_done = true;
+        self.base_wm = f64::INFINITY;
+        stage.advance_base(f64::INFINITY);
+    }
+
+    /// Moves the stage's UAV and GNSS watermarks on, and finishes it once the UAV side has ended and
+    /// the base has caught up (or had its time). Returns the UAV watermark and whether it finished.
+    fn advance(
+        &mut self,
+        stage: &mut NavStage,
+        watch: Option<&mut navigation::GnssWatch>,
+    ) -> (f64, bool) {
+        let uav_wm = match self.cells {
+            Some(_) => self.wms.iter().copied().fold(f64::INFINITY, f64::min),
             None => f64::NEG_INFINITY,
         };
-        let uav_done = uav_end || disconnected;
+        let uav_done = self.uav_end || self.disconnected;
         if uav_done {
-            uav_done_at.get_or_insert_with(Instant::now);
+            self.uav_done_at.get_or_insert_with(Instant::now);
         }
         // Never +infinity before the end: that would also tell the navigator that every UAV row has
         // waited out its base (BASE_WAIT_S); past the last row is all that finished trackers mean.
@@ -1034,47 +1201,52 @@ fn nav_thread(
         // past the other cells' rows let a late first row arrive before the filter's time (a race
         // that failed stream_from_a_capture_file_equals_offline_navigate on a loaded machine).
         let adv = if uav_wm == f64::INFINITY {
-            last_uav_t + navigator::navigate::EPOCH_GROUP_S
+            self.last_uav_t + navigator::navigate::EPOCH_GROUP_S
         } else {
             uav_wm
         };
         stage.advance_uav(adv);
-        if let Some(w) = watch.as_deref_mut() {
+        if let Some(w) = watch {
             if let Some(t) = w.silence(adv, Instant::now()) {
                 stage.advance_gnss(t);
             }
         }
-        let base_caught_up = base_done
-            || base_wm > last_uav_t + navigator::navigate::EPOCH_GROUP_S
-            || uav_done_at.is_some_and(|t| t.elapsed().as_secs_f64() > BASE_CATCH_UP_S);
+        let base_caught_up = self.base_done
+            || self.base_wm > self.last_uav_t + navigator::navigate::EPOCH_GROUP_S
+            || self
+                .uav_done_at
+                .is_some_and(|t| t.elapsed().as_secs_f64() > BASE_CATCH_UP_S);
         let finished = uav_done && base_caught_up;
         if finished {
             stage.finish();
         }
-        let out = stage.poll()?;
+        (uav_wm, finished)
+    }
+
+    /// Sends the stage's output on: pseudoranges, the progress when the UAV watermark moved, then
+    /// the navigation epochs (their latency into the statistics).
+    fn forward(
+        &mut self,
+        out: navigation::NavOutput,
+        uav_wm: f64,
+        sink: &Sender<SinkMsg>,
+        stats: &Stats,
+    ) -> std::result::Result<(), SinkGone> {
         for e in out.pseudoranges {
-            if sink.send(SinkMsg::Pr(e)).is_err() {
-                return Ok(());
-            }
+            send(sink, SinkMsg::Pr(e))?;
         }
-        if uav_wm.is_finite() && uav_wm > last_progress {
-            last_progress = uav_wm;
-            if sink.send(SinkMsg::Progress(uav_wm)).is_err() {
-                return Ok(());
-            }
+        if uav_wm.is_finite() && uav_wm > self.last_progress {
+            self.last_progress = uav_wm;
+            send(sink, SinkMsg::Progress(uav_wm))?;
         }
         for (e, lat) in out.nav {
             if let Some(l) = lat {
                 stats.latency(l);
             }
             Stats::add(&stats.nav_epochs, 1);
-            if sink.send(SinkMsg::Nav(Box::new(e))).is_err() {
-                return Ok(());
-            }
+            send(sink, SinkMsg::Nav(Box::new(e)))?;
         }
-        if finished {
-            return Ok(());
-        }
+        Ok(())
     }
 }
 
