@@ -529,13 +529,28 @@ impl PssSearcher {
                 }
             }
         }
-        // Noise-only E|Y_k|^2 = sigma^2 * BLOCK per bin, and E|c|^2 = sigma^2 * E_t * BLOCK^2 (an
-        // unnormalised FFT pair); a capture shorter than a block falls back to its mean power.
+        // A capture shorter than a block falls back to its mean power.
         let sigma2 = if full_blocks > 0 && n_in_band > 0 {
             (band_energy / (full_blocks * n_in_band * BLOCK) as f64) as f32
         } else {
             y.iter().map(|v| v.norm_sqr()).sum::<f32>() / y.len().max(1) as f32
         };
+        self.surface(y, sigma2, (stat, cfo_index), &count, (with_floor, roots))
+    }
+
+    /// The surface from the per-root statistics and offsets: normalised by the noise (`sigma2`, the
+    /// in-band noise power per sample, measured where the filters look; noise-only
+    /// E|Y_k|^2 = sigma^2 * BLOCK per bin and E|c|^2 = sigma^2 * E_t * BLOCK^2 for an unnormalised
+    /// FFT pair), the per-root floors (the median, `with_floor`, for the roots searched: `roots`, or
+    /// all), and the coherent rescoring when configured.
+    fn surface(
+        &self,
+        y: &[Complex32],
+        sigma2: f32,
+        (mut stat, mut cfo_index): ([Vec<f32>; 3], [Vec<u16>; 3]),
+        count: &[u32],
+        (with_floor, roots): (bool, Option<&[usize]>),
+    ) -> PssSurface {
         let noise = (sigma2 * self.template_energy).max(f32::MIN_POSITIVE);
         let norm = noise * (BLOCK * BLOCK) as f32;
         for row in &mut stat {
@@ -544,14 +559,14 @@ impl PssSearcher {
             }
         }
         let floor: [f64; 3] = std::array::from_fn(|root| {
-            if with_floor && wanted_root(root) {
+            if with_floor && roots.is_none_or(|w| w.contains(&root)) {
                 f64::from(median(&stat[root])).max(1e-12)
             } else {
                 1.0
             }
         });
         if let Some(r) = &self.rescorer {
-            let (stat_x, index_x) = self.rescore(r, y, &stat, &cfo_index, &count, noise);
+            let (stat_x, index_x) = self.rescore(r, y, &stat, &cfo_index, count, noise);
             stat = stat_x;
             cfo_index = index_x;
         }
