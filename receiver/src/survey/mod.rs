@@ -147,6 +147,41 @@ pub struct Surveyor {
     cfg: SurveyConfig,
 }
 
+/// The capture's rate and centre frequency: at least the 1.92 Msps a carrier's search needs, and a
+/// centre to place the raster.
+fn check_input(w: &Wideband<'_>) -> Result<(f64, f64)> {
+    let fs = w.sample_rate;
+    let fc = w.center_frequency_hz;
+    if !(fs.is_finite() && fs >= SEARCH_RATE_HZ - 1e-6) {
+        return Err(Error::invalid(
+            "sample rate",
+            format!("{fs} Hz is narrower than the 1.92 Msps of an LTE carrier's central 6 RB"),
+        ));
+    }
+    if !(fc.is_finite() && fc > 0.0) {
+        return Err(Error::invalid(
+            "centre frequency",
+            format!("{fc} Hz: a survey needs the capture's centre frequency"),
+        ));
+    }
+    Ok((fs, fc))
+}
+
+/// The cells of every carrier, carriers in raster order and each carrier's cells strongest first.
+fn by_carrier_and_power(carriers: Vec<(u32, Vec<SurveyCell>)>) -> Vec<SurveyCell> {
+    carriers
+        .into_iter()
+        .flat_map(|(_, mut cells)| {
+            cells.sort_by(|a, b| {
+                b.rsrp_dbfs
+                    .unwrap_or(f64::NEG_INFINITY)
+                    .total_cmp(&a.rsrp_dbfs.unwrap_or(f64::NEG_INFINITY))
+            });
+            cells
+        })
+        .collect()
+}
+
 impl Surveyor {
     pub fn new(cfg: &SurveyConfig) -> Result<Self> {
         if cfg.max_acquisitions == 0 {
@@ -171,20 +206,7 @@ impl Surveyor {
 
     /// Surveys one capture.
     pub fn process(&mut self, w: Wideband<'_>) -> Result<SurveyReport> {
-        let fs = w.sample_rate;
-        let fc = w.center_frequency_hz;
-        if !(fs.is_finite() && fs >= SEARCH_RATE_HZ - 1e-6) {
-            return Err(Error::invalid(
-                "sample rate",
-                format!("{fs} Hz is narrower than the 1.92 Msps of an LTE carrier's central 6 RB"),
-            ));
-        }
-        if !(fc.is_finite() && fc > 0.0) {
-            return Err(Error::invalid(
-                "centre frequency",
-                format!("{fc} Hz: a survey needs the capture's centre frequency"),
-            ));
-        }
+        let (fs, fc) = check_input(&w)?;
         let max_in = (self.cfg.acquire.max_window_ms * 1e-3 * fs) as usize;
         let x = &w.samples[..w.samples.len().min(max_in.max(1))];
         let spec = raster::Spectrum::estimate(x, fs).ok_or_else(|| {
@@ -273,17 +295,7 @@ impl Surveyor {
             .map(|(p, _)| f64::from(*p) * RASTER_HZ)
             .collect();
         let n_carriers = carriers.len();
-        let cells = carriers
-            .into_iter()
-            .flat_map(|(_, mut cells)| {
-                cells.sort_by(|a, b| {
-                    b.rsrp_dbfs
-                        .unwrap_or(f64::NEG_INFINITY)
-                        .total_cmp(&a.rsrp_dbfs.unwrap_or(f64::NEG_INFINITY))
-                });
-                cells
-            })
-            .collect();
+        let cells = by_carrier_and_power(carriers);
         Ok(SurveyReport {
             cells,
             carriers: n_carriers,
