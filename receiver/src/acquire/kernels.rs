@@ -1,27 +1,18 @@
 //! The inner loops of acquisition (PSS spectrum products, |.|^2 sums, dot products, rotation, argmax):
-//! AVX2/FMA versions chosen at run time on x86_64, portable ones elsewhere, equal up to rounding.
+//! AVX2/FMA versions chosen at run time on x86_64 through `dsp::simd::dispatch!`, portable ones
+//! elsewhere. Contract (the one of `dsp::simd`, with a tolerance): products, sums and rotations agree
+//! to a relative 1e-5, the 128-term matched filter to 1e-4; the argmax and the stored norms exactly.
 #![allow(unsafe_code)]
 
+use crate::dsp::simd::dispatch;
 use crate::Complex32;
-
-/// True if this CPU runs the AVX2/FMA kernels (the detection is cached by the standard library).
-#[cfg(target_arch = "x86_64")]
-#[inline]
-fn avx2() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-}
 
 /// out[i] = a[i] * b[i] (complex), over the shortest of the three.
 pub fn mul_into(out: &mut [Complex32], a: &[Complex32], b: &[Complex32]) {
     let n = out.len().min(a.len()).min(b.len());
     let (out, a, b) = (&mut out[..n], &a[..n], &b[..n]);
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above); the slices have equal lengths.
-        unsafe { x86::mul_into(out, a, b) };
-        return;
-    }
-    mul_into_scalar(out, a, b);
+    // SAFETY: the slices have equal lengths.
+    dispatch!(x86::mul_into(out, a, b), mul_into_scalar(out, a, b))
 }
 
 fn mul_into_scalar(out: &mut [Complex32], a: &[Complex32], b: &[Complex32]) {
@@ -34,13 +25,11 @@ fn mul_into_scalar(out: &mut [Complex32], a: &[Complex32], b: &[Complex32]) {
 pub fn accumulate_norm_sqr(acc: &mut [f32], c: &[Complex32]) {
     let n = acc.len().min(c.len());
     let (acc, c) = (&mut acc[..n], &c[..n]);
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above); the slices have equal lengths.
-        unsafe { x86::accumulate_norm_sqr::<true>(acc, c) };
-        return;
-    }
-    accumulate_norm_sqr_scalar(acc, c);
+    // SAFETY: the slices have equal lengths.
+    dispatch!(
+        x86::accumulate_norm_sqr::<true>(acc, c),
+        accumulate_norm_sqr_scalar(acc, c)
+    )
 }
 
 /// out[i] = |c[i]|^2, over the shorter of the two: `accumulate_norm_sqr` onto zeros (the same
@@ -48,15 +37,12 @@ pub fn accumulate_norm_sqr(acc: &mut [f32], c: &[Complex32]) {
 pub fn norm_sqr_into(out: &mut [f32], c: &[Complex32]) {
     let n = out.len().min(c.len());
     let (out, c) = (&mut out[..n], &c[..n]);
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above); the slices have equal lengths.
-        unsafe { x86::accumulate_norm_sqr::<false>(out, c) };
-        return;
-    }
-    for (o, v) in out.iter_mut().zip(c) {
-        *o = 0.0 + v.norm_sqr();
-    }
+    // SAFETY: the slices have equal lengths.
+    dispatch!(x86::accumulate_norm_sqr::<false>(out, c), {
+        for (o, v) in out.iter_mut().zip(c) {
+            *o = 0.0 + v.norm_sqr();
+        }
+    })
 }
 
 fn accumulate_norm_sqr_scalar(acc: &mut [f32], c: &[Complex32]) {
@@ -69,27 +55,23 @@ fn accumulate_norm_sqr_scalar(acc: &mut [f32], c: &[Complex32]) {
 pub fn conj_dot(a: &[Complex32], b: &[Complex32]) -> Complex32 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above); the slices have equal lengths.
-        return unsafe { x86::conj_dot(a, b) };
-    }
-    a.iter().zip(b).map(|(x, y)| x.conj() * y).sum()
+    // SAFETY: the slices have equal lengths.
+    dispatch!(
+        x86::conj_dot(a, b),
+        a.iter().zip(b).map(|(x, y)| x.conj() * y).sum()
+    )
 }
 
 /// y[i] -= r[i] g, over the shorter of the two.
 pub fn sub_scaled(y: &mut [Complex32], r: &[Complex32], g: Complex32) {
     let n = y.len().min(r.len());
     let (y, r) = (&mut y[..n], &r[..n]);
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above); the slices have equal lengths.
-        unsafe { x86::sub_scaled(y, r, g) };
-        return;
-    }
-    for (v, x) in y.iter_mut().zip(r) {
-        *v -= x * g;
-    }
+    // SAFETY: the slices have equal lengths.
+    dispatch!(x86::sub_scaled(y, r, g), {
+        for (v, x) in y.iter_mut().zip(r) {
+            *v -= x * g;
+        }
+    })
 }
 
 /// For every i < best.len(): the largest of rows[k * stride + i] over k < n_rows that exceeds 0 into
@@ -105,14 +87,11 @@ pub fn argmax_rows(
     let width = best.len().min(best_k.len()).min(stride);
     let n_rows = n_rows.min(rows.len().checked_div(stride).unwrap_or(0));
     let (best, best_k) = (&mut best[..width], &mut best_k[..width]);
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above); every row k < n_rows has
-        // `width` <= stride values within `rows`.
-        unsafe { x86::argmax_rows(rows, stride, n_rows, best, best_k) };
-        return;
-    }
-    argmax_rows_scalar(rows, stride, n_rows, best, best_k);
+    // SAFETY: every row k < n_rows has `width` <= stride values within `rows`.
+    dispatch!(
+        x86::argmax_rows(rows, stride, n_rows, best, best_k),
+        argmax_rows_scalar(rows, stride, n_rows, best, best_k)
+    )
 }
 
 fn argmax_rows_scalar(
@@ -141,13 +120,11 @@ const ROTATE_BLOCK: usize = 1024;
 /// Multiplies x[n] by exp(j (phase0 + 2 pi f n / fs)) in place: `dsp::rotate::rotate_in_place`,
 /// four samples per step on AVX2.
 pub fn rotate(x: &mut [Complex32], freq_hz: f64, fs: f64, phase0: f64) {
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        unsafe { x86::rotate(x, 0, freq_hz, fs, phase0) };
-        return;
-    }
-    crate::dsp::rotate::rotate_in_place(x, freq_hz, fs, phase0);
+    // SAFETY: nothing beyond the CPU features.
+    dispatch!(x86::rotate(x, 0, freq_hz, fs, phase0), {
+        // The end phase the portable rotation returns is not needed here.
+        let _ = crate::dsp::rotate::rotate_in_place(x, freq_hz, fs, phase0);
+    })
 }
 
 /// `x` turned as `rotate` turns it, into a new vector in one pass: each block is copied and turned
@@ -168,21 +145,18 @@ pub fn rotated(x: &[Complex32], freq_hz: f64, fs: f64, phase0: f64) -> Vec<Compl
 /// `rotated`, so that a caller may turn a capture block by block (the phase restarts at the same
 /// samples from the same exact values).
 pub fn rotate_from(x: &mut [Complex32], first: usize, freq_hz: f64, fs: f64, phase0: f64) {
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        unsafe { x86::rotate(x, first, freq_hz, fs, phase0) };
-        return;
-    }
-    let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
-    for (bi, block) in x.chunks_mut(ROTATE_BLOCK).enumerate() {
-        rotate(
-            block,
-            freq_hz,
-            fs,
-            phase0 + w * (first + bi * ROTATE_BLOCK) as f64,
-        );
-    }
+    // SAFETY: nothing beyond the CPU features.
+    dispatch!(x86::rotate(x, first, freq_hz, fs, phase0), {
+        let w = 2.0 * std::f64::consts::PI * freq_hz / fs;
+        for (bi, block) in x.chunks_mut(ROTATE_BLOCK).enumerate() {
+            rotate(
+                block,
+                freq_hz,
+                fs,
+                phase0 + w * (first + bi * ROTATE_BLOCK) as f64,
+            );
+        }
+    })
 }
 
 /// The alignment of block starts at which `rotate_from` gives exactly the values of `rotated`.
@@ -193,12 +167,8 @@ pub const DOT_LEN: usize = 128;
 
 /// |sum_m y[m] t[m]|^2 (t already conjugated): the matched-filter output of one lag.
 pub fn dot_norm_sqr(y: &[Complex32; DOT_LEN], t: &[Complex32; DOT_LEN]) -> f32 {
-    #[cfg(target_arch = "x86_64")]
-    if avx2() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        return unsafe { x86::dot_norm_sqr(y, t) };
-    }
-    dot_norm_sqr_scalar(y, t)
+    // SAFETY: nothing beyond the CPU features.
+    dispatch!(x86::dot_norm_sqr(y, t), dot_norm_sqr_scalar(y, t))
 }
 
 fn dot_norm_sqr_scalar(y: &[Complex32; DOT_LEN], t: &[Complex32; DOT_LEN]) -> f32 {

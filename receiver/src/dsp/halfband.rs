@@ -2,6 +2,7 @@
 //! input sample instead of a whole-capture FFT, for the standard LTE rates (2^k x 1.92 Msps).
 //! Zero-phase (symmetric taps, centred): output sample m is at input time m * 2^k exactly.
 
+use crate::dsp::simd::dispatch;
 use crate::{Complex32, Error, Result};
 
 /// Stopband attenuation of every stage, dB: aliases 70 dB down are far under the -20 dB SNR at
@@ -185,16 +186,11 @@ const TAP_BLOCK: usize = 2048;
 /// out[i] += h_j (odd[i + 2 (t - j - 1)] + odd[i + 2 (t + j)]) for every tap j, on the interleaved
 /// floats of complex values (a real tap scales both parts alike).
 fn apply_taps(out: &mut [f32], odd: &[f32], taps: &[f32]) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-        #[allow(unsafe_code)]
-        unsafe {
-            apply_taps_avx2(out, odd, taps)
-        };
-        return;
-    }
-    apply_taps_body(out, odd, taps);
+    // SAFETY: `apply_taps_avx2`'s body is safe code.
+    dispatch!(
+        apply_taps_avx2(out, odd, taps),
+        apply_taps_body(out, odd, taps)
+    )
 }
 
 /// The portable loop compiled with AVX2 and FMA enabled (the same operations in the same order, so

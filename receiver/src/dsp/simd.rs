@@ -1,5 +1,15 @@
 //! Runtime-dispatched AVX2 kernels for the receiver's hot complex loops (products, steering sums,
-//! phasor ramps), each with a portable fallback that gives bit-identical results.
+//! phasor ramps), each with a portable fallback that gives bit-identical results; and the receiver's
+//! one SIMD dispatch idiom, [`dispatch!`], which every kernel (here, `acquire::kernels`,
+//! `dsp::halfband`) goes through.
+//!
+//! The contract of every dispatched kernel: on x86-64 with AVX2 and FMA (detected at run time, once,
+//! by [`has_avx2`]) its AVX2 build runs, elsewhere its portable build; the two give the same bits
+//! unless the kernel's documentation states a tolerance, and a `simd_and_scalar_*` test holds them to
+//! it. Bit-identical: this module's kernels and the half-band filter (the tracker's and the
+//! channeliser's figures do not depend on the machine). Within a stated tolerance: `acquire::kernels`
+//! (FMA and reassociated sums; relative 1e-5 for products and sums, 1e-4 for the 128-term matched
+//! filter), where only ties between acquisition hypotheses could differ.
 //!
 //! Every kernel body is one plain loop, compiled twice: for the baseline target (SSE2 on x86-64) and
 //! inside a `#[target_feature(enable = "avx2,fma")]` function, picked per call by CPU detection. The
@@ -63,22 +73,35 @@ impl Lanes {
 /// Whether the AVX2 builds may run here (std caches the CPUID answer: a load and a test per call).
 #[cfg(target_arch = "x86_64")]
 #[inline]
-fn has_avx2() -> bool {
+pub(crate) fn has_avx2() -> bool {
     std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
+
+/// `dispatch!(avx2_call, portable_call)`, the tail of a kernel's dispatching function: returns
+/// `avx2_call` (a call of a `#[target_feature(enable = "avx2,fma")]` function) where [`has_avx2`]
+/// holds, else evaluates `portable_call`. The caller states, in a SAFETY comment above, why the
+/// AVX2 build's memory accesses stay within its arguments; the CPU features are checked here.
+macro_rules! dispatch {
+    ($avx:expr, $portable:expr $(,)?) => {{
+        #[cfg(target_arch = "x86_64")]
+        if $crate::dsp::simd::has_avx2() {
+            // SAFETY: the callee needs the CPU features AVX2 and FMA, detected just above; its
+            // memory accesses are the caller's to vouch for (see there).
+            #[allow(unsafe_code)]
+            return unsafe { $avx };
+        }
+        $portable
+    }};
+}
+pub(crate) use dispatch;
 
 /// Defines `pub fn $name` (dispatching), its AVX2 build `$avx` and uses the portable `$body`.
 macro_rules! kernel {
     ($(#[$m:meta])* $name:ident / $avx:ident = $body:ident ( $($a:ident : $t:ty),* ) $(-> $r:ty)?) => {
         $(#[$m])*
         pub fn $name($($a: $t),*) $(-> $r)? {
-            #[cfg(target_arch = "x86_64")]
-            if has_avx2() {
-                // SAFETY: `$avx` only needs the CPU features AVX2 and FMA, detected just above; its
-                // body is safe code.
-                return unsafe { $avx($($a),*) };
-            }
-            $body($($a),*)
+            // SAFETY: `$avx`'s body is safe code.
+            dispatch!($avx($($a),*), $body($($a),*))
         }
 
         #[cfg(target_arch = "x86_64")]
@@ -91,13 +114,8 @@ macro_rules! kernel {
     (explicit $(#[$m:meta])* $name:ident / $avx:ident = $body:ident ( $($a:ident : $t:ty),* ) $(-> $r:ty)?) => {
         $(#[$m])*
         pub fn $name($($a: $t),*) $(-> $r)? {
-            #[cfg(target_arch = "x86_64")]
-            if has_avx2() {
-                // SAFETY: `$avx` only needs the CPU features AVX2 and FMA, detected just above; its
-                // memory accesses stay within its slices (see there).
-                return unsafe { avx2::$avx($($a),*) };
-            }
-            $body($($a),*)
+            // SAFETY: `avx2::$avx`'s memory accesses stay within its slices (see there).
+            dispatch!(avx2::$avx($($a),*), $body($($a),*))
         }
     };
 }
