@@ -195,7 +195,7 @@ fn nav_setup(secs: f64) -> pipeline::NavSetup {
     let towers = PCIS
         .iter()
         .enumerate()
-        .map(|(i, &pci)| navigator::navigate::Tower {
+        .map(|(i, &pci)| navigator::navigate::TowerPosition {
             pci,
             pos_m: [100.0 * i as f64, 500.0, 30.0],
         })

@@ -10,11 +10,11 @@ use planner::grid::Grid;
 use planner::index::{BuildingIndex, Scratch};
 use planner::map::Map;
 use planner::search::{self, Space};
-use planner::table::{self, Tower};
+use planner::table::{self, Transmitter};
 use std::path::PathBuf;
 use std::time::Instant;
 
-fn setup() -> Option<(Map, Vec<Tower>, Grid)> {
+fn setup() -> Option<(Map, Vec<Transmitter>, Grid)> {
     let s = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/maps/delft.city.json");
     if !s.is_file() {
         println!("skipped: ../shared not found");

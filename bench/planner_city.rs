@@ -12,7 +12,7 @@ use planner::grid::Grid;
 use planner::index::BuildingIndex;
 use planner::lazy::{self, LazyTable};
 use planner::map::{Frame, Map, SkipCounts};
-use planner::table::{self, Tower};
+use planner::table::{self, Transmitter};
 use std::path::PathBuf;
 use std::process::Command;
 use std::time::Instant;
@@ -36,7 +36,7 @@ const CASE_ENV: &str = "CELLNAV_CITY_CASE";
 mod proc_usage;
 use proc_usage::{cpu_s, peak_mib};
 
-fn city_map(km2: f64, towers: usize) -> (Map, Vec<Tower>, f64) {
+fn city_map(km2: f64, towers: usize) -> (Map, Vec<Transmitter>, f64) {
     let side = (km2 * 1e6_f64).sqrt();
     let city = city_gen::generate(&CityParams {
         size_m: side,
@@ -56,7 +56,7 @@ fn city_map(km2: f64, towers: usize) -> (Map, Vec<Tower>, f64) {
 /// Eager table labels per second (wall and CPU) over `grid`, from `CELLNAV_BENCH_REPEAT` builds (default 1):
 /// the median and best wall rates, and the CPU rate over all of them (one build of Munich takes a few
 /// /proc clock ticks, too coarse alone).
-fn labels_rate(name: &str, map: &Map, towers: &[Tower], grid: Grid) {
+fn labels_rate(name: &str, map: &Map, towers: &[Transmitter], grid: Grid) {
     let idx = BuildingIndex::new(&map.buildings);
     let cfg = PlannerConfig::default();
     let repeat: usize = std::env::var(REPEAT_ENV)
@@ -97,7 +97,7 @@ fn labels_rate(name: &str, map: &Map, towers: &[Tower], grid: Grid) {
 }
 
 /// FNV-1a over every point's flags and state: equal hashes from two builds mean the same labels.
-fn labels_hash(t: &table::Table) -> u64 {
+fn labels_hash(t: &table::GridTable) -> u64 {
     let mut h = 0xcbf2_9ce4_8422_2325u64;
     for (f, s) in t.flags.iter().zip(&t.state) {
         for b in f.to_le_bytes().into_iter().chain([*s]) {
@@ -222,10 +222,10 @@ fn main() {
             let grid = Grid::new([e[0], e[1], g, e[3], e[4], g + 40.0], 2.0).expect("grid");
             let c = [(e[0] + e[3]) / 2.0, (e[1] + e[4]) / 2.0];
             for k in [2, 6] {
-                let tw: Vec<Tower> = (0..k)
+                let tw: Vec<Transmitter> = (0..k)
                     .map(|i| {
                         let a = std::f64::consts::TAU * i as f64 / k as f64 + 0.3;
-                        Tower {
+                        Transmitter {
                             pci: i as u16 + 1,
                             pos: [c[0] + 250.0 * a.cos(), c[1] + 250.0 * a.sin(), g + 45.0],
                         }

@@ -10,7 +10,7 @@ use planner::index::BuildingIndex;
 use planner::map::Map;
 use planner::mesh::{Mesh, RawPolygon};
 use planner::polygon::Footprint;
-use planner::table::{self, Tower};
+use planner::table::{self, Transmitter};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
@@ -19,7 +19,7 @@ use std::time::Instant;
 mod proc_usage;
 use proc_usage::{cpu_s, peak_mib};
 
-fn run(name: &str, bs: &[Building], towers: &[Tower], grid: Grid) {
+fn run(name: &str, bs: &[Building], towers: &[Transmitter], grid: Grid) {
     let idx = BuildingIndex::new(bs);
     let cfg = PlannerConfig::default();
     let (w0, c0) = (Instant::now(), cpu_s());
@@ -132,11 +132,11 @@ fn city(side: f64) -> Vec<Building> {
     out
 }
 
-fn towers_around(k: usize, r: f64, z: f64) -> Vec<Tower> {
+fn towers_around(k: usize, r: f64, z: f64) -> Vec<Transmitter> {
     (0..k)
         .map(|i| {
             let a = std::f64::consts::TAU * i as f64 / k as f64 + 0.3;
-            Tower {
+            Transmitter {
                 pci: i as u16 + 1,
                 pos: [r * a.cos(), r * a.sin(), z],
             }

@@ -9,7 +9,7 @@ use navigator::ekf::{Ekf, TowerMeas};
 use navigator::model::FilterConfig;
 use navigator::navigate::{navigate, Inputs, NavEpoch, NavRun};
 use navigator::sim::{BiasStep, SimConfig, SimTower, Trajectory};
-use navigator::table::{Lookup, Table, TableRow};
+use navigator::table::{Lookup, RowTable, TableRow};
 use navigator::track::{wrap_range_m, TrackRow};
 
 mod common;
@@ -32,7 +32,7 @@ const NLOS: u16 = 22;
 
 /// The flight and its table (a 5 m grid over the flight's box; the NLOS tower flagged at every row of
 /// x in [200, 350] m, where the UAV is during the stretch).
-fn edge_flight(seed: u64, nlos_bias_m: f64) -> (Flight, Table) {
+fn edge_flight(seed: u64, nlos_bias_m: f64) -> (Flight, RowTable) {
     let mut cfg = SimConfig::paper_default(seed);
     cfg.towers = [
         (FAULTY, [600.0, -400.0, 40.0]),
@@ -70,7 +70,7 @@ fn edge_flight(seed: u64, nlos_bias_m: f64) -> (Flight, Table) {
 }
 
 /// A 5 m grid over the flight's box, the NLOS tower flagged at every row of x in [200, 350] m.
-fn stretch_table(pcis: &[u16]) -> Table {
+fn stretch_table(pcis: &[u16]) -> RowTable {
     let mut rows = Vec::new();
     for i in -4..=84 {
         for j in -4..=24 {
@@ -85,7 +85,7 @@ fn stretch_table(pcis: &[u16]) -> Table {
             }
         }
     }
-    Table::new(rows, pcis.to_vec())
+    RowTable::new(rows, pcis.to_vec())
 }
 
 fn inputs<'a>(
@@ -93,7 +93,7 @@ fn inputs<'a>(
     gnss: &'a [navigator::ekf::GnssFix],
     uav: &'a [TrackRow],
     base: &'a [TrackRow],
-    table: &'a Table,
+    table: &'a RowTable,
 ) -> Inputs<'a> {
     Inputs {
         gnss,
@@ -124,7 +124,7 @@ fn figures(f: &Flight, epochs: &[NavEpoch]) -> Accuracy {
 }
 
 /// The navigator's run over the flight with `table`.
-fn run_navigator(f: &Flight, table: &Table) -> NavRun {
+fn run_navigator(f: &Flight, table: &RowTable) -> NavRun {
     let gnss: Vec<_> = f.epochs.iter().filter_map(|e| e.gnss).collect();
     run_with(f, table, &gnss, &FilterConfig::default())
 }
@@ -141,7 +141,7 @@ fn region_rule() -> FilterConfig {
 
 fn run_with(
     f: &Flight,
-    table: &Table,
+    table: &RowTable,
     gnss: &[navigator::ekf::GnssFix],
     cfg: &FilterConfig,
 ) -> NavRun {
@@ -152,7 +152,7 @@ fn run_with(
 }
 
 /// The reference: the same EKF, a tower dropped when the row nearest the estimate flags it.
-fn run_reference(f: &Flight, table: &Table) -> Vec<NavEpoch> {
+fn run_reference(f: &Flight, table: &RowTable) -> Vec<NavEpoch> {
     let model = FilterConfig::default().validate().unwrap();
     let mut ekf = Ekf::new(model.clone());
     let mut out = Vec::new();
@@ -341,7 +341,7 @@ fn the_flight_meets_its_targets_against_the_nearest_row_reference() {
 }
 
 /// The flight's pseudoranges written as another receiver writes them, read back through the reader.
-fn run_other_receiver(f: &Flight, table: &Table) -> NavRun {
+fn run_other_receiver(f: &Flight, table: &RowTable) -> NavRun {
     let dir = tempfile::tempdir().unwrap();
     let write = |name: &str, rows: Vec<&TrackRow>| {
         let mut s =

@@ -5,7 +5,7 @@
 use navigator::model::{FilterConfig, State};
 use navigator::navigate::{navigate, Inputs, NavRun};
 use navigator::sim::{BiasStep, SimConfig, Trajectory};
-use navigator::table::{Table, TableRow};
+use navigator::table::{RowTable, TableRow};
 use navigator::track::TrackRow;
 use numerics::chi2::chi2_quantile;
 
@@ -202,7 +202,7 @@ fn towers_flagged_by_the_table_are_never_used() {
         }
         x += 5.0;
     }
-    let table = Table::new(rows, f.towers.iter().map(|t| t.pci).collect());
+    let table = RowTable::new(rows, f.towers.iter().map(|t| t.pci).collect());
     let r = run(&f, Some(&table), false);
     let total_excluded: u32 = r.epochs.iter().map(|e| e.excluded).sum();
     // Every epoch but the initialising one drops it.
@@ -279,7 +279,7 @@ fn rts_smoother_reduces_the_error() {
 #[test]
 fn off_the_table_the_policy_decides() {
     let f = fly(SimConfig::paper_default(8));
-    let far = Table::new(
+    let far = RowTable::new(
         vec![TableRow {
             pos_m: [1e5, 1e5, 0.0],
             flagged: vec![],

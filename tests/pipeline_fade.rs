@@ -11,7 +11,7 @@ mod track_common;
 
 use cellnav::pipeline::sink::Sink;
 use cellnav::pipeline::{self, BaseInput, Config, NavSetup};
-use navigator::navigate::{NavEpoch, Tower};
+use navigator::navigate::{NavEpoch, TowerPosition};
 use num_complex::Complex64;
 use receiver::iq::{Datatype, SampleChunk};
 use receiver::source::{Next, SampleSource, StreamEnd, StreamInfo};
@@ -232,7 +232,7 @@ fn nav_setup(base_rows: Vec<navigator::track::TrackRow>, secs: f64) -> NavSetup 
         .expect("model");
     let towers = TOWERS
         .iter()
-        .map(|&(pci, pos_m, _)| Tower { pci, pos_m })
+        .map(|&(pci, pos_m, _)| TowerPosition { pci, pos_m })
         .collect();
     let gnss = (0..secs as usize)
         .map(|k| navigator::ekf::GnssFix {

@@ -9,20 +9,20 @@ mod common;
 use planner::config::{MultipathMode, PlannerConfig};
 use planner::index::BuildingIndex;
 use planner::map::Map;
-use planner::table::{self, Tower};
+use planner::table::{self, Transmitter};
 
 #[test]
 fn delft_refinements_remove_labels_and_never_lengthen_the_route() {
     let Some(s) = common::shared() else { return };
     let m = Map::load(&s.join("maps/delft.city.json"), None).unwrap();
-    let towers: Vec<Tower> = [
+    let towers: Vec<Transmitter> = [
         [-150.0, -110.0, 30.0],
         [150.0, -110.0, 28.0],
         [0.0, 130.0, 30.0],
     ]
     .iter()
     .enumerate()
-    .map(|(i, p)| Tower {
+    .map(|(i, p)| Transmitter {
         pci: 20 + i as u16,
         pos: *p,
     })

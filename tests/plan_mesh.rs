@@ -11,7 +11,7 @@ use planner::grid::Grid;
 use planner::index::BuildingIndex;
 use planner::map::{LoadOptions, Map};
 use planner::mesh::SurfaceClass;
-use planner::table::{self, Tower};
+use planner::table::{self, Transmitter};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 
@@ -66,13 +66,13 @@ fn munich_lod2_loads_all_111_buildings_as_meshes_above_sea_level() {
     assert!(sloped > 100, "{sloped}");
 }
 
-fn towers() -> Vec<Tower> {
+fn towers() -> Vec<Transmitter> {
     vec![
-        Tower {
+        Transmitter {
             pci: 1,
             pos: [180.0, 60.0, 360.0],
         },
-        Tower {
+        Transmitter {
             pci: 2,
             pos: [-150.0, -170.0, 345.0],
         },
@@ -165,11 +165,11 @@ fn delft_prisms_and_their_meshes_give_the_same_table() {
     let g = m.ground_m();
     let grid = Grid::new([-70.0, -50.0, g, 70.0, 50.0, g + 24.0], 2.0).unwrap();
     let tw = vec![
-        Tower {
+        Transmitter {
             pci: 1,
             pos: [150.0, 120.0, 35.0],
         },
-        Tower {
+        Transmitter {
             pci: 2,
             pos: [-160.0, -40.0, 30.0],
         },

@@ -7,7 +7,7 @@ use planner::grid::Grid;
 use planner::index::BuildingIndex;
 use planner::map::Map;
 use planner::search::{self, Heuristic, Space};
-use planner::table::Tower;
+use planner::table::Transmitter;
 use rand::{Rng, SeedableRng};
 
 fn boxes(text: &str) -> Map {
@@ -103,7 +103,7 @@ fn street() -> Map {
 #[test]
 fn infeasible_requests_name_the_blocking_constraint() {
     let m = street();
-    let towers = [Tower {
+    let towers = [Transmitter {
         pci: 3,
         pos: [-40.0, 0.0, 30.0],
     }];
@@ -156,11 +156,11 @@ fn infeasible_requests_name_the_blocking_constraint() {
 fn planned_path_avoids_flagged_points_and_smoothing_shortens_it() {
     let m = street();
     let towers = [
-        Tower {
+        Transmitter {
             pci: 3,
             pos: [-40.0, 0.0, 30.0],
         },
-        Tower {
+        Transmitter {
             pci: 4,
             pos: [100.0, -35.0, 25.0],
         },

@@ -11,7 +11,7 @@ use planner::exact;
 use planner::grid::Grid;
 use planner::index::{BuildingIndex, Scratch};
 use planner::map::Map;
-use planner::table::{self, Tower};
+use planner::table::{self, Transmitter};
 
 fn boxes(text: &str) -> Map {
     let p = std::env::temp_dir().join(format!(
@@ -37,11 +37,11 @@ fn nlos_table_equals_brute_force_segment_test_on_every_point() {
     // Offset from the box faces so that no grid point sits on a building's boundary (either label is right there).
     let grid = Grid::new([-50.3, -20.7, 0.3, 80.0, 90.0, 40.0], 2.5).unwrap();
     let towers = [
-        Tower {
+        Transmitter {
             pci: 1,
             pos: [90.0, -30.0, 35.0],
         },
-        Tower {
+        Transmitter {
             pci: 2,
             pos: [-60.0, 70.0, 20.0],
         },
@@ -196,7 +196,7 @@ fn tiny_tau_max_and_grazing_towers_do_not_panic() {
             &m.buildings,
             &idx,
             grid,
-            &[Tower { pci: 7, pos: tpos }],
+            &[Transmitter { pci: 7, pos: tpos }],
             &cfg,
         )
         .unwrap();
@@ -216,7 +216,7 @@ fn tower_inside_building_is_refused_by_name() {
         &m.buildings,
         &idx,
         grid,
-        &[Tower {
+        &[Transmitter {
             pci: 9,
             pos: [5.0, 5.0, 5.0],
         }],

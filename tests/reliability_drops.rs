@@ -12,7 +12,7 @@ use cellnav::pipeline::sink::Sink;
 use cellnav::pipeline::{self, BaseInput, Config, NavSetup, RunReport};
 use navigator::ekf::GnssFix;
 use navigator::model::FilterConfig;
-use navigator::navigate::{NavEpoch, Tower};
+use navigator::navigate::{NavEpoch, TowerPosition};
 use navigator::online::OnlineNavigator;
 use navigator::track::TrackRow;
 use receiver::iq::{Datatype, Gap, SampleChunk};
@@ -223,7 +223,7 @@ fn nav_setup(base: &[TrackRow]) -> NavSetup {
     let model = FilterConfig::default().validate().expect("default model");
     let towers = TOWERS
         .iter()
-        .map(|&(pci, pos_m)| Tower { pci, pos_m })
+        .map(|&(pci, pos_m)| TowerPosition { pci, pos_m })
         .collect();
     NavSetup {
         navigator: OnlineNavigator::new(model, towers, BASE, 0.0, None),

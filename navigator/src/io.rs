@@ -3,8 +3,8 @@
 
 use crate::ekf::GnssFix;
 use crate::error::{Error, Result};
-use crate::navigate::Tower;
-use crate::table::{Table, TableRow};
+use crate::navigate::TowerPosition;
+use crate::table::{RowTable, TableRow};
 use crate::track::TrackRow;
 use geodesy::{EnuFrame, Geodetic};
 use numerics::SPEED_OF_LIGHT_M_S as C;
@@ -458,11 +458,11 @@ pub fn read_track(path: &Path) -> Result<Vec<TrackRow>> {
 }
 
 /// Towers: `pci,x_m,y_m,z_m` or `pci,lat_deg,lon_deg,alt_m`.
-pub fn read_towers(path: &Path, frame: Option<&EnuFrame>) -> Result<Vec<Tower>> {
+pub fn read_towers(path: &Path, frame: Option<&EnuFrame>) -> Result<Vec<TowerPosition>> {
     let text = read_text(path)?;
     let csv = parse_csv(path, &text)?;
     let cp = csv.col("pci")?;
-    let mut out: Vec<Tower> = Vec::with_capacity(csv.rows.len());
+    let mut out: Vec<TowerPosition> = Vec::with_capacity(csv.rows.len());
     for (line, row) in &csv.rows {
         let pci: u16 = csv.int(*line, row, cp)?;
         if out.iter().any(|t| t.pci == pci) {
@@ -472,7 +472,7 @@ pub fn read_towers(path: &Path, frame: Option<&EnuFrame>) -> Result<Vec<Tower>> 
                 format!("pci {pci} listed twice"),
             ));
         }
-        out.push(Tower {
+        out.push(TowerPosition {
             pci,
             pos_m: position(&csv, frame, *line, row)?,
         });
@@ -484,7 +484,7 @@ pub fn read_towers(path: &Path, frame: Option<&EnuFrame>) -> Result<Vec<Tower>> 
 }
 
 /// The planner's table: `i,x_m,y_m,z_m,nlos_<pci>...,multipath_<pci>...` with 0/1 flags.
-pub fn read_table(path: &Path) -> Result<Table> {
+pub fn read_table(path: &Path) -> Result<RowTable> {
     let text = read_text(path)?;
     let csv = parse_csv(path, &text)?;
     let (cx, cy, cz) = (csv.col("x_m")?, csv.col("y_m")?, csv.col("z_m")?);
@@ -532,7 +532,7 @@ pub fn read_table(path: &Path) -> Result<Table> {
             flagged,
         });
     }
-    Ok(Table::new(rows, pcis))
+    Ok(RowTable::new(rows, pcis))
 }
 
 /// Truth: `t_s,x_m,y_m,z_m`, strictly increasing time.

@@ -96,8 +96,8 @@ pub struct FilterConfig {
     /// Off-table policy.
     pub off_table: OffTablePolicy,
     /// On the table: 0 (default) drops a tower flagged with probability >= 0.5 over the rows weighted by
-    /// the position's density (`Table::lookup_uncertain`); k > 0 drops it when any row within k sigma of
-    /// the estimate horizontally flags it (`Table::lookup_region`; 3 = `table::REGION_SIGMA` holds a
+    /// the position's density (`RowTable::lookup_uncertain`); k > 0 drops it when any row within k sigma of
+    /// the estimate horizontally flags it (`RowTable::lookup_region`; 3 = `table::REGION_SIGMA` holds a
     /// flagged stretch's edge, and costs the Delft replay: docs/decisions.md).
     pub table_region_sigma: f64,
     /// Sigmas of the position error's share taken off b_max when re-admitting a flagged tower (>= 0;

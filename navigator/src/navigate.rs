@@ -8,7 +8,7 @@ use crate::ekf::{predicted_drho, Ekf, GnssFix, TowerMeas};
 use crate::error::Result;
 use crate::model::{Cov, Model, OffTablePolicy, State, MAX_TOWERS, N};
 use crate::pairing::{pair, PairStats, Paired};
-use crate::table::{Region, Table, REGION_SIGMA};
+use crate::table::{Region, RowTable, REGION_SIGMA};
 use crate::track::TrackRow;
 use nalgebra::SMatrix;
 
@@ -25,13 +25,13 @@ pub const EPOCH_GROUP_S: f64 = 0.005;
 pub const MIN_REFERENCE_TOWERS: usize = 2;
 
 /// Off the table (no row within `table_radius_m`), the rows within this many sigma of the estimate
-/// ([`Table::lookup_region`]) speak for the place before the off-table policy does: 3, as the region
+/// ([`RowTable::lookup_region`]) speak for the place before the off-table policy does: 3, as the region
 /// rule's [`REGION_SIGMA`].
 pub const OFF_TABLE_SIGMA: f64 = REGION_SIGMA;
 
-/// A tower: PCI and ENU position.
+/// A tower whose position the navigator knows: PCI and ENU position, the reference of its pseudoranges.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Tower {
+pub struct TowerPosition {
     pub pci: u16,
     pub pos_m: [f64; 3],
 }
@@ -42,10 +42,10 @@ pub struct Inputs<'a> {
     pub gnss: &'a [GnssFix],
     pub uav: &'a [TrackRow],
     pub base: &'a [TrackRow],
-    pub towers: &'a [Tower],
+    pub towers: &'a [TowerPosition],
     pub base_m: [f64; 3],
     pub base_clock_m: f64,
-    pub table: Option<&'a Table>,
+    pub table: Option<&'a RowTable>,
 }
 
 /// The filter's output at one epoch.
@@ -151,7 +151,7 @@ pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> R
     };
     let c = &mut run.counters;
     // Resolve towers once; unknown PCIs are dropped and listed once.
-    let mut known: Vec<(Paired, Tower)> = Vec::with_capacity(paired.len());
+    let mut known: Vec<(Paired, TowerPosition)> = Vec::with_capacity(paired.len());
     paired.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
     for p in &paired {
         match inputs.towers.iter().find(|t| t.pci == p.pci) {
@@ -317,7 +317,7 @@ fn unit_to(x: &State, m: &TowerMeas) -> [f64; 3] {
 
 /// One epoch of the filter, shared by the batch run and the online navigator so both give the same
 /// numbers: predicts to `t0`, drops the towers the table flags at the predicted position given its
-/// covariance ([`Table::lookup_uncertain`]) unless the table knows its b_max and they agree with the
+/// covariance ([`RowTable::lookup_uncertain`]) unless the table knows its b_max and they agree with the
 /// unflagged towers to within it ([`consistent_flagged`]; or all of them
 /// off the table under `ExcludeAll`), updates, counts into `c` and hands each rejected measurement to
 /// `reject`. None while the filter is not initialised (before the first GNSS fix).
@@ -325,7 +325,7 @@ fn unit_to(x: &State, m: &TowerMeas) -> [f64; 3] {
 pub(crate) fn filter_epoch(
     ekf: &mut Ekf,
     model: &Model,
-    table: Option<&Table>,
+    table: Option<&RowTable>,
     c: &mut Counters,
     t0: f64,
     fix: Option<&GnssFix>,
@@ -335,7 +335,7 @@ pub(crate) fn filter_epoch(
     c.epochs += 1;
     ekf.predict_to(t0)?;
     let was_init = ekf.is_initialised();
-    // Table exclusion at the predicted position.
+    // The table's exclusion at the predicted position.
     let mut excluded = 0u32;
     let mut reinstated = 0usize;
     let mut off_table = false;

@@ -13,9 +13,11 @@
 use crate::ekf::{Ekf, GnssFix, TowerMeas};
 use crate::error::Result;
 use crate::model::{Model, MAX_TOWERS};
-use crate::navigate::{dist, filter_epoch, Counters, NavEpoch, Rejection, Tower, EPOCH_GROUP_S};
+use crate::navigate::{
+    dist, filter_epoch, Counters, NavEpoch, Rejection, TowerPosition, EPOCH_GROUP_S,
+};
 use crate::pairing::receiver_variance;
-use crate::table::Table;
+use crate::table::RowTable;
 use crate::track::{wrap_range_m, TrackRow, WRAP_HALF_S};
 use std::collections::{HashMap, VecDeque};
 
@@ -49,10 +51,10 @@ type BaseRow = (f64, f64, f64);
 /// The incremental navigator: pairing, epoch grouping, table exclusion and the EKF.
 #[derive(Debug)]
 pub struct OnlineNavigator {
-    towers: Vec<Tower>,
+    towers: Vec<TowerPosition>,
     base_m: [f64; 3],
     base_clock_m: f64,
-    table: Option<Table>,
+    table: Option<RowTable>,
     model: Model,
     ekf: Ekf,
     /// Base rows by (PCI, SFN).
@@ -77,10 +79,10 @@ impl OnlineNavigator {
     /// A navigator over `towers`, with the base surveyed at `base_m` (clock `base_clock_m`, metres).
     pub fn new(
         model: Model,
-        towers: Vec<Tower>,
+        towers: Vec<TowerPosition>,
         base_m: [f64; 3],
         base_clock_m: f64,
-        table: Option<Table>,
+        table: Option<RowTable>,
     ) -> Self {
         OnlineNavigator {
             towers,
@@ -355,12 +357,19 @@ mod tests {
 
     /// A UAV moving east at 10 m/s, a base at the origin, 3 towers, frames every 10 ms with small
     /// per-cell offsets, GNSS at 10 Hz; deterministic pseudo-noise.
-    fn scenario(frames: usize) -> (Vec<GnssFix>, Vec<TrackRow>, Vec<TrackRow>, Vec<Tower>) {
+    fn scenario(
+        frames: usize,
+    ) -> (
+        Vec<GnssFix>,
+        Vec<TrackRow>,
+        Vec<TrackRow>,
+        Vec<TowerPosition>,
+    ) {
         let t0 = 1_796_126_400.0;
         let base = [0.0, 0.0, 10.0];
-        let towers: Vec<Tower> = TOWERS
+        let towers: Vec<TowerPosition> = TOWERS
             .iter()
-            .map(|&(pci, pos_m)| Tower { pci, pos_m })
+            .map(|&(pci, pos_m)| TowerPosition { pci, pos_m })
             .collect();
         let mut uav = Vec::new();
         let mut bas = Vec::new();

@@ -14,7 +14,7 @@ const INDEX_CELL_M: f64 = 10.0;
 /// made the nearest-row rule drop 11% of clean measurements (docs/replay.md).
 pub const DROP_PROBABILITY: f64 = 0.5;
 /// Mahalanobis radius k of the position's region in which a table flag drops a tower
-/// ([`Table::lookup_region`]): the rows within k = 3 sigma of the estimate (the ellipsoid that holds 97%
+/// ([`RowTable::lookup_region`]): the rows within k = 3 sigma of the estimate (the ellipsoid that holds 97%
 /// of a Gaussian, 99.7% along each axis) when the filter asks for the region rule
 /// (`FilterConfig::table_region_sigma`), and off the table always. At a flagged stretch's edge the
 /// estimate may sit on the wrong side of the boundary by its error (tests/navigate_edges.rs: the tower
@@ -25,7 +25,7 @@ pub const REGION_SIGMA: f64 = 3.0;
 /// (hundreds of metres) must not make every lookup scan the table.
 const MAX_REGION_REACH_M: f64 = 50.0;
 
-/// Variance added to each axis of the position covariance in [`Table::lookup_uncertain`], m^2: a row stands
+/// Variance added to each axis of the position covariance in [`RowTable::lookup_uncertain`], m^2: a row stands
 /// for its grid cell (a 2 m grid's uniform quantisation variance is 0.33 m^2), and a filter that reports a
 /// near-zero covariance must still see its neighbouring rows.
 const ROW_VARIANCE_M2: f64 = 1.0;
@@ -37,16 +37,17 @@ pub struct TableRow {
     pub flagged: Vec<u16>,
 }
 
-/// The table: rows, the PCIs it has columns for, a spatial index, and the planner's b_max if known.
+/// The planner's table as rows (its CSV): the rows, the PCIs it has columns for, a spatial index, and the
+/// planner's b_max if known (the planner's own form is the grid, `planner::table::GridTable`).
 #[derive(Debug, Clone, PartialEq)]
-pub struct Table {
+pub struct RowTable {
     rows: Vec<TableRow>,
     pcis: Vec<u16>,
     index: HashMap<[i64; 3], Vec<usize>>,
     bias_bound_m: Option<f64>,
 }
 
-/// The table's verdict over a position's k-sigma region ([`Table::lookup_region`]).
+/// The table's verdict over a position's k-sigma region ([`RowTable::lookup_region`]).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Region {
     /// Some row lies within the lookup radius of the estimate.
@@ -70,13 +71,13 @@ fn cell(p: [f64; 3]) -> [i64; 3] {
     p.map(|v| (v / INDEX_CELL_M).floor() as i64)
 }
 
-impl Table {
+impl RowTable {
     pub fn new(rows: Vec<TableRow>, pcis: Vec<u16>) -> Self {
         let mut index: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
         for (i, r) in rows.iter().enumerate() {
             index.entry(cell(r.pos_m)).or_default().push(i);
         }
-        Table {
+        RowTable {
             rows,
             pcis,
             index,
@@ -127,7 +128,7 @@ impl Table {
         }
     }
 
-    /// The probability that each tower of [`Table::pcis`] is flagged at an estimated position `p` with
+    /// The probability that each tower of [`RowTable::pcis`] is flagged at an estimated position `p` with
     /// position covariance `cov` (m^2), over the rows within `radius_m` of `p`, each row weighted by the
     /// Gaussian density of `p`'s error at it. `None` = off the table (no row within the radius). A singular
     /// covariance, or one so tight that every row is far out in its own terms, gives the nearest row's
@@ -190,8 +191,8 @@ impl Table {
     }
 
     /// The towers to drop at an estimated position `p` with position covariance `cov` (m^2): those flagged
-    /// with probability >= [`DROP_PROBABILITY`] ([`Table::flag_probabilities`]). `None` = off the table, as
-    /// [`Table::lookup`]. Where the covariance is small against the grid this is the nearest row's verdict;
+    /// with probability >= [`DROP_PROBABILITY`] ([`RowTable::flag_probabilities`]). `None` = off the table, as
+    /// [`RowTable::lookup`]. Where the covariance is small against the grid this is the nearest row's verdict;
     /// where it is not (a GNSS altitude 5 m off), it stops one wrong-altitude row from dropping a clean tower.
     pub fn lookup_uncertain(
         &self,
@@ -336,7 +337,7 @@ mod tests {
 
     #[test]
     fn nearest_row_within_radius_else_off() {
-        let t = Table::new(
+        let t = RowTable::new(
             vec![
                 TableRow {
                     pos_m: [0.0, 0.0, 0.0],
@@ -375,14 +376,14 @@ mod tests {
     }
 
     /// A column of rows 2 m apart in height: flagged for PCI 7 only at and below 4 m.
-    fn column() -> Table {
+    fn column() -> RowTable {
         let rows = (0..16)
             .map(|k| TableRow {
                 pos_m: [0.0, 0.0, 2.0 * k as f64],
                 flagged: if k <= 2 { vec![7] } else { vec![] },
             })
             .collect();
-        Table::new(rows, vec![7, 8])
+        RowTable::new(rows, vec![7, 8])
     }
 
     #[test]
@@ -402,14 +403,14 @@ mod tests {
     }
 
     /// A line of rows 2 m apart along x: flagged for PCI 7 only at and below x = 4 m.
-    fn stretch() -> Table {
+    fn stretch() -> RowTable {
         let rows = (0..16)
             .map(|k| TableRow {
                 pos_m: [2.0 * k as f64, 0.0, 10.0],
                 flagged: if k <= 2 { vec![7] } else { vec![] },
             })
             .collect();
-        Table::new(rows, vec![7, 8])
+        RowTable::new(rows, vec![7, 8])
     }
 
     #[test]

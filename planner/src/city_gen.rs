@@ -5,7 +5,7 @@ use crate::building::{Building, Shape, V3};
 use crate::error::{Error, Result};
 use crate::mesh::{Mesh, RawPolygon};
 use crate::polygon::Footprint;
-use crate::table::{Tower, MAX_TOWERS};
+use crate::table::{Transmitter, MAX_TOWERS};
 use std::sync::Arc;
 
 /// Lowest building top, metres (the 5-60 m range; a one-storey shed).
@@ -145,7 +145,7 @@ pub struct City {
     pub buildings: Vec<Building>,
     pub lots: Vec<Lot>,
     pub roofs: Vec<Roof>,
-    pub towers: Vec<Tower>,
+    pub towers: Vec<Transmitter>,
 }
 
 /// SplitMix64 (Steele, Lea and Flood 2014): a tiny, well-mixed deterministic generator, so the city depends
@@ -227,7 +227,7 @@ pub fn generate(p: &CityParams) -> Result<City> {
 
 /// Towers at street crossings (plot corners, outside every footprint), one per cell of a near-square layout
 /// of the area, jittered to a random crossing inside the cell.
-fn towers(rng: &mut Rng, p: &CityParams, n: usize, pitch: f64) -> Vec<Tower> {
+fn towers(rng: &mut Rng, p: &CityParams, n: usize, pitch: f64) -> Vec<Transmitter> {
     let cols = (p.towers as f64).sqrt().ceil() as usize;
     let rows = p.towers.div_ceil(cols);
     let origin = -p.size_m / 2.0;
@@ -243,7 +243,7 @@ fn towers(rng: &mut Rng, p: &CityParams, n: usize, pitch: f64) -> Vec<Tower> {
             };
             let (ki, kj) = (pick(ci, cols, rng), pick(cj, rows, rng));
             let z = rng.range(MAST_HEIGHT_M);
-            Tower {
+            Transmitter {
                 pci: (m + 1) as u16,
                 pos: [origin + pitch * ki as f64, origin + pitch * kj as f64, z],
             }

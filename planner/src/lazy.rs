@@ -9,7 +9,7 @@ use crate::index::BuildingIndex;
 use crate::map::Map;
 use crate::planner::{explain_flags, locate, request_warnings};
 use crate::search::{self, Heuristic, Space};
-use crate::table::{ColumnScratch, Labeller, Tower, VolumeStats, FEASIBLE, INSIDE};
+use crate::table::{ColumnScratch, Labeller, Transmitter, VolumeStats, FEASIBLE, INSIDE};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -42,7 +42,7 @@ impl<'a> LazyTable<'a> {
         buildings: &'a [crate::building::Building],
         index: &'a BuildingIndex,
         grid: Grid,
-        towers: &[Tower],
+        towers: &[Transmitter],
         cfg: &PlannerConfig,
     ) -> Result<LazyTable<'a>> {
         let lab = Labeller::new(buildings, index, grid, towers, cfg)?;
@@ -62,7 +62,7 @@ impl<'a> LazyTable<'a> {
     pub fn grid(&self) -> &Grid {
         &self.lab.grid
     }
-    pub fn towers(&self) -> &[Tower] {
+    pub fn towers(&self) -> &[Transmitter] {
         &self.lab.towers
     }
     pub fn stats(&self) -> &VolumeStats {
@@ -188,7 +188,7 @@ pub struct LazyPlan<'a> {
 pub fn plan_lazy<'a>(
     map: &'a Map,
     index: &'a BuildingIndex,
-    towers: &[Tower],
+    towers: &[Transmitter],
     start: V3,
     target: V3,
     bounds: [f64; 6],

@@ -9,7 +9,7 @@ use crate::grid::Grid;
 use crate::index::{BuildingIndex, Scratch};
 use crate::map::Map;
 use crate::search::{self, Space};
-use crate::table::{self, Table, Tower};
+use crate::table::{self, GridTable, Transmitter};
 use std::time::Instant;
 
 /// Smoothing samples per grid spacing along a shortcut: every grid cell the segment passes has a sample.
@@ -18,7 +18,7 @@ const SMOOTH_SAMPLES_PER_CELL: f64 = 2.0;
 /// The result of [`plan`].
 #[derive(Debug, Clone)]
 pub struct Plan {
-    pub table: Table,
+    pub table: GridTable,
     /// Planned waypoints (grid points, or smoothed corners) in the local frame.
     pub waypoints: Vec<V3>,
     /// Grid index nearest to each waypoint (for its table row).
@@ -40,7 +40,7 @@ pub struct Plan {
 /// target below the map's ground.
 pub fn request_warnings(
     map: &Map,
-    towers: &[Tower],
+    towers: &[Transmitter],
     ends: &[(&str, V3)],
     bounds: [f64; 6],
 ) -> Vec<String> {
@@ -106,7 +106,7 @@ pub(crate) fn describe(p: V3) -> String {
     format!("({:.1}, {:.1}, {:.1})", p[0], p[1], p[2])
 }
 
-fn pcis(towers: &[Tower], mask: u32) -> String {
+fn pcis(towers: &[Transmitter], mask: u32) -> String {
     let v: Vec<String> = (0..towers.len())
         .filter(|m| mask & (1 << m) != 0)
         .map(|m| towers[m].pci.to_string())
@@ -119,12 +119,12 @@ fn pcis(towers: &[Tower], mask: u32) -> String {
 }
 
 /// Why a point cannot be used: names the flagged towers and lambda_max there.
-pub fn explain_point(t: &Table, idx: usize, cfg: &PlannerConfig) -> String {
+pub fn explain_point(t: &GridTable, idx: usize, cfg: &PlannerConfig) -> String {
     explain_flags(t.grid.point(idx), &t.towers, t.flags[idx], cfg)
 }
 
 /// [`explain_point`] from a point's position and flags (bit m NLOS, bit 32 + m multipath).
-pub fn explain_flags(p: V3, towers: &[Tower], flags: u64, cfg: &PlannerConfig) -> String {
+pub fn explain_flags(p: V3, towers: &[Transmitter], flags: u64, cfg: &PlannerConfig) -> String {
     let all = if towers.len() == 32 {
         u32::MAX
     } else {
@@ -177,7 +177,7 @@ pub(crate) fn locate(name: &str, p: V3, grid: &Grid, map: &Map) -> Result<usize>
 /// Plans from `start` to `target` over `bounds` at `res` metres.
 pub fn plan(
     map: &Map,
-    towers: &[Tower],
+    towers: &[Transmitter],
     start: V3,
     target: V3,
     bounds: [f64; 6],
@@ -275,7 +275,7 @@ pub fn plan(
 pub fn segment_feasible(
     a: V3,
     b: V3,
-    table: &Table,
+    table: &GridTable,
     usable: &[bool],
     map: &Map,
     index: &BuildingIndex,
@@ -303,7 +303,7 @@ pub fn segment_feasible(
 /// whose straight segment is feasible.
 pub fn smooth(
     path: &[V3],
-    table: &Table,
+    table: &GridTable,
     usable: &[bool],
     map: &Map,
     index: &BuildingIndex,

@@ -10,7 +10,7 @@ use crate::building::V3;
 use crate::error::{Error, Result};
 use crate::font;
 use crate::map::Map;
-use crate::table::Table;
+use crate::table::GridTable;
 use std::path::Path;
 
 /// Pixels per metre are chosen so the image is about this wide.
@@ -73,7 +73,7 @@ impl Canvas {
 pub fn write_png(
     path: &Path,
     map: &Map,
-    table: &Table,
+    table: &GridTable,
     altitude: f64,
     shortest: &[V3],
     planned: &[V3],

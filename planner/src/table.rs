@@ -24,9 +24,10 @@ const BIN_COLS: usize = 4;
 /// Hull test tolerance, metres: points on a hull's surface count as inside.
 const HULL_TOL_M: f64 = 1e-9;
 
-/// A cell tower.
+/// A cell tower as the table sees it: the transmitter (PCI, position in the map's local frame) its
+/// shadow and multipath volumes are cast from.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Tower {
+pub struct Transmitter {
     pub pci: u16,
     pub pos: V3,
 }
@@ -42,18 +43,19 @@ pub struct VolumeStats {
     pub clipped_corners: usize,
 }
 
-/// The populated table.
+/// The populated table on the planner's grid: per grid point, the NLOS and multipath flags of every
+/// transmitter (the navigator reads the same table as rows: `navigator::table::RowTable`).
 #[derive(Debug, Clone)]
-pub struct Table {
+pub struct GridTable {
     pub grid: Grid,
-    pub towers: Vec<Tower>,
+    pub towers: Vec<Transmitter>,
     /// Bit m: NLOS for tower m; bit 32 + m: multipath for tower m.
     pub flags: Vec<u64>,
     pub state: Vec<u8>,
     pub stats: VolumeStats,
 }
 
-impl Table {
+impl GridTable {
     pub fn nlos(&self, idx: usize) -> u32 {
         self.flags[idx] as u32
     }
@@ -83,7 +85,7 @@ impl Table {
 }
 
 /// Checks the towers: finite, at most [`MAX_TOWERS`], none inside a building.
-pub fn check_towers(towers: &[Tower], buildings: &[Building]) -> Result<()> {
+pub fn check_towers(towers: &[Transmitter], buildings: &[Building]) -> Result<()> {
     if towers.is_empty() || towers.len() > MAX_TOWERS {
         return Err(Error::invalid(
             "--towers",
@@ -124,7 +126,7 @@ pub fn volumes(
     buildings: &[Building],
     index: &BuildingIndex,
     faces: &[Face],
-    towers: &[Tower],
+    towers: &[Transmitter],
     grid: &Grid,
     tau_max: f64,
 ) -> (Vec<Volume>, VolumeStats) {
@@ -286,7 +288,7 @@ pub struct Labeller<'a> {
     buildings: &'a [Building],
     index: &'a BuildingIndex,
     pub grid: Grid,
-    pub towers: Vec<Tower>,
+    pub towers: Vec<Transmitter>,
     tower_pos: Vec<V3>,
     cfg: PlannerConfig,
     faces: Vec<Face>,
@@ -304,7 +306,7 @@ impl<'a> Labeller<'a> {
         buildings: &'a [Building],
         index: &'a BuildingIndex,
         grid: Grid,
-        towers: &[Tower],
+        towers: &[Transmitter],
         cfg: &PlannerConfig,
     ) -> Result<Labeller<'a>> {
         cfg.validate()?;
@@ -476,9 +478,9 @@ pub fn build(
     buildings: &[Building],
     index: &BuildingIndex,
     grid: Grid,
-    towers: &[Tower],
+    towers: &[Transmitter],
     cfg: &PlannerConfig,
-) -> Result<Table> {
+) -> Result<GridTable> {
     let lab = Labeller::new(buildings, index, grid, towers, cfg)?;
     let nz = grid.n[2];
     let mut flags = vec![0u64; grid.len()];
@@ -490,7 +492,7 @@ pub fn build(
         .for_each_init(ColumnScratch::default, |cs, (col, (fl, st))| {
             lab.label_column(col, fl, st, cs)
         });
-    Ok(Table {
+    Ok(GridTable {
         grid,
         towers: towers.to_vec(),
         flags,

@@ -3,12 +3,12 @@
 
 use crate::error::{Error, Result};
 use crate::map::Frame;
-use crate::table::Tower;
+use crate::table::Transmitter;
 use geodesy::Geodetic;
 use std::path::Path;
 
 /// Reads towers from CSV text (`path` names it in errors).
-pub fn parse(path: &Path, text: &str, frame: &Frame) -> Result<Vec<Tower>> {
+pub fn parse(path: &Path, text: &str, frame: &Frame) -> Result<Vec<Transmitter>> {
     let mut lines = text
         .lines()
         .enumerate()
@@ -39,7 +39,7 @@ pub fn parse(path: &Path, text: &str, frame: &Frame) -> Result<Vec<Tower>> {
             ))
         }
     };
-    let mut out: Vec<Tower> = Vec::new();
+    let mut out: Vec<Transmitter> = Vec::new();
     for (ln, line) in lines {
         let f: Vec<&str> = line.split(',').map(str::trim).collect();
         let get = |i: usize, name: &str| -> Result<f64> {
@@ -86,7 +86,7 @@ pub fn parse(path: &Path, text: &str, frame: &Frame) -> Result<Vec<Tower>> {
                 format!("line {}: pci {p} given twice", ln + 1),
             ));
         }
-        out.push(Tower { pci: p, pos });
+        out.push(Transmitter { pci: p, pos });
     }
     if out.is_empty() {
         return Err(Error::format(path, "no tower rows"));
@@ -95,7 +95,7 @@ pub fn parse(path: &Path, text: &str, frame: &Frame) -> Result<Vec<Tower>> {
 }
 
 /// Reads a towers file.
-pub fn read(path: &Path, frame: &Frame) -> Result<Vec<Tower>> {
+pub fn read(path: &Path, frame: &Frame) -> Result<Vec<Transmitter>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     parse(path, &text, frame)
 }

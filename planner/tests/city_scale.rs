@@ -8,7 +8,7 @@ use planner::index::BuildingIndex;
 use planner::lazy;
 use planner::map::{Frame, Map, SkipCounts};
 use planner::planner::plan;
-use planner::table::{self, Table};
+use planner::table::{self, GridTable};
 
 fn city(size_m: f64, buildings: usize, towers: usize, seed: u64) -> City {
     city_gen::generate(&CityParams {
@@ -85,7 +85,7 @@ fn generated_city_table_agrees_with_the_closed_form() {
 }
 
 /// A feasible node near `corner` (x = y), walking the diagonal towards the centre, low heights first.
-fn feasible_near(t: &Table, corner: f64) -> Option<[f64; 3]> {
+fn feasible_near(t: &GridTable, corner: f64) -> Option<[f64; 3]> {
     for step in 0..60 {
         let xy = corner * (1.0 - step as f64 / 100.0);
         for z in [8.0, 16.0, 30.0, 50.0] {

@@ -8,7 +8,7 @@ use planner::index::{BuildingIndex, Scratch};
 use planner::map::Map;
 use planner::search::{self, Heuristic, Path, Space};
 use planner::search_petgraph;
-use planner::table::{self, Tower};
+use planner::table::{self, Transmitter};
 use rand::{Rng, SeedableRng};
 use std::path::PathBuf;
 
@@ -142,7 +142,7 @@ fn petgraph_matches_flat_search_on_delft() {
     let m = Map::load(&p, None).unwrap();
     let idx = BuildingIndex::new(&m.buildings);
     // The Delft towers of the root tests; a central 240 x 160 m block at 2 m over 0..30 m.
-    let towers: Vec<Tower> = [
+    let towers: Vec<Transmitter> = [
         [-150.0, -110.0, 30.0],
         [150.0, -110.0, 28.0],
         [150.0, 110.0, 32.0],
@@ -152,7 +152,7 @@ fn petgraph_matches_flat_search_on_delft() {
     ]
     .iter()
     .enumerate()
-    .map(|(i, p)| Tower {
+    .map(|(i, p)| Transmitter {
         pci: 10 + i as u16,
         pos: *p,
     })

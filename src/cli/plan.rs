@@ -3,7 +3,7 @@
 use anyhow::Context;
 use planner::config::{Algorithm, MultipathMode, PlannerConfig};
 use planner::map::Map;
-use planner::table::{Table, Tower};
+use planner::table::{GridTable, Transmitter};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -113,7 +113,7 @@ enum AlgArg {
 /// Height of the default grid above the map's ground, metres (SPEC 6: 60 m, a UAV's usual ceiling band).
 const DEFAULT_GRID_HEIGHT_M: f64 = 60.0;
 
-fn header(towers: &[Tower]) -> String {
+fn header(towers: &[Transmitter]) -> String {
     let mut h = "i,x_m,y_m,z_m".to_string();
     for tw in towers {
         let _ = write!(h, ",nlos_{}", tw.pci);
@@ -151,7 +151,7 @@ struct Outcome<'t> {
     warnings: Vec<String>,
     volumes: planner::table::VolumeStats,
     /// The whole table (eager plans only).
-    table: Option<&'t Table>,
+    table: Option<&'t GridTable>,
     labelled_columns: Option<usize>,
 }
 
@@ -193,7 +193,7 @@ fn planner_config(a: &Args, gnss_sigma_h_m: f64, gnss_sigma_v_m: f64) -> Planner
 #[allow(clippy::too_many_arguments)]
 fn plan_lazy(
     map: &Map,
-    towers: &[Tower],
+    towers: &[Transmitter],
     start: [f64; 3],
     target: [f64; 3],
     bounds: [f64; 6],
@@ -225,7 +225,7 @@ fn plan_lazy(
 }
 
 /// `waypoints.csv`, `table.csv` (the waypoints' flags) and, with `--dump-grid`, every free grid point's flags.
-fn write_tables(a: &Args, towers: &[Tower], o: &Outcome) -> anyhow::Result<()> {
+fn write_tables(a: &Args, towers: &[Transmitter], o: &Outcome) -> anyhow::Result<()> {
     let mut wp = "i,x_m,y_m,z_m\n".to_string();
     let mut tb = header(towers);
     for (i, (p, &f)) in o.waypoints.iter().zip(&o.flags).enumerate() {
@@ -249,7 +249,7 @@ fn write_tables(a: &Args, towers: &[Tower], o: &Outcome) -> anyhow::Result<()> {
 }
 
 /// `plan.geojson`: the planned and the shortest route and the towers, in the map's world CRS.
-fn plan_geojson(map: &Map, towers: &[Tower], o: &Outcome) -> serde_json::Value {
+fn plan_geojson(map: &Map, towers: &[Transmitter], o: &Outcome) -> serde_json::Value {
     let mut feats = vec![
         line_feature(map, "planned", &o.waypoints),
         line_feature(map, "shortest", &o.shortest),

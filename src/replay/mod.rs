@@ -327,7 +327,7 @@ fn nav_table(
     plan: &planner::planner::Plan,
     routes: &[&[V3]],
     b_max_m: f64,
-) -> navigator::table::Table {
+) -> navigator::table::RowTable {
     let t = &plan.table;
     let pcis: Vec<u16> = t.towers.iter().map(|x| x.pci).collect();
     let near = |p: V3| {
@@ -354,7 +354,7 @@ fn nav_table(
             })
         })
         .collect();
-    navigator::table::Table::new(rows, pcis).with_bias_bound(b_max_m)
+    navigator::table::RowTable::new(rows, pcis).with_bias_bound(b_max_m)
 }
 
 fn radios(s: &Scenario) -> Vec<TowerRadio> {
@@ -422,7 +422,7 @@ struct RouteSetup {
     route: Route,
     traj: Arc<Trajectory>,
     truth: Vec<(f64, [f64; 3])>,
-    table: Option<Arc<navigator::table::Table>>,
+    table: Option<Arc<navigator::table::RowTable>>,
 }
 
 /// The simulated world a replay flies through: the ray-traced channel, the towers and the base.
@@ -431,7 +431,7 @@ struct World {
     /// First-order tracer of the GNSS sky view.
     gnss_tracer: RayTracer,
     towers: Vec<TowerRadio>,
-    nav_towers: Vec<navigator::navigate::Tower>,
+    nav_towers: Vec<navigator::navigate::TowerPosition>,
     link: Link,
     base_m: V3,
     base_clock_m: f64,
@@ -577,7 +577,7 @@ fn world(s: &Scenario) -> Result<World> {
     let towers = radios(s);
     let nav_towers = towers
         .iter()
-        .map(|t| navigator::navigate::Tower {
+        .map(|t| navigator::navigate::TowerPosition {
             pci: t.pci,
             pos_m: t.pos,
         })

@@ -401,7 +401,7 @@ impl Default for RunsSpec {
 pub struct Scenario {
     pub file: ScenarioFile,
     pub map: Map,
-    pub towers: Vec<planner::table::Tower>,
+    pub towers: Vec<planner::table::Transmitter>,
     pub bounds: [f64; 6],
     pub model: navigator::model::Model,
     /// The world flown when `[world]` is given (else the world is `map`).
@@ -617,7 +617,7 @@ fn world_of(
 
 /// `[[towers]]`: 1 to MAX_TOWERS, distinct valid PCIs, standard bandwidths, sane power and clock, none
 /// inside a building.
-fn validate_towers(specs: &[TowerSpec], map: &Map) -> Result<Vec<planner::table::Tower>> {
+fn validate_towers(specs: &[TowerSpec], map: &Map) -> Result<Vec<planner::table::Transmitter>> {
     if specs.is_empty() || specs.len() > planner::table::MAX_TOWERS {
         return Err(bad(
             "towers",
@@ -640,7 +640,7 @@ fn validate_towers(specs: &[TowerSpec], map: &Map) -> Result<Vec<planner::table:
         }
         if towers
             .iter()
-            .any(|x: &planner::table::Tower| x.pci == t.pci)
+            .any(|x: &planner::table::Transmitter| x.pci == t.pci)
         {
             return Err(bad(
                 &format!("{key}.pci"),
@@ -673,7 +673,7 @@ fn validate_towers(specs: &[TowerSpec], map: &Map) -> Result<Vec<planner::table:
                 ),
             ));
         }
-        towers.push(planner::table::Tower { pci: t.pci, pos });
+        towers.push(planner::table::Transmitter { pci: t.pci, pos });
     }
     Ok(towers)
 }

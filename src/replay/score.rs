@@ -6,8 +6,8 @@ use crate::error::{Error, Result};
 use navigator::accuracy::{accuracy, epoch_errors, Accuracy, EpochError};
 use navigator::ekf::GnssFix;
 use navigator::model::Model;
-use navigator::navigate::{navigate, Counters, Inputs, Tower};
-use navigator::table::Table;
+use navigator::navigate::{navigate, Counters, Inputs, TowerPosition};
+use navigator::table::RowTable;
 use navigator::track::TrackRow;
 
 /// A graded run.
@@ -24,10 +24,10 @@ pub struct RunInputs<'a> {
     pub gnss: &'a [GnssFix],
     pub uav: &'a [TrackRow],
     pub base: &'a [TrackRow],
-    pub towers: &'a [Tower],
+    pub towers: &'a [TowerPosition],
     pub base_m: [f64; 3],
     pub base_clock_m: f64,
-    pub table: Option<&'a Table>,
+    pub table: Option<&'a RowTable>,
 }
 
 /// The truth track at every frame, UNIX time `t0_s` + flight time.

@@ -49,7 +49,7 @@ pub fn shared() -> Option<PathBuf> {
 }
 
 /// Six towers around the Delft buildings (local frame), used by the Delft tests and the benchmark.
-pub fn delft_towers() -> Vec<planner::table::Tower> {
+pub fn delft_towers() -> Vec<planner::table::Transmitter> {
     [
         [-150.0, -110.0, 30.0],
         [150.0, -110.0, 28.0],
@@ -60,7 +60,7 @@ pub fn delft_towers() -> Vec<planner::table::Tower> {
     ]
     .iter()
     .enumerate()
-    .map(|(i, p)| planner::table::Tower {
+    .map(|(i, p)| planner::table::Transmitter {
         pci: 10 + i as u16,
         pos: *p,
     })

@@ -3,15 +3,15 @@
 #![allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 
 use navigator::model::{FilterConfig, State};
-use navigator::navigate::{navigate, Inputs, NavRun, Tower};
+use navigator::navigate::{navigate, Inputs, NavRun, TowerPosition};
 use navigator::sim::{simulate, SimConfig, SimEpoch};
-use navigator::table::Table;
+use navigator::table::RowTable;
 use navigator::track::TrackRow;
 
 /// A simulated flight: its epochs, its towers and the configuration that made it.
 pub struct Flight {
     pub epochs: Vec<SimEpoch>,
-    pub towers: Vec<Tower>,
+    pub towers: Vec<TowerPosition>,
     pub cfg: SimConfig,
 }
 
@@ -21,7 +21,7 @@ pub fn fly(cfg: SimConfig) -> Flight {
     let towers = cfg
         .towers
         .iter()
-        .map(|t| Tower {
+        .map(|t| TowerPosition {
             pci: t.pci,
             pos_m: t.pos_m,
         })
@@ -34,7 +34,7 @@ pub fn fly(cfg: SimConfig) -> Flight {
 }
 
 /// The batch navigator over the flight, with the default filter (Table I).
-pub fn run(f: &Flight, table: Option<&Table>, smooth: bool) -> NavRun {
+pub fn run(f: &Flight, table: Option<&RowTable>, smooth: bool) -> NavRun {
     let gnss: Vec<_> = f.epochs.iter().filter_map(|e| e.gnss).collect();
     let uav: Vec<TrackRow> = f.epochs.iter().flat_map(|e| e.uav.clone()).collect();
     let base: Vec<TrackRow> = f.epochs.iter().flat_map(|e| e.base.clone()).collect();
