@@ -17,7 +17,7 @@ pub const DROP_PROBABILITY: f64 = 0.5;
 /// ([`Table::lookup_region`]): the rows within k = 3 sigma of the estimate (the ellipsoid that holds 97%
 /// of a Gaussian, 99.7% along each axis) when the filter asks for the region rule
 /// (`FilterConfig::table_region_sigma`), and off the table always. At a flagged stretch's edge the
-/// estimate may sit on the wrong side of the boundary by its error (tests/navigate_edges.rs: the tower
+/// estimate may sit on the wrong side of the boundary by its error (navigator/tests/it/navigate_edges.rs: the tower
 /// returned early, a few metres off); dropping on any flag within 3 sigma keeps it out until the region has
 /// left the stretch. On the real-map replays it drops too much to be the default (docs/decisions.md).
 pub const REGION_SIGMA: f64 = 3.0;

@@ -6,7 +6,7 @@
 //!   chunk N + 1 (a stalled stage).
 //! * `CELLNAV_TEST_PANIC_STAGE=tracking:N`: the first cell's tracker panics on its chunk N + 1.
 //!
-//! Not for operational use: they exist so that `tests/reliability_stall.rs` can stall and crash a
+//! Not for operational use: they exist so that `tests/it/reliability_stall.rs` can stall and crash a
 //! stage of a `cellnav stream` process and check what the process does about it.
 
 use super::sink::Sink;

@@ -19,7 +19,7 @@ pub const MAX_READ_FRAMES: u64 = 2;
 
 /// Gaps up to this many 10 ms frames are zero-filled; longer ones start a new segment (2 frames: a
 /// tagged 1920-sample drop at 7.68 Msps then moves no pseudorange by more than 0.0024 samples,
-/// tests/reliability_drops.rs, where coasting cost each cell the frame; the zeros take no more memory
+/// tests/it/reliability_drops.rs, where coasting cost each cell the frame; the zeros take no more memory
 /// than the samples they stand for).
 pub const GAP_FILL_MAX_FRAMES: u64 = 2;
 

@@ -60,7 +60,7 @@ const SNR_DB: f64 = 15.0;
 const LOSS_WITHIN_S: f64 = 0.12;
 /// Re-lock must follow the return within this: the PSS search runs every 100 ms while lost
 /// (TrackConfig::reacq_interval_frames), then 2 frames to lock; 0.5 s is issue 4's figure
-/// (tests/track_fade.rs holds the tracker alone to the same).
+/// (receiver/tests/it/track_fade.rs holds the tracker alone to the same).
 const RELOCK_WITHIN_S: f64 = 0.5;
 
 /// Largest position error allowed, m: the differenced pseudoranges at 15 PRB have ~2-3 m of noise
