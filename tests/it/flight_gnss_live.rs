@@ -5,15 +5,11 @@
 //! altered frames are refused and counted, and the solution is the one without them.
 
 use crate::common;
+// The same two towers, UAV, base and captures as the TCP stream tests (one flight, two GNSS inputs).
+use crate::stream_tcp::{assert_same, dist, offline, read_nav, synth, BASE, TOWERS, UAV};
 use std::path::Path;
 use std::process::Command;
 
-const C: f64 = 299_792_458.0;
-const FS: f64 = 7.68e6;
-const TOWERS: [(u16, [f64; 3]); 2] = [(17, [500.0, 0.0, 30.0]), (250, [0.0, 800.0, 30.0])];
-const BASE: [f64; 3] = [0.0, 0.0, 10.0];
-const UAV: [f64; 3] = [100.0, 50.0, 40.0];
-const DATETIME: &str = "2026-12-01T12:00:00Z";
 const ORIGIN: &str = "52.0116,4.3571,45";
 
 fn sentence(body: &str) -> String {
@@ -65,46 +61,6 @@ fn exe() -> &'static str {
     env!("CARGO_BIN_EXE_cellnav")
 }
 
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-fn synth(dir: &Path, name: &str, pos: [f64; 3], seed: u32, ms: u32) {
-    let mut args: Vec<String> = vec![
-        "synth".into(),
-        "--out".into(),
-        dir.join(name).display().to_string(),
-    ];
-    for (pci, t) in TOWERS {
-        args.push("--cell".into());
-        args.push(format!("pci={pci},n_rb=25,delay={}", dist(pos, t) / C * FS));
-    }
-    for s in [
-        "--rate",
-        "7.68e6",
-        "--snr-db",
-        "20",
-        "--freq",
-        "1955e6",
-        "--datetime",
-        DATETIME,
-    ] {
-        args.push(s.into());
-    }
-    args.extend([
-        "--duration-ms".into(),
-        ms.to_string(),
-        "--seed".into(),
-        seed.to_string(),
-    ]);
-    let out = Command::new(exe()).args(&args).output().expect("runs");
-    assert!(
-        out.status.success(),
-        "synth: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 /// Writes the GNSS fix and the towers; returns the common navigate/stream options.
 fn fixtures(d: &Path) -> Vec<String> {
     let t0 = 1_796_126_400.0; // DATETIME
@@ -120,74 +76,6 @@ fn fixtures(d: &Path) -> Vec<String> {
         "--towers".into(),
         d.join("towers.csv").display().to_string(),
     ]
-}
-
-fn read_nav(p: &Path) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    text.lines()
-        .skip(1)
-        .map(|l| {
-            l.split(',')
-                .map(|v| v.parse().unwrap_or(f64::NAN))
-                .collect()
-        })
-        .collect()
-}
-
-fn offline(d: &Path, common: &[String]) -> Vec<Vec<f64>> {
-    let out = Command::new(exe())
-        .arg("navigate")
-        .args(common)
-        .args(["--uav", &d.join("uav.sigmf-meta").display().to_string()])
-        .args(["--base", &d.join("base.sigmf-meta").display().to_string()])
-        .args([
-            "--base-position",
-            "0,0,10",
-            "--out",
-            &d.join("nav_off.csv").display().to_string(),
-        ])
-        .output()
-        .expect("runs");
-    assert!(
-        out.status.success(),
-        "navigate: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    read_nav(&d.join("nav_off.csv"))
-}
-
-/// Asserts the two navigation outputs have the same epochs and positions within 1 cm.
-fn assert_same(off: &[Vec<f64>], live: &[Vec<f64>], what: &str) {
-    assert!(
-        off.len() > 20,
-        "offline navigate gave only {} epochs",
-        off.len()
-    );
-    assert_eq!(off.len(), live.len(), "{what}: epochs differ in number");
-    let mut worst = 0.0f64;
-    for (a, b) in off.iter().zip(live) {
-        assert!(
-            (a[0] - b[0]).abs() < 1e-5,
-            "{what}: epoch times {} vs {}",
-            a[0],
-            b[0]
-        );
-        let e = dist([a[1], a[2], a[3]], [b[1], b[2], b[3]]);
-        worst = worst.max(e);
-        assert_eq!(a[12], b[12], "{what}: towers used differ at t {}", a[0]);
-    }
-    println!(
-        "{what}: {} epochs, largest position difference {:.2e} m",
-        off.len(),
-        worst
-    );
-    assert!(worst < 0.01, "{what}: positions differ by {worst} m");
-    let last = off.last().expect("epochs");
-    assert!(
-        last[12] >= 2.0,
-        "{what}: the last epoch used {} towers",
-        last[12]
-    );
 }
 
 #[test]

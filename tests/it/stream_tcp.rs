@@ -9,20 +9,22 @@ use std::process::{Child, Command, Stdio};
 
 const C: f64 = 299_792_458.0;
 const FS: f64 = 7.68e6;
-const TOWERS: [(u16, [f64; 3]); 2] = [(17, [500.0, 0.0, 30.0]), (250, [0.0, 800.0, 30.0])];
-const BASE: [f64; 3] = [0.0, 0.0, 10.0];
-const UAV: [f64; 3] = [100.0, 50.0, 40.0];
+pub(crate) const TOWERS: [(u16, [f64; 3]); 2] =
+    [(17, [500.0, 0.0, 30.0]), (250, [0.0, 800.0, 30.0])];
+pub(crate) const BASE: [f64; 3] = [0.0, 0.0, 10.0];
+pub(crate) const UAV: [f64; 3] = [100.0, 50.0, 40.0];
 const DATETIME: &str = "2026-12-01T12:00:00Z";
 
 fn exe() -> &'static str {
     env!("CARGO_BIN_EXE_cellnav")
 }
 
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+pub(crate) fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
-fn synth(dir: &Path, name: &str, pos: [f64; 3], seed: u32, ms: u32) {
+/// `cellnav synth` of a 7.68 Msps capture `name` at `pos` with both towers at 20 dB per RE.
+pub(crate) fn synth(dir: &Path, name: &str, pos: [f64; 3], seed: u32, ms: u32) {
     let mut args: Vec<String> = vec![
         "synth".into(),
         "--out".into(),
@@ -79,7 +81,8 @@ fn fixtures(d: &Path) -> Vec<String> {
     ]
 }
 
-fn read_nav(p: &Path) -> Vec<Vec<f64>> {
+/// The rows of a navigation CSV as numbers (NaN where empty).
+pub(crate) fn read_nav(p: &Path) -> Vec<Vec<f64>> {
     let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
     text.lines()
         .skip(1)
@@ -91,7 +94,8 @@ fn read_nav(p: &Path) -> Vec<Vec<f64>> {
         .collect()
 }
 
-fn offline(d: &Path, common: &[String]) -> Vec<Vec<f64>> {
+/// `cellnav navigate` of the UAV and base captures in `d` with the options `common`: its rows.
+pub(crate) fn offline(d: &Path, common: &[String]) -> Vec<Vec<f64>> {
     let out = Command::new(exe())
         .arg("navigate")
         .args(common)
@@ -114,7 +118,7 @@ fn offline(d: &Path, common: &[String]) -> Vec<Vec<f64>> {
 }
 
 /// Asserts the two navigation outputs have the same epochs and positions within 1 cm.
-fn assert_same(off: &[Vec<f64>], live: &[Vec<f64>], what: &str) {
+pub(crate) fn assert_same(off: &[Vec<f64>], live: &[Vec<f64>], what: &str) {
     assert!(
         off.len() > 20,
         "offline navigate gave only {} epochs",

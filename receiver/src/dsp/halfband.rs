@@ -408,7 +408,6 @@ mod tests {
         let taps = halfband_taps(640e3 / 3.84e6);
         let n = 2 * TAP_BLOCK + 1_001;
         let x = signal(n);
-        let at = |k: i64| usize::try_from(k).ok().and_then(|k| x.get(k)).copied();
         let mut stage = Stage::new(taps.clone());
         let mut y = Vec::new();
         let mut fed = 0;
@@ -425,15 +424,22 @@ mod tests {
         stage.finish(&mut y);
         assert_eq!(y.len(), n.div_ceil(2));
         for (m, v) in y.iter().enumerate() {
-            let mut want = x[2 * m] * 0.5;
-            for (j, &h) in taps.iter().enumerate() {
-                let d = 2 * j as i64 + 1;
-                let a = at(2 * m as i64 - d).unwrap_or_default();
-                let b = at(2 * m as i64 + d).unwrap_or_default();
-                want += (a + b) * h;
-            }
+            let want = direct_sum(&x, &taps, m);
             assert!((v - want).norm() < 1e-5, "m {m}: {v} vs {want}");
         }
+    }
+
+    /// Output m of a stage with `taps` on `x` by its definition, zeros outside the input.
+    fn direct_sum(x: &[Complex32], taps: &[f32], m: usize) -> Complex32 {
+        let at = |k: i64| usize::try_from(k).ok().and_then(|k| x.get(k)).copied();
+        let mut want = x[2 * m] * 0.5;
+        for (j, &h) in taps.iter().enumerate() {
+            let d = 2 * j as i64 + 1;
+            let a = at(2 * m as i64 - d).unwrap_or_default();
+            let b = at(2 * m as i64 + d).unwrap_or_default();
+            want += (a + b) * h;
+        }
+        want
     }
 
     /// The blocked, vectorised stage (AVX2 where the CPU has it) against the defining sum evaluated
@@ -443,17 +449,10 @@ mod tests {
         let taps = halfband_taps(640e3 / 3.84e6);
         let n = 2 * TAP_BLOCK + 1_001;
         let x = signal(n);
-        let at = |k: i64| usize::try_from(k).ok().and_then(|k| x.get(k)).copied();
         let y = decimate_once(&x, &taps);
         assert_eq!(y.len(), n.div_ceil(2));
         for (m, v) in y.iter().enumerate() {
-            let mut want = x[2 * m] * 0.5;
-            for (j, &h) in taps.iter().enumerate() {
-                let d = 2 * j as i64 + 1;
-                let a = at(2 * m as i64 - d).unwrap_or_default();
-                let b = at(2 * m as i64 + d).unwrap_or_default();
-                want += (a + b) * h;
-            }
+            let want = direct_sum(&x, &taps, m);
             assert!((v - want).norm() < 1e-5, "m {m}: {v} vs {want}");
         }
     }
