@@ -290,87 +290,57 @@ pub fn run_with(
         None => (Vec::new(), None, None),
     };
     let cells_found: Mutex<Vec<CellReport>> = Mutex::new(Vec::new());
-    let stats_ref: &Stats = &stats;
     // The newest UAV row time (f64 bits): the base link's replay window measures age against it.
     let uav_newest = AtomicU64::new(f64::NEG_INFINITY.to_bits());
-    let uav_newest_ref = &uav_newest;
+    // Every thread is scoped: they share these by reference.
+    let (st, dn, sp, newest, cells) = (&*stats, &*done, &*stop, &uav_newest, &cells_found);
 
     let results = thread::scope(|s| {
-        // Source.
-        let src_stats = stats.clone();
-        let src_stop = stop.clone();
-        let drop_when_behind = cfg.drop_when_behind;
-        let h_src = s.spawn(move || {
-            source_thread(
-                source,
-                chunk,
-                src_tx,
-                SourceQueue {
-                    drop_when_behind,
-                    queued: queued_ref,
-                    budget,
-                },
-                &src_stats,
-                &src_stop,
-            )
-        });
-        // Acquisition and the per-cell trackers.
-        let acq_nav_tx = nav_tx.clone();
-        let acq_stats: &Stats = stats_ref;
-        let cells_ref = &cells_found;
+        let q = SourceQueue {
+            drop_when_behind: cfg.drop_when_behind,
+            queued: queued_ref,
+            budget,
+        };
+        let h_src = s.spawn(move || source_thread(source, chunk, src_tx, q, st, sp));
+        // Acquisition and the per-cell trackers; the navigation hears the UAV side end either way.
+        let acq_tx = nav_tx.clone();
         let h_acq = s.spawn(move || {
-            let end_tx = acq_nav_tx.clone();
+            let end_tx = acq_tx.clone();
             let src = Queue {
                 rx: src_rx,
                 queued: queued_ref,
             };
-            let r = acquisition_thread(s, cfg, &info, src, acq_nav_tx, cap, acq_stats, cells_ref);
+            let r = acquisition_thread(s, cfg, &info, src, acq_tx, cap, st, cells);
             let _ = end_tx.send(NavMsg::UavEnd);
             r
         });
-        // Base link.
         let (base_rows, h_base) = match base_input {
             Some(BaseInput::Rows(r)) => (r, None),
             Some(BaseInput::Tcp(sub)) => {
-                let (tx, d, st, stop) = (nav_tx.clone(), done.clone(), stats.clone(), stop.clone());
-                let h = s.spawn(move || {
-                    base_subscriber::base_thread(&sub, tx, &d, &stop, &st, uav_newest_ref)
-                });
+                let tx = nav_tx.clone();
+                let h = s.spawn(move || base_subscriber::base_thread(&sub, tx, dn, sp, st, newest));
                 (Vec::new(), Some(h))
             }
             None => (Vec::new(), None),
         };
-        let base_is_link = h_base.is_some();
-        // Live GNSS.
+        let file_base = h_base.is_none();
         let h_gnss = gnss_io.map(|(transport, reader)| {
-            let (tx, d, st, gs) = (nav_tx.clone(), done.clone(), stop.clone(), stats.clone());
-            s.spawn(move || gnss_thread(transport, reader, tx, &d, &st, &gs))
+            let tx = nav_tx.clone();
+            s.spawn(move || gnss_thread(transport, reader, tx, dn, sp, st))
         });
         drop(nav_tx);
-        // Navigation.
-        let nav_stats = stats.clone();
         let h_nav = s.spawn(move || {
-            let mut stage = if live {
-                NavStage::new_live(navigator)
-            } else {
-                NavStage::new(navigator, &gnss)
-            };
             let links = NavLinks {
                 rx: nav_rx,
                 sink: &sink_tx,
-                stats: &nav_stats,
-                uav_newest: uav_newest_ref,
+                stats: st,
+                uav_newest: newest,
             };
-            navigation_stage(&mut stage, base_rows, !base_is_link, live, links)
+            navigation_stage((navigator, &gnss, live), base_rows, file_base, links)
         });
-        // Sink.
-        let sink_stats = stats.clone();
-        let h_sink = s.spawn(move || sink_thread(sink, sink_rx, &sink_stats));
-        // Statistics.
+        let h_sink = s.spawn(move || sink_thread(sink, sink_rx, st));
         if let Some(every) = cfg.stats_every {
-            let st = stats.clone();
-            let d = done.clone();
-            s.spawn(move || print_stats(&st, &d, every));
+            s.spawn(move || print_stats(st, dn, every));
         }
         let src = h_src.join().map_err(|_| panicked("source"));
         let acq = h_acq.join().map_err(|_| panicked("acquisition"));
@@ -462,15 +432,20 @@ type NavOutcome = (
     Option<navigation::GnssWatchReport>,
 );
 
-/// The navigation stage: the base rows of a file first (all of them released at once), then every
-/// message until the queue closes.
+/// The navigation stage (fed by the live GNSS source when `live`, else by the file's fixes): the base
+/// rows of a file first (all of them released at once), then every message until the queue closes.
 fn navigation_stage(
-    stage: &mut NavStage,
+    (navigator, gnss, live): (Option<OnlineNavigator>, &[GnssFix], bool),
     base_rows: Vec<TrackRow>,
     file_base: bool,
-    live: bool,
     links: NavLinks,
 ) -> Result<NavOutcome> {
+    let mut stage = if live {
+        NavStage::new_live(navigator)
+    } else {
+        NavStage::new(navigator, gnss)
+    };
+    let stage = &mut stage;
     let mut watch = live.then(navigation::GnssWatch::default);
     for r in base_rows {
         stage.base(r);
