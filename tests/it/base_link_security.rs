@@ -7,6 +7,7 @@
 //! Fixtures: a static UAV and a base, three towers, 6 PRB at 1.92 Msps, [`CAPTURE_MS`] long.
 
 use crate::common;
+use crate::peers::{closed_within, pr_json};
 use cellnav::pipeline::base_auth::{self, LinkKey, NONCE_BYTES};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -165,24 +166,6 @@ fn fix() -> &'static Fix {
 
 fn key_bytes(p: &Path) -> LinkKey {
     LinkKey::from_file(p).expect("key")
-}
-
-/// A `pr` line of the base link from a `track` CSV row.
-fn pr_json(csv_row: &str) -> String {
-    let v: Vec<&str> = csv_row.split(',').collect();
-    format!(
-        "{{\"type\":\"pr\",\"t_s\":{},\"pci\":{},\"sfn\":{},\"frame_start_sample\":{},\"pseudorange_m\":{},\
-         \"doppler_hz\":{},\"cn0_dbhz\":{},\"locked\":{},\"sigma_m\":{}}}",
-        v[0],
-        v[1],
-        v[2],
-        v[3],
-        v[4],
-        v[5],
-        v[6],
-        v[7] == "1",
-        v[8]
-    )
 }
 
 fn t_of(line: &str) -> Option<f64> {
@@ -837,26 +820,6 @@ fn missing_empty_short_and_world_readable_key_files_are_refused() {
             );
         }
     }
-}
-
-/// Whether the base closed `s` within `within` (reads until EOF or a reset); the time it took.
-fn closed_within(mut s: TcpStream, within: std::time::Duration) -> Option<f64> {
-    let t0 = std::time::Instant::now();
-    let _ = s.set_read_timeout(Some(std::time::Duration::from_millis(100)));
-    let mut buf = [0u8; 4096];
-    while t0.elapsed() < within {
-        match s.read(&mut buf) {
-            Ok(0) => return Some(t0.elapsed().as_secs_f64()),
-            Ok(_) => {}
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
-            Err(_) => return Some(t0.elapsed().as_secs_f64()),
-        }
-    }
-    None
 }
 
 /// The hostile-peer test on a keyed base: a peer that never subscribes, one that sends garbage

@@ -14,6 +14,7 @@ mod flight_mavlink;
 mod iq_cli;
 mod navigate_captures;
 mod navigate_cli;
+mod peers;
 mod pipeline_fade;
 mod pipeline_faults;
 mod plan_cli;

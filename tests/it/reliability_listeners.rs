@@ -5,7 +5,8 @@
 //! served meanwhile must get every line on time.
 
 use crate::common;
-use std::io::{BufRead, BufReader, Read, Write};
+use crate::peers::{closed_within, peak_rss_kb};
+use std::io::{BufRead, BufReader, Write};
 use std::net::TcpStream;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -110,48 +111,6 @@ impl Listener {
         }
         (code, self.log())
     }
-}
-
-/// The largest VmHWM (peak resident set) of process `pid`, kB, polled until `stop`.
-fn peak_rss_kb(pid: u32, stop: Arc<AtomicBool>) -> JoinHandle<u64> {
-    thread::spawn(move || {
-        let mut peak = 0u64;
-        while !stop.load(Ordering::Relaxed) {
-            let Ok(s) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
-                break;
-            };
-            if let Some(kb) = s
-                .lines()
-                .find_map(|l| l.strip_prefix("VmHWM:"))
-                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
-            {
-                peak = peak.max(kb);
-            }
-            thread::sleep(Duration::from_millis(50));
-        }
-        peak
-    })
-}
-
-/// When the peer closed the connection (read gave 0 or an error), if it did within `within`.
-fn closed_within(mut s: TcpStream, within: Duration) -> Option<f64> {
-    let t = Instant::now();
-    s.set_read_timeout(Some(Duration::from_millis(100)))
-        .expect("timeout");
-    let mut buf = vec![0u8; 1 << 16];
-    while t.elapsed() < within {
-        match s.read(&mut buf) {
-            Ok(0) => return Some(t.elapsed().as_secs_f64()),
-            Ok(_) => {}
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
-            Err(_) => return Some(t.elapsed().as_secs_f64()),
-        }
-    }
-    None
 }
 
 /// Sends garbage, then holds the connection open reading (and discarding) whatever comes, until the

@@ -5,13 +5,14 @@
 //! ends the process with a message, exit 2, and the CSV written so far complete.
 
 use crate::common;
+use crate::peers::peak_rss_kb;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::thread::{self, JoinHandle};
-use std::time::{Duration, Instant};
+use std::thread;
+use std::time::Instant;
 
 const FS: f64 = 1.92e6;
 const DATETIME: &str = "2026-12-01T12:00:00Z";
@@ -71,27 +72,6 @@ fn synth(dir: &Path, name: &str, cells: &[&str], rate: &str, ms: u32) {
         "synth: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-}
-
-/// The largest VmHWM (peak resident set) of process `pid`, kB, polled until it exits or `stop`.
-fn peak_rss_kb(pid: u32, stop: Arc<AtomicBool>) -> JoinHandle<u64> {
-    thread::spawn(move || {
-        let mut peak = 0u64;
-        while !stop.load(Ordering::Relaxed) {
-            let Ok(s) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
-                break;
-            };
-            if let Some(kb) = s
-                .lines()
-                .find_map(|l| l.strip_prefix("VmHWM:"))
-                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
-            {
-                peak = peak.max(kb);
-            }
-            thread::sleep(Duration::from_millis(20));
-        }
-        peak
-    })
 }
 
 /// `cellnav serve --realtime` of `cap`: the child and its address.

@@ -4,6 +4,7 @@
 //! within 1 cm at every epoch, and the stream must end on its own (end of stream) with exit 0.
 
 use crate::common;
+use crate::peers::pr_json;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 
@@ -283,24 +284,6 @@ fn stream_over_tcp_with_a_base_link_equals_offline_navigate() {
     assert_same(&off, &read_nav(&d.join("nav.csv")), "stream over TCP");
 }
 
-/// A `pr` line of the base link from a `track` CSV row.
-fn pr_json(csv_row: &str) -> String {
-    let v: Vec<&str> = csv_row.split(',').collect();
-    format!(
-        "{{\"type\":\"pr\",\"t_s\":{},\"pci\":{},\"sfn\":{},\"frame_start_sample\":{},\"pseudorange_m\":{},\
-         \"doppler_hz\":{},\"cn0_dbhz\":{},\"locked\":{},\"sigma_m\":{}}}\n",
-        v[0],
-        v[1],
-        v[2],
-        v[3],
-        v[4],
-        v[5],
-        v[6],
-        v[7] == "1",
-        v[8]
-    )
-}
-
 #[test]
 fn a_base_link_that_drops_is_redialled_and_the_navigation_equals_offline_navigate() {
     use std::io::Write;
@@ -339,7 +322,7 @@ fn a_base_link_that_drops_is_redialled_and_the_navigation_equals_offline_navigat
         let (mut s, _) = l.accept().expect("accept");
         let mut first = hello.to_string();
         for r in rows.iter().filter(|r| t_of(r) < t_mid) {
-            first += &pr_json(r);
+            first += &(pr_json(r) + "\n");
         }
         first += &format!("{{\"type\":\"progress\",\"t_s\":{t_mid}}}\n");
         s.write_all(first.as_bytes()).expect("writes");
@@ -347,7 +330,7 @@ fn a_base_link_that_drops_is_redialled_and_the_navigation_equals_offline_navigat
         let (mut s, _) = l.accept().expect("accept the re-dial");
         let mut all = hello.to_string();
         for r in &rows {
-            all += &pr_json(r);
+            all += &(pr_json(r) + "\n");
         }
         all += &format!("{{\"type\":\"progress\",\"t_s\":{t_end}}}\n{{\"type\":\"end\"}}\n");
         s.write_all(all.as_bytes()).expect("writes");
