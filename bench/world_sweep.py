@@ -15,6 +15,7 @@ to the shortest with nothing flagged) is counted and listed, not averaged.
 import argparse
 import json
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -52,6 +53,8 @@ def main():
     ap.add_argument("--shift", type=float, default=0.5)
     ap.add_argument("--missing", type=float, default=0.05)
     ap.add_argument("--json", help="write every world's figures here")
+    ap.add_argument("--thresholds", help="rewrite [planner] thresholds (calibrated, calibrated_traced, fixed) "
+                    "in every flown copy, the map's included")
     ap.add_argument("scenarios", nargs="+")
     a = ap.parse_args()
     level = "signal" if a.signal > 0 else "measurement"
@@ -61,12 +64,29 @@ def main():
         if "\n[world]" in text:
             print(f"{sc}: has a [world] table already, skipped", file=sys.stderr)
             continue
+        if a.thresholds:
+            text, n = re.subn(r'(?m)^thresholds = "[a-z_]+"', f'thresholds = "{a.thresholds}"', text)
+            if n != 1:
+                print(f"{sc}: no single [planner] thresholds line to rewrite, skipped", file=sys.stderr)
+                continue
         with tempfile.TemporaryDirectory() as tmp:
-            base, err = replay(a.cellnav, sc, a.runs, a.signal, os.path.join(tmp, "map"))
+            map_sc = sc
+            if a.thresholds:
+                map_sc = os.path.join(os.path.dirname(os.path.abspath(sc)), f".world_sweep_{os.getpid()}_map.toml")
+                with open(map_sc, "w") as f:
+                    f.write(text)
+            try:
+                base, err = replay(a.cellnav, map_sc, a.runs, a.signal, os.path.join(tmp, "map"))
+            finally:
+                if map_sc != sc:
+                    os.remove(map_sc)
             if base is None:
                 print(f"{sc}: {err}", file=sys.stderr)
                 continue
             b = figures(base, level)
+            th = base["thresholds"]
+            print(f"{sc}: thresholds {th['source']}: [{th['tau_min_m']}, {th['tau_max_m']}] m on its map",
+                  file=sys.stderr)
             worlds, refused = [], []
             for seed in range(a.first_world, a.first_world + a.worlds):
                 tmp_sc = os.path.join(os.path.dirname(os.path.abspath(sc)), f".world_sweep_{os.getpid()}.toml")
@@ -83,12 +103,14 @@ def main():
                 w = rep["world"]
                 worlds.append({
                     "seed": seed,
+                    "window": [rep["thresholds"]["tau_min_m"], rep["thresholds"]["tau_max_m"]],
                     "fig": figures(rep, level),
                     "missing": w["perturbation"]["missing"],
                     "inside_m": w["route_inside_world_buildings_m"],
                     "buildings": w["perturbation"]["buildings"],
                 })
-            dump[sc] = {"map": b, "worlds": worlds, "refused": refused}
+            dump[sc] = {"map": b, "window": [th["tau_min_m"], th["tau_max_m"]], "worlds": worlds,
+                        "refused": refused}
             rows.append((sc, b, worlds, refused))
     print(f"| scenario | on its map: shortest / planned RMSE [m], reduction | {a.worlds} perturbed worlds: "
           f"shortest / planned RMSE [m] (mean) | RMSE reduction: mean, median, min .. max | max-error "

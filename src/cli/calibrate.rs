@@ -32,9 +32,16 @@ pub struct Args {
     /// Number of random reflections.
     #[arg(long, default_value_t = CalibrateConfig::default().samples)]
     samples: usize,
-    /// Random seed (the result is deterministic for a seed).
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
+    /// Random seed (the result is deterministic for a seed) [default: 1, or the scenario's runs.seed].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Calibrate under this scenario's own traced channel (its map, towers, `[channel]`, altitudes and
+    /// b_max) instead of random single reflections: what `[planner] thresholds = "calibrated_traced"` runs.
+    #[arg(long, conflicts_with_all = ["n_rb", "bandwidth_mhz", "material", "b_max", "samples", "plot"])]
+    scenario: Option<PathBuf>,
+    /// With --scenario: (point, tower) pairs in line of sight to classify.
+    #[arg(long, requires = "scenario", default_value_t = calibrate::traced::DEFAULT_PAIRS)]
+    pairs: usize,
     /// How the interval is chosen: f1 (the harmful class's F1) or min-errors (the paper's fewest
     /// misclassified samples).
     #[arg(long, default_value = "f1")]
@@ -68,7 +75,69 @@ fn n_rb_of_mhz(mhz: f64) -> anyhow::Result<u16> {
         })
 }
 
+/// `--scenario`: the traced calibration, and beside it the synthetic one the scenario's `"calibrated"`
+/// would use, scored on the same traced pairs.
+fn run_traced(args: &Args, path: &std::path::Path, criterion: Criterion) -> anyhow::Result<String> {
+    use cellnav::replay::{calibrate::traced, scenario::Scenario, synthetic_config};
+    let s =
+        Scenario::load(path).map_err(|e| anyhow::anyhow!("--scenario {}: {e}", path.display()))?;
+    let cfg = traced::TracedConfig {
+        pairs: args.pairs,
+        seed: args.seed.unwrap_or(s.file.runs.seed),
+        criterion,
+    };
+    cfg.validate()
+        .map_err(|e| anyhow::anyhow!("calibrate --pairs: {e}"))?;
+    let cal = traced::calibrate_traced(&s, &cfg)
+        .map_err(|e| anyhow::anyhow!("calibrate --scenario {}: {e}", path.display()))?;
+    let syn = calibrate::calibrate(&CalibrateConfig {
+        seed: cfg.seed,
+        criterion,
+        ..synthetic_config(&s)
+    })
+    .map_err(|e| anyhow::anyhow!("calibrate: {e}"))?;
+    let [p, r, hp, hr, acc] = cal.scores_of(syn.tau_min_m, syn.tau_max_m);
+    let v = serde_json::json!({
+        "traced": cal,
+        "synthetic": {
+            "n_rb": syn.n_rb,
+            "material": syn.material,
+            "tau_min_m": syn.tau_min_m,
+            "tau_max_m": syn.tau_max_m,
+            "samples": syn.samples,
+            "on_its_draws": {"precision": syn.precision, "recall": syn.recall,
+                "harmful_precision": syn.harmful_precision, "harmful_recall": syn.harmful_recall,
+                "accuracy": syn.accuracy},
+            "on_the_traced_pairs": {"precision": p, "recall": r, "harmful_precision": hp,
+                "harmful_recall": hr, "accuracy": acc},
+            "elapsed_s": syn.elapsed_s,
+        },
+    });
+    Ok(serde_json::to_string_pretty(&v)?)
+}
+
+fn write_out(args: &Args, json: String) -> anyhow::Result<()> {
+    match &args.out {
+        Some(p) if p.as_os_str() != "-" => std::fs::write(p, json + "\n")
+            .with_context(|| format!("--out {}: cannot write", p.display()))?,
+        _ => {
+            let mut o = std::io::stdout().lock();
+            writeln!(o, "{json}")?;
+        }
+    }
+    Ok(())
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
+    let criterion = match args.criterion.as_str() {
+        "f1" => Criterion::F1,
+        "min-errors" | "min_errors" => Criterion::MinErrors,
+        other => anyhow::bail!("--criterion {other}: unknown criterion (f1, min-errors)"),
+    };
+    if let Some(path) = args.scenario.clone() {
+        let json = run_traced(&args, &path, criterion)?;
+        return write_out(&args, json);
+    }
     let n_rb = match (args.n_rb, args.bandwidth_mhz) {
         (Some(n), _) => n,
         (None, Some(mhz)) => n_rb_of_mhz(mhz)?,
@@ -80,17 +149,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.material
         )
     })?;
-    let criterion = match args.criterion.as_str() {
-        "f1" => Criterion::F1,
-        "min-errors" | "min_errors" => Criterion::MinErrors,
-        other => anyhow::bail!("--criterion {other}: unknown criterion (f1, min-errors)"),
-    };
     let cfg = CalibrateConfig {
         n_rb,
         material,
         b_max_m: args.b_max,
         samples: args.samples,
-        seed: args.seed,
+        seed: args.seed.unwrap_or(1),
         criterion,
     };
     cfg.validate()
@@ -109,15 +173,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     let cal = calibrate::calibrate(&cfg).map_err(|e| anyhow::anyhow!("calibrate: {e}"))?;
-    let json = serde_json::to_string_pretty(&cal)?;
-    match &args.out {
-        Some(p) if p.as_os_str() != "-" => std::fs::write(p, json + "\n")
-            .with_context(|| format!("--out {}: cannot write", p.display()))?,
-        _ => {
-            let mut o = std::io::stdout().lock();
-            writeln!(o, "{json}")?;
-        }
-    }
+    write_out(&args, serde_json::to_string_pretty(&cal)?)?;
     if let Some(p) = &args.plot {
         calibrate::plot::write(&cal, p).map_err(|e| anyhow::anyhow!("--plot: {e}"))?;
     }

@@ -12,6 +12,7 @@
 //! default, or the paper's fewest misclassifications.
 
 pub mod plot;
+pub mod traced;
 
 use crate::{Error, Result};
 use ::channel::{fresnel_coefficient, Polarisation};

@@ -62,7 +62,18 @@ pub struct Link {
 pub fn see(tracer: &RayTracer, tower: &TowerRadio, rx: V3, link: &Link) -> Result<Option<Seen>> {
     let mut paths = Vec::new();
     tracer.trace(tower.pos, rx, &mut paths);
-    let Some(s) = snapshot(&paths, link.carrier_hz, link.reference_distance_m) else {
+    see_paths(&paths, tower, rx, link)
+}
+
+/// What the receiver sees of `tower` at `rx` through the traced `paths` (the calibration traces once and
+/// also reads the paths' kinds).
+pub fn see_paths(
+    paths: &[::channel::RayPath],
+    tower: &TowerRadio,
+    rx: V3,
+    link: &Link,
+) -> Result<Option<Seen>> {
+    let Some(s) = snapshot(paths, link.carrier_hz, link.reference_distance_m) else {
         return Ok(None);
     };
     let snr_re = 10f64.powf((link.snr_db_at_reference + tower.power_db) / 10.0) * s.power_rel;

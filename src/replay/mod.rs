@@ -256,15 +256,7 @@ fn thresholds(s: &Scenario) -> Result<ThresholdsUsed> {
             calibration: None,
         }),
         Thresholds::Calibrated => {
-            // The narrowest tower bandwidth has the widest harmful interval: it bounds them all.
-            let n_rb = s.file.towers.iter().map(|t| t.n_rb).min().unwrap_or(15);
-            let cal = calibrate::calibrate(&calibrate::CalibrateConfig {
-                n_rb,
-                material: main_material(s),
-                b_max_m: p.b_max_m,
-                seed: s.file.runs.seed,
-                ..calibrate::CalibrateConfig::default()
-            })?;
+            let cal = calibrate::calibrate(&synthetic_config(s))?;
             Ok(ThresholdsUsed {
                 source: "calibrated",
                 tau_min_m: Some(cal.tau_min_m).filter(|t| *t > 0.0),
@@ -272,6 +264,35 @@ fn thresholds(s: &Scenario) -> Result<ThresholdsUsed> {
                 calibration: serde_json::to_value(&cal).ok(),
             })
         }
+        Thresholds::CalibratedTraced => {
+            let cal = calibrate::traced::calibrate_traced(
+                s,
+                &calibrate::traced::TracedConfig {
+                    seed: s.file.runs.seed,
+                    ..calibrate::traced::TracedConfig::default()
+                },
+            )?;
+            Ok(ThresholdsUsed {
+                source: "calibrated_traced",
+                tau_min_m: Some(cal.tau_min_m).filter(|t| *t > 0.0),
+                tau_max_m: cal.tau_max_m,
+                calibration: serde_json::to_value(&cal).ok(),
+            })
+        }
+    }
+}
+
+/// The synthetic calibration `thresholds = "calibrated"` runs for `s`: the narrowest tower bandwidth (it
+/// has the widest harmful interval, which bounds the others'), the map's main material, the planner's
+/// b_max, the runs' seed.
+pub fn synthetic_config(s: &Scenario) -> calibrate::CalibrateConfig {
+    let n_rb = s.file.towers.iter().map(|t| t.n_rb).min().unwrap_or(15);
+    calibrate::CalibrateConfig {
+        n_rb,
+        material: main_material(s),
+        b_max_m: s.file.planner.b_max_m,
+        seed: s.file.runs.seed,
+        ..calibrate::CalibrateConfig::default()
     }
 }
 
@@ -545,14 +566,7 @@ impl RunTicker<'_> {
 /// differenced), checked before planning.
 fn world(s: &Scenario) -> Result<World> {
     let ch = &s.file.channel;
-    let opts_ray = RayOptions {
-        carrier_hz: ch.carrier_hz,
-        polarimetry: polarimetry(ch.polarisation),
-        penetration_loss_db: ch.penetration_loss_db,
-        blocked_reflections: ch.blocked_reflections,
-        max_order: ch.max_order,
-        diffraction: ch.diffraction,
-    };
+    let opts_ray = ray_options(ch);
     // The channel and every LOS truth come from the world; the planner planned on `s.map`.
     let (world_map, foliage) = match &s.world {
         Some(w) => (&w.map, world::foliage(&w.vegetation)),
@@ -582,12 +596,7 @@ fn world(s: &Scenario) -> Result<World> {
             pos_m: t.pos,
         })
         .collect();
-    let link = Link {
-        carrier_hz: ch.carrier_hz,
-        snr_db_at_reference: ch.snr_db_at_reference,
-        reference_distance_m: ch.reference_distance_m,
-        min_total_snr: receiver::track::TrackConfig::default().min_total_snr,
-    };
+    let link = link_of(s);
     let base_m = s.file.base.position;
     let base_seen = towers
         .iter()
@@ -611,6 +620,30 @@ fn world(s: &Scenario) -> Result<World> {
         base_clock_m: s.file.base.clock_m,
         base_seen,
     })
+}
+
+/// The tracer's options for the scenario's `[channel]` (one place, so the calibration traces what the
+/// replay flies).
+pub fn ray_options(ch: &scenario::ChannelSpec) -> RayOptions {
+    RayOptions {
+        carrier_hz: ch.carrier_hz,
+        polarimetry: polarimetry(ch.polarisation),
+        penetration_loss_db: ch.penetration_loss_db,
+        blocked_reflections: ch.blocked_reflections,
+        max_order: ch.max_order,
+        diffraction: ch.diffraction,
+    }
+}
+
+/// The link budget and the tracker's SNR floor of the scenario.
+pub fn link_of(s: &Scenario) -> Link {
+    let ch = &s.file.channel;
+    Link {
+        carrier_hz: ch.carrier_hz,
+        snr_db_at_reference: ch.snr_db_at_reference,
+        reference_distance_m: ch.reference_distance_m,
+        min_total_snr: receiver::track::TrackConfig::default().min_total_snr,
+    }
 }
 
 /// Two routes no further apart than this everywhere are the same route, m.

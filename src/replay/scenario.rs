@@ -238,6 +238,10 @@ pub enum Thresholds {
     /// `calibrate` for the towers' bandwidth and the map's main material at `b_max_m`.
     #[default]
     Calibrated,
+    /// `calibrate::traced`: the window fitted to the receiver's bias under the scenario's own traced
+    /// channel, predicted by the planner's first-order reflections.
+    #[serde(rename = "calibrated_traced")]
+    CalibratedTraced,
     /// `tau_max_m` (and `tau_min_m`) as given.
     Fixed,
 }

@@ -9,6 +9,7 @@ mod track_common;
 
 mod base_link_security;
 mod calibrate_cli;
+mod calibrate_traced;
 mod flight_gnss_live;
 mod flight_mavlink;
 mod iq_cli;
