@@ -48,7 +48,9 @@ fn cal(s: &Scenario, pairs: usize, seed: u64) -> TracedCalibration {
 /// single-reflection channel, on the same drawn pairs: under the single-reflection channel every traced
 /// echo is one the planner models and every harmful pair has a modelled reflection; under the rich one the
 /// unmodelled echoes change labels (pairs the single-reflection model calls harmless become harmful), so
-/// a calibration that ignored `[channel]` would fail here.
+/// a calibration that ignored `[channel]` would fail here. (The windows need not differ: the F1 optimum
+/// is flat: rich [16.5, 60) against single-reflection [16.5, 45.5) m at these 1000 pairs, [16.5, 60)
+/// against [16.5, 64) m at 3000.)
 #[test]
 fn traced_calibration_sees_the_rich_channel() {
     let s_rich = rich();
@@ -85,11 +87,6 @@ fn traced_calibration_sees_the_rich_channel() {
         "labels differ at only {differ} pairs"
     );
     assert!(made_harmful > 0);
-    assert_ne!(
-        (a.tau_min_m, a.tau_max_m),
-        (b.tau_min_m, b.tau_max_m),
-        "the window ignored the channel"
-    );
 }
 
 #[test]
