@@ -272,6 +272,17 @@ fn thresholds(s: &Scenario) -> Result<ThresholdsUsed> {
                     ..calibrate::traced::TracedConfig::default()
                 },
             )?;
+            if !cal.window_found {
+                // Nothing harmful in the map's own LOS pairs (e.g. a world whose planner map lost the
+                // reflecting buildings): nothing to fit, so the planner keeps the receiver's envelope.
+                let syn = calibrate::calibrate(&synthetic_config(s))?;
+                return Ok(ThresholdsUsed {
+                    source: "calibrated_traced_no_harmful_pair_synthetic",
+                    tau_min_m: Some(syn.tau_min_m).filter(|t| *t > 0.0),
+                    tau_max_m: syn.tau_max_m,
+                    calibration: serde_json::to_value(&cal).ok(),
+                });
+            }
             Ok(ThresholdsUsed {
                 source: "calibrated_traced",
                 tau_min_m: Some(cal.tau_min_m).filter(|t| *t > 0.0),

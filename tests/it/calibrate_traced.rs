@@ -111,6 +111,19 @@ fn traced_calibration_is_deterministic_for_a_seed() {
     }
 }
 
+/// With nothing harmful there is no window to fit: said, not a zero-width window handed to the planner
+/// (the replay then keeps the synthetic window; world 13 of the default's map-error sweep, where the
+/// planner's map lost the hall, the library and the lab, was refused before).
+#[test]
+fn traced_calibration_without_harmful_pairs_finds_no_window() {
+    let mut s = rich();
+    s.file.planner.b_max_m = 1.0e6;
+    let c = cal(&s, 300, 1);
+    assert_eq!(c.harmful, 0);
+    assert!(!c.window_found);
+    assert!(cal(&rich(), 300, 1).window_found);
+}
+
 /// A tower walled in (inside the hall: the loader refuses that, the library function must too, in words).
 #[test]
 fn traced_calibration_without_line_of_sight_is_an_error() {

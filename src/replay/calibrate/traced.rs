@@ -100,6 +100,8 @@ pub struct TracedPoint {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TracedCalibration {
     pub b_max_m: f64,
+    /// False when no pair is harmful: there is nothing to fit, and the window is [0, 0).
+    pub window_found: bool,
     pub tau_min_m: f64,
     pub tau_max_m: f64,
     /// The paper's precision and recall (harmless class against "no modelled tau inside the window").
@@ -380,13 +382,15 @@ pub fn calibrate_traced(s: &Scenario, cfg: &TracedConfig) -> Result<TracedCalibr
         .iter()
         .map(|p| (bins_of(&p.modelled_tau_m), p.harmful))
         .collect();
-    let (tau_min_m, tau_max_m) = best_window(&keyed, cfg.criterion).unwrap_or((0.0, 0.0));
+    let window = best_window(&keyed, cfg.criterion);
+    let (tau_min_m, tau_max_m) = window.unwrap_or((0.0, 0.0));
     let [precision, recall, harmful_precision, harmful_recall, accuracy] =
         scores(&points, tau_min_m, tau_max_m);
     let harmful = points.iter().filter(|p| p.harmful).count();
     let harmful_unmodelled = keyed.iter().filter(|k| k.1 && k.0.is_empty()).count();
     Ok(TracedCalibration {
         b_max_m: b_max,
+        window_found: window.is_some(),
         tau_min_m,
         tau_max_m,
         precision,
