@@ -217,3 +217,40 @@ fn calibrate_scenario_bad_input_is_one_line_and_exit_2() {
         assert!(e.contains(word), "{args:?}: {e}");
     }
 }
+
+/// `[planner] thresholds = "calibrated_traced"`: the replay plans with the traced window, and says so.
+#[test]
+fn replay_plans_with_the_traced_window() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(workspace_root().join("scenarios/default.toml")).unwrap();
+    let sc = dir.path().join("traced.toml");
+    std::fs::write(
+        &sc,
+        text.replacen(
+            "thresholds = \"calibrated\"",
+            "thresholds = \"calibrated_traced\"",
+            1,
+        ),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_cellnav"))
+        .args([
+            "replay",
+            sc.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(["--runs", "2", "--signal-runs", "0"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let th = &v["thresholds"];
+    assert_eq!(th["source"], "calibrated_traced", "{th}");
+    let s = Scenario::load(&workspace_root().join("scenarios/default.toml")).unwrap();
+    let c = cal(&s, TracedConfig::default().pairs, s.file.runs.seed);
+    assert_eq!(th["tau_max_m"].as_f64(), Some(c.tau_max_m), "{th}");
+    assert_eq!(th["calibration"]["pairs"].as_u64(), Some(c.pairs as u64));
+}
