@@ -42,6 +42,9 @@ def parse_args():
     p.add_argument("--max-order", type=int, default=2)
     p.add_argument("--carrier-hz", type=float, default=1.955e9)
     p.add_argument("--no-diffraction", action="store_true")
+    p.add_argument("--diffraction-coefficients", choices=["luebbers", "sionna-rt"], default="luebbers",
+                   help="our lossy-wedge coefficient: luebbers (what the replay flies) or sionna-rt (Sionna's own form, "
+                        "to compare the geometry and the UTD terms path by path)")
     p.add_argument("--no-ground", action="store_true")
     p.add_argument("--samples", type=int, default=1_000_000)
     p.add_argument("--out", default=None)
@@ -115,7 +118,7 @@ def run_cellnav(a, mp, tx, rp, work):
     if a.origin:
         cmd += ["--origin", a.origin]
     if not a.no_diffraction:
-        cmd.append("--diffraction")
+        cmd += ["--diffraction", "--diffraction-coefficients", a.diffraction_coefficients]
     if not a.no_ground:
         cmd.append("--ground")
     r = subprocess.run(cmd, capture_output=True, text=True)

@@ -32,6 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             blocked_reflections: ch.blocked_reflections,
             max_order: ch.max_order,
             diffraction: ch.diffraction,
+            diffraction_coefficients: ch.diffraction_coefficients,
         },
     )?);
     let towers: Vec<TowerRadio> = f

@@ -21,7 +21,7 @@ pub use material::{
 };
 pub use scene::{Edge, Face, Ground, Scene, SceneMaterial};
 pub use tracer::{
-    excess_length_m, PathKind, Polarimetry, RayOptions, RayPath, RayTracer, TxPolarisation,
-    GROUND_ID, MAX_ORDER, SPEED_OF_LIGHT_M_S,
+    excess_length_m, DiffractionCoefficients, PathKind, Polarimetry, RayOptions, RayPath,
+    RayTracer, TxPolarisation, GROUND_ID, MAX_ORDER, SPEED_OF_LIGHT_M_S,
 };
 pub use vegetation::{weissberger_loss_db, Foliage, Vegetation};

@@ -7,7 +7,7 @@ use crate::cull::{box_meets_all, cone_sides, edge_may_reach, grown, hull_2d, Cel
 use crate::error::{Error, Result};
 use crate::material::{fresnel_coefficient_complex, fresnel_te_tm, Polarisation};
 use crate::scene::{Edge, Scene};
-use crate::utd::{coefficients, WedgeGeometry};
+use crate::utd::{coefficients, sionna_terms, WedgeGeometry};
 use crate::vec3::{
     add, cadd, cdot, cross, cscale, dot, mirror, norm, scale, sub, theta_phi_hat, unit, C3, V3,
 };
@@ -78,6 +78,22 @@ pub enum Polarimetry {
     Field(TxPolarisation),
 }
 
+/// Which heuristic extends the perfectly conducting wedge's UTD coefficient to a lossy one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DiffractionCoefficients {
+    /// Luebbers (IEEE Trans. AP-32(1), 1984): the faces' Fresnel coefficients (soft: TE, hard: TM) weight the
+    /// reflection-boundary terms D3 and D4; D1 and D2 are those of the perfect conductor. The usual choice
+    /// in urban ray tracers, and what the replay flies.
+    #[default]
+    Luebbers,
+    /// Sionna RT's variant: the faces' full reflection matrices, in the edge-fixed bases of their
+    /// reflection shadow boundaries, weight `D1 - D4` (0-face) and `D2 - D3` (n-face), every polarisation;
+    /// the 0-face is one the transmitter lights, and an n-face it does not light counts as -I. Field
+    /// polarimetry only. For comparing with Sionna RT path by path (`bench/compare_sionna.py`).
+    SionnaRt,
+}
+
 /// How the tracer models the channel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RayOptions {
@@ -94,6 +110,8 @@ pub struct RayOptions {
     pub max_order: u8,
     /// First-order UTD diffraction on the scene's convex edges.
     pub diffraction: bool,
+    /// The lossy-wedge coefficient diffraction uses.
+    pub diffraction_coefficients: DiffractionCoefficients,
 }
 
 impl RayOptions {
@@ -107,6 +125,7 @@ impl RayOptions {
             blocked_reflections: false,
             max_order: 1,
             diffraction: false,
+            diffraction_coefficients: DiffractionCoefficients::Luebbers,
         }
     }
 
@@ -125,6 +144,14 @@ impl RayOptions {
                     format!("{db} is not a loss in dB >= 0"),
                 ));
             }
+        }
+        if self.diffraction_coefficients == DiffractionCoefficients::SionnaRt
+            && !matches!(self.polarimetry, Polarimetry::Field(_))
+        {
+            return Err(Error::invalid(
+                "diffraction_coefficients",
+                "sionna_rt needs field polarimetry (reflection matrices, not scalar coefficients)",
+            ));
         }
         if self.max_order as usize > MAX_ORDER {
             return Err(Error::invalid(
@@ -1046,10 +1073,21 @@ impl RayTracer {
             let (te, tm) = fresnel_te_tm(self.scene.face_permittivity(face as usize), cos_i);
             (te, if scalar { -tm } else { tm })
         };
+        let spread = (s_p / (s * (s + s_p))).sqrt() / s_p;
+        if let (DiffractionCoefficients::SionnaRt, Polarimetry::Field(p)) =
+            (self.opts.diffraction_coefficients, self.opts.polarimetry)
+        {
+            let amp = self.sionna_field(e, &g, ki, ko, tx_field(p, ki))?;
+            return Some(diffraction_path(
+                ei,
+                q,
+                s_p + s,
+                amp * (spread * self.lambda / (4.0 * std::f64::consts::PI)),
+            ));
+        }
         let r0 = coef(e.faces[0], dot(ki, e.n0).abs());
         let rn = coef(e.faces[1], dot(ki, e.nn).abs());
         let (ds, dh) = coefficients(&g, r0, rn);
-        let spread = (s_p / (s * (s + s_p))).sqrt() / s_p;
         let amp = match self.opts.polarimetry {
             Polarimetry::Scalar(Polarisation::Te) => ds,
             Polarimetry::Scalar(Polarisation::Tm) => dh,
@@ -1074,18 +1112,96 @@ impl RayTracer {
                 cdot(&ed, theta_phi_hat(ko).0)
             }
         };
-        let mut ids = [0u32; MAX_ORDER];
-        ids[0] = ei;
-        let mut points = [[0.0; 3]; MAX_ORDER];
-        points[0] = q;
-        Some(RayPath {
-            kind: PathKind::Diffraction,
-            order: 1,
-            ids,
-            points,
-            length_m: s_p + s,
-            gain: amp * (spread * self.lambda / (4.0 * std::f64::consts::PI)),
-        })
+        Some(diffraction_path(
+            ei,
+            q,
+            s_p + s,
+            amp * (spread * self.lambda / (4.0 * std::f64::consts::PI)),
+        ))
+    }
+
+    /// The received (vertical) component of the field diffracted by `e` in Sionna RT's form
+    /// ([`DiffractionCoefficients::SionnaRt`]), before spreading and free-space factors.
+    fn sionna_field(
+        &self,
+        e: &Edge,
+        g: &WedgeGeometry,
+        ki: V3,
+        ko: V3,
+        ei: C3,
+    ) -> Option<Complex64> {
+        let pi = std::f64::consts::PI;
+        // Sionna's 0-face is the face its ray hit, one the transmitter lights (phi' < pi); relabel when
+        // ours is the other one (phi -> n pi - phi swaps D1 with D2 and D3 with D4, leaving the form).
+        let lit0 = g.phi_p < pi;
+        let (f0, fnn, n0, nn) = if lit0 {
+            (e.faces[0], e.faces[1], e.n0, e.nn)
+        } else {
+            (e.faces[1], e.faces[0], e.nn, e.n0)
+        };
+        let g = if lit0 {
+            *g
+        } else {
+            WedgeGeometry {
+                phi_p: e.n * pi - g.phi_p,
+                phi: e.n * pi - g.phi,
+                ..*g
+            }
+        };
+        let (d14, d23) = sionna_terms(&g);
+        let phi_in = unit(cross(ki, e.dir))?;
+        let a = [cdot(&ei, phi_in), cdot(&ei, cross(ki, phi_in))];
+        let r0a = self.edge_basis_reflection(ki, n0, f0, e.dir, &ei)?;
+        // An n-face the transmitter does not light (n pi > pi + phi') counts as -I.
+        let rna = if e.n * pi > pi + g.phi_p {
+            [-a[0], -a[1]]
+        } else {
+            self.edge_basis_reflection(ki, nn, fnn, e.dir, &ei)?
+        };
+        let c = [d14 * r0a[0] + d23 * rna[0], d14 * r0a[1] + d23 * rna[1]];
+        // The components found in the shadow boundary's basis are taken as those of the outgoing one.
+        let phi_out = unit(cross(e.dir, ko))?;
+        let ed = cadd(cscale(phi_out, c[0]), cscale(cross(ko, phi_out), c[1]));
+        Some(cdot(&ed, theta_phi_hat(ko).0))
+    }
+
+    /// `ei` reflected by the plane of `face` (outward normal `n`), in the edge-fixed basis (phi-hat,
+    /// k x phi-hat) of the reflected direction.
+    fn edge_basis_reflection(
+        &self,
+        ki: V3,
+        n: V3,
+        face: u32,
+        edge: V3,
+        ei: &C3,
+    ) -> Option<[Complex64; 2]> {
+        let (te, tm) = fresnel_te_tm(
+            self.scene.face_permittivity(face as usize),
+            dot(ki, n).abs(),
+        );
+        let kr = sub(ki, scale(n, 2.0 * dot(ki, n)));
+        let s = unit(cross(ki, n)).unwrap_or_else(|| any_perpendicular(ki));
+        let er = cadd(
+            cscale(s, te * cdot(ei, s)),
+            cscale(cross(kr, s), tm * cdot(ei, cross(ki, s))),
+        );
+        let phi_sb = unit(cross(edge, kr))?;
+        Some([cdot(&er, phi_sb), cdot(&er, cross(kr, phi_sb))])
+    }
+}
+
+fn diffraction_path(edge: u32, q: V3, length_m: f64, gain: Complex64) -> RayPath {
+    let mut ids = [0u32; MAX_ORDER];
+    ids[0] = edge;
+    let mut points = [[0.0; 3]; MAX_ORDER];
+    points[0] = q;
+    RayPath {
+        kind: PathKind::Diffraction,
+        order: 1,
+        ids,
+        points,
+        length_m,
+        gain,
     }
 }
 

@@ -1,6 +1,6 @@
 //! Uniform theory of diffraction on a wedge: the Fresnel transition function and the Kouyoumjian-Pathak
 //! coefficients, with the faces' Fresnel coefficients weighting the reflection-boundary terms (Luebbers'
-//! extension to lossy wedges, also the structure Sionna RT uses).
+//! extension to lossy wedges), and the terms of Sionna RT's variant, which weights every term.
 
 use num_complex::Complex64;
 use std::f64::consts::{FRAC_PI_4, PI, TAU};
@@ -164,6 +164,25 @@ pub fn coefficients(
     r0: (Complex64, Complex64),
     rn: (Complex64, Complex64),
 ) -> (Complex64, Complex64) {
+    let (pref, [d1, d2, d3, d4]) = cot_terms(g);
+    let ds = pref * (d1 + d2 + r0.0 * d4 + rn.0 * d3);
+    let dh = pref * (d1 + d2 + r0.1 * d4 + rn.1 * d3);
+    (ds, dh)
+}
+
+/// The two combinations Sionna RT's wedge coefficient is built from, `(D1 - D4, D2 - D3)` with the
+/// common factor: Sionna weights the first by the 0-face's reflection matrix and the second by the
+/// n-face's, every term of both polarisations (Sionna RT 1.x, `RadioMaterial._diffraction_matrix`), where
+/// Luebbers' form of [`coefficients`] weights only the reflection-boundary terms D3 and D4.
+pub fn sionna_terms(g: &WedgeGeometry) -> (Complex64, Complex64) {
+    let (pref, [d1, d2, d3, d4]) = cot_terms(g);
+    (pref * (d1 - d4), pref * (d2 - d3))
+}
+
+/// The common factor `-exp(-j pi/4) / (2 n sqrt(2 pi k) sin beta0)` and the four cot-F terms of
+/// Kouyoumjian-Pathak (without it): D1 and D2 carry the incident shadow boundary, D3 the n-face's
+/// reflection boundary (phi + phi' = (2n - 1) pi), D4 the 0-face's.
+fn cot_terms(g: &WedgeGeometry) -> (Complex64, [Complex64; 4]) {
     let sb = g.beta0.sin().max(1e-12);
     let l = g.s * g.s_p / (g.s + g.s_p) * sb * sb;
     let kl = g.k * l;
@@ -174,13 +193,10 @@ pub fn coefficients(
     let two_n = 2.0 * g.n;
     let d1 = cot_f((PI + dif) / two_n, kl * a1, g.n, kl);
     let d2 = cot_f((PI - dif) / two_n, kl * a2, g.n, kl);
-    // d3 is singular on the n-face's reflection boundary (phi + phi' = (2n - 1) pi), d4 on the 0-face's.
     let d3 = cot_f((PI + sum) / two_n, kl * a3, g.n, kl);
     let d4 = cot_f((PI - sum) / two_n, kl * a4, g.n, kl);
     let pref = -Complex64::from_polar(1.0, -FRAC_PI_4) / (two_n * (TAU * g.k).sqrt() * sb);
-    let ds = pref * (d1 + d2 + r0.0 * d4 + rn.0 * d3);
-    let dh = pref * (d1 + d2 + r0.1 * d4 + rn.1 * d3);
-    (ds, dh)
+    (pref, [d1, d2, d3, d4])
 }
 
 #[cfg(test)]

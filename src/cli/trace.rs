@@ -6,8 +6,8 @@ use anyhow::Context;
 use cellnav::replay::world::scene_from_map;
 use cellnav::trace::{parse_receivers, path_row, trace_all, RxOutcome, PATHS_HEADER};
 use channel::{
-    Face, ItuMaterial, Polarimetry, RayOptions, RayTracer, Scene, SceneMaterial, TxPolarisation,
-    DEFAULT_GROUND_MATERIAL, MAX_ORDER,
+    DiffractionCoefficients, Face, ItuMaterial, Polarimetry, RayOptions, RayTracer, Scene,
+    SceneMaterial, TxPolarisation, DEFAULT_GROUND_MATERIAL, MAX_ORDER,
 };
 use planner::map::Map;
 use std::path::PathBuf;
@@ -41,6 +41,10 @@ pub struct Args {
     /// First-order UTD diffraction on the buildings' convex edges.
     #[arg(long)]
     diffraction: bool,
+    /// The lossy-wedge diffraction coefficient: luebbers (Luebbers 1984, what the replay flies) or
+    /// sionna-rt (Sionna RT's variant, for comparing with it path by path).
+    #[arg(long, value_enum, default_value = "luebbers", requires = "diffraction")]
+    diffraction_coefficients: CoefArg,
     /// Reflect off a flat ground (none under buildings) at --ground-z.
     #[arg(long)]
     ground: bool,
@@ -82,6 +86,12 @@ fn scene_json(s: &Scene) -> serde_json::Value {
         .ground
         .map(|g| serde_json::json!({"z_m": g.z_m, "material": g.material}));
     serde_json::json!({"materials": materials, "faces": faces, "ground": ground, "edges": s.edges.len()})
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum CoefArg {
+    Luebbers,
+    SionnaRt,
 }
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
@@ -160,6 +170,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let opts = RayOptions {
         max_order: a.max_order,
         diffraction: a.diffraction,
+        diffraction_coefficients: match a.diffraction_coefficients {
+            CoefArg::Luebbers => DiffractionCoefficients::Luebbers,
+            CoefArg::SionnaRt => DiffractionCoefficients::SionnaRt,
+        },
         polarimetry: Polarimetry::Field(match a.tx_polarization {
             PolArg::V => TxPolarisation::Vertical,
             PolArg::H => TxPolarisation::Horizontal,

@@ -552,6 +552,7 @@ fn world(s: &Scenario) -> Result<World> {
         blocked_reflections: ch.blocked_reflections,
         max_order: ch.max_order,
         diffraction: ch.diffraction,
+        diffraction_coefficients: ch.diffraction_coefficients,
     };
     // The channel and every LOS truth come from the world; the planner planned on `s.map`.
     let (world_map, foliage) = match &s.world {

@@ -328,6 +328,10 @@ pub struct ChannelSpec {
     /// First-order UTD diffraction on the buildings' convex edges.
     #[serde(default)]
     pub diffraction: bool,
+    /// The lossy-wedge diffraction coefficient: `luebbers` (default) or `sionna_rt` (field polarisations
+    /// only; for comparing with Sionna RT).
+    #[serde(default)]
+    pub diffraction_coefficients: ::channel::DiffractionCoefficients,
     /// A flat ground reflector (medium-dry ground of ITU-R P.2040, none under buildings) at the map's
     /// lowest building base.
     #[serde(default)]
@@ -369,6 +373,7 @@ impl Default for ChannelSpec {
             polarisation: PolarisationSpec::Average,
             max_order: 1,
             diffraction: false,
+            diffraction_coefficients: ::channel::DiffractionCoefficients::Luebbers,
             ground: false,
             itu_materials: false,
         }

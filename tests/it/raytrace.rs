@@ -349,7 +349,7 @@ fn invalid_options_are_named() {
     .unwrap_err();
     assert!(e.to_string().contains("max_order"), "{e}");
     let e = RayTracer::try_new(
-        scene,
+        scene.clone(),
         RayOptions {
             penetration_loss_db: Some(-3.0),
             ..RayOptions::new(CARRIER_HZ)
@@ -357,6 +357,17 @@ fn invalid_options_are_named() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("penetration_loss_db"), "{e}");
+    // Sionna RT's wedge coefficient needs reflection matrices: field polarimetry only.
+    let e = RayTracer::try_new(
+        scene,
+        RayOptions {
+            diffraction: true,
+            diffraction_coefficients: channel::DiffractionCoefficients::SionnaRt,
+            ..RayOptions::new(CARRIER_HZ)
+        },
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("diffraction_coefficients"), "{e}");
     // Coincident tx and rx: finite gains, no panic.
     let p = trace(&m, RayOptions::new(CARRIER_HZ), [0.0; 3], [0.0; 3]);
     assert!(p.iter().all(|p| p.gain.norm().is_finite()));

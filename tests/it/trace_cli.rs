@@ -156,3 +156,99 @@ fn trace_bad_inputs_exit_2_with_one_line() {
         );
     }
 }
+
+/// Sionna RT 2.2.0's own diffracted paths on one brick box ([-100, 0] x [-100, 0] x [0, 50] m, ITU brick as a
+/// 10 m slab), transmitter (-50, 10, 10), 2.1 GHz, isotropic vertical antennas, receivers at x = 10, z = 10
+/// just north and south of the north wall's reflection boundary (y = 2) and of the corner's shadow
+/// boundary (y = -2): (receiver row, length m, gain dB, phase rad with the delay). Printed by
+/// `bench/sionna_wedge.py` (float32 in Sionna: a few thousandths of a dB and of a radian).
+const SIONNA_WEDGE: [(usize, f64, f64, f64); 8] = [
+    (0, 61.1884, -81.732, -0.827),
+    (0, 101.0278, -147.359, 1.196),
+    (0, 161.0084, -163.154, -2.919),
+    (1, 61.1880, -83.562, 2.535),
+    (1, 101.0277, -147.369, 1.199),
+    (1, 161.0084, -163.163, -2.918),
+    (2, 61.1880, -81.064, -0.662),
+    (3, 61.1884, -80.248, 2.371),
+];
+
+fn wedge_paths(dir: &std::path::Path, coefficients: &str) -> Vec<(usize, String, f64, f64, f64)> {
+    let map = dir.join("box.json");
+    std::fs::write(
+        &map,
+        r#"{"boxes": [{"min": [-100, -100, 0], "max": [0, 0, 50], "material": "brick", "id": "b"}]}"#,
+    )
+    .unwrap();
+    let rx = dir.join("rx.csv");
+    std::fs::write(
+        &rx,
+        "x_m,y_m,z_m\n10,2.001,10\n10,1.999,10\n10,-1.999,10\n10,-2.001,10\n",
+    )
+    .unwrap();
+    let out = dir.join(format!("paths_{coefficients}.csv"));
+    let o = cellnav(&[
+        "trace",
+        "--map",
+        map.to_str().unwrap(),
+        "--tx=-50,10,10",
+        "--rx",
+        rx.to_str().unwrap(),
+        "--max-order",
+        "1",
+        "--diffraction",
+        "--diffraction-coefficients",
+        coefficients,
+        "--carrier-hz",
+        "2.1e9",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::read_to_string(&out)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[0].parse().unwrap(),
+                f[1].to_string(),
+                f[3].parse().unwrap(),
+                f[4].parse().unwrap(),
+                f[5].parse().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn sionna_rt_coefficients_reproduce_sionna_rts_diffracted_paths_in_gain_and_phase() {
+    let dir = tempfile::tempdir().unwrap();
+    let ours = wedge_paths(dir.path(), "sionna-rt");
+    for (rx, len, gain, phase) in SIONNA_WEDGE {
+        let p = ours
+            .iter()
+            .find(|p| p.0 == rx && p.1 == "diffraction" && (p.2 - len).abs() < 1e-3)
+            .unwrap_or_else(|| panic!("rx {rx}: no diffraction of {len} m in {ours:?}"));
+        let dphase = (p.4 - phase + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+            - std::f64::consts::PI;
+        assert!(
+            (p.3 - gain).abs() < 0.01 && dphase.abs() < 0.01,
+            "rx {rx} {len} m: ours {} dB {} rad, Sionna {gain} dB {phase} rad",
+            p.3,
+            p.4
+        );
+    }
+    // Luebbers' coefficient (the default) differs from Sionna's where the two heuristics part: at the
+    // reflection boundary of the lit face, by about 1.7 dB either side here.
+    let luebbers = wedge_paths(dir.path(), "luebbers");
+    let near = |ps: &[(usize, String, f64, f64, f64)], rx: usize| {
+        ps.iter()
+            .find(|p| p.0 == rx && p.1 == "diffraction" && (p.2 - 61.188).abs() < 1e-2)
+            .map(|p| p.3)
+            .unwrap()
+    };
+    assert!((near(&luebbers, 0) - near(&ours, 0)).abs() > 1.0);
+    assert!((near(&luebbers, 1) - near(&ours, 1)).abs() > 1.0);
+}
