@@ -643,6 +643,7 @@ pub fn ray_options(ch: &scenario::ChannelSpec) -> RayOptions {
         blocked_reflections: ch.blocked_reflections,
         max_order: ch.max_order,
         diffraction: ch.diffraction,
+        diffraction_coefficients: ch.diffraction_coefficients,
     }
 }
 
