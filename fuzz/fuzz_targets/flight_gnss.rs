@@ -18,7 +18,10 @@ fuzz_target!(|data: &[u8]| {
         (GnssSpec::Udp("127.0.0.1:1".into()), None),
         (GnssSpec::Gpsd("127.0.0.1:1".into()), None),
         (GnssSpec::MavlinkUdpIn("127.0.0.1:1".into()), None),
-        (GnssSpec::MavlinkUdpIn("127.0.0.1:1".into()), Some(key.clone())),
+        (
+            GnssSpec::MavlinkUdpIn("127.0.0.1:1".into()),
+            Some(key.clone()),
+        ),
     ] {
         let cfg = GnssConfig {
             spec,
