@@ -15,6 +15,45 @@ pub fn demod_symbol_at(
     body: f64,
     res: &mut [Complex32],
 ) -> bool {
+    demod_symbol_with(demod, &mut FracRamp::default(), num, y, body, res)
+}
+
+/// The phase ramp that removes a timing fraction, kept for the next symbol: one sin/cos per
+/// subcarrier and symbol was ~1.2 % of the acquisition's CPU. A cell's symbols start at the same
+/// fraction of a sample up to the rounding of their start (an integer added to the frame start keeps
+/// the fraction's bits within a binade), so the ramp is keyed by the fraction's bits and recomputed
+/// when they change: the same values as one ramp per symbol.
+#[derive(Debug, Default)]
+pub struct FracRamp {
+    frac_bits: Option<u64>,
+    ramp: Vec<Complex32>,
+}
+
+impl FracRamp {
+    /// exp(j 2 pi f frac / N) for the `n_sc` subcarriers f of `num`.
+    fn get(&mut self, num: &Numerology, n_sc: usize, frac: f64) -> &[Complex32] {
+        if self.frac_bits != Some(frac.to_bits()) || self.ramp.len() != n_sc {
+            self.ramp.clear();
+            self.ramp.extend((0..n_sc).map(|k| {
+                let f = num.subcarrier_freq_index(k) as f64;
+                let ph = 2.0 * std::f64::consts::PI * f * frac / num.fft_size as f64;
+                Complex32::from_polar(1.0, ph as f32)
+            }));
+            self.frac_bits = Some(frac.to_bits());
+        }
+        &self.ramp
+    }
+}
+
+/// `demod_symbol_at` with the fraction's ramp kept in `ramp` between calls (the same values).
+pub fn demod_symbol_with(
+    demod: &mut OfdmDemodulator,
+    ramp: &mut FracRamp,
+    num: &Numerology,
+    y: &[Complex32],
+    body: f64,
+    res: &mut [Complex32],
+) -> bool {
     let start = body.round();
     if start < 0.0 {
         return false;
@@ -28,10 +67,9 @@ pub fn demod_symbol_at(
     // carries exp(-j 2 pi f frac / N); undo it.
     let frac = body - start;
     if frac != 0.0 {
-        for (k, r) in res.iter_mut().enumerate() {
-            let f = num.subcarrier_freq_index(k) as f64;
-            let ph = 2.0 * std::f64::consts::PI * f * frac / num.fft_size as f64;
-            *r *= Complex32::from_polar(1.0, ph as f32);
+        let n = res.len();
+        for (r, &p) in res.iter_mut().zip(ramp.get(num, n, frac)) {
+            *r *= p;
         }
     }
     true
@@ -46,12 +84,45 @@ pub fn demod_subframe_at(
 ) -> Option<ResourceGrid> {
     let mut grid = ResourceGrid::new(num);
     let mut res = vec![Complex32::default(); num.n_sc()];
+    let mut ramp = FracRamp::default();
     for l in 0..num.symbols_per_subframe() {
         let body = start + num.symbol_body_start(l) as f64;
-        if !demod_symbol_at(demod, num, y, body, &mut res) {
+        if !demod_symbol_with(demod, &mut ramp, num, y, body, &mut res) {
             return None;
         }
         grid.symbol_mut(l).copy_from_slice(&res);
     }
     Some(grid)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lte::numerology::CyclicPrefix;
+
+    /// A ramp kept across symbols gives exactly the values of one computed per symbol, whether the
+    /// next symbol's fraction is the same (reused), different (recomputed) or zero (none applied).
+    #[test]
+    fn kept_ramp_matches_one_per_symbol() {
+        let num = Numerology::central_6rb(CyclicPrefix::Normal);
+        let y: Vec<Complex32> = (0..4_000)
+            .map(|i| {
+                let t = i as f32 * 0.37;
+                Complex32::new(t.sin(), (1.3 * t).cos())
+            })
+            .collect();
+        let mut demod = OfdmDemodulator::new(&num);
+        let mut ramp = FracRamp::default();
+        let mut want = vec![Complex32::default(); num.n_sc()];
+        let mut got = vec![Complex32::default(); num.n_sc()];
+        for body in [
+            100.3, 1_060.3, 2_020.3, 500.0, 700.75, 701.75, 3_000.3, 100.3,
+        ] {
+            assert!(demod_symbol_at(&mut demod, &num, &y, body, &mut want));
+            assert!(demod_symbol_with(
+                &mut demod, &mut ramp, &num, &y, body, &mut got
+            ));
+            assert_eq!(got, want, "body {body}");
+        }
+    }
 }

@@ -2,7 +2,7 @@
 //! progression between CRS symbols over growing baselines, and the phase slope across CRS subcarriers.
 
 use super::delay::{ml_delay, PilotSymbol};
-use super::demod::demod_symbol_at;
+use super::demod::{demod_symbol_at, demod_symbol_with, FracRamp};
 use super::pss_search::SEARCH_RATE_HZ;
 use super::threshold::normalised_threshold;
 use crate::lte::crs::{crs_symbols_in_slot, CrsTable};
@@ -79,6 +79,7 @@ pub fn refine(y: &[Complex32], pci: u16, cp: CyclicPrefix, frame_start: f64) -> 
     let num = Numerology::central_6rb(cp);
     let crs = CrsTable::new(pci, &num);
     let mut demod = OfdmDemodulator::new(&num);
+    let mut ramp = FracRamp::default();
     let mut res = vec![Complex32::default(); num.n_sc()];
     let slot_len = (num.samples_per_subframe() / 2) as f64;
     // Slots from the first that fits to the last.
@@ -91,7 +92,7 @@ pub fn refine(y: &[Complex32], pci: u16, cp: CyclicPrefix, frame_start: f64) -> 
         let slot_start = frame_start + slot as f64 * slot_len;
         for &l in crs_symbols_in_slot(0, cp) {
             let body = slot_start + num.symbol_body_start(l) as f64;
-            if !demod_symbol_at(&mut demod, &num, y, body, &mut res) {
+            if !demod_symbol_with(&mut demod, &mut ramp, &num, y, body, &mut res) {
                 continue;
             }
             let Some(c) = crs.symbol(0, ns, l) else {
