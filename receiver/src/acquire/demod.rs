@@ -15,7 +15,65 @@ pub fn demod_symbol_at(
     body: f64,
     res: &mut [Complex32],
 ) -> bool {
-    demod_symbol_with(demod, &mut FracRamp::default(), num, y, body, res)
+    let Some(frac) = demod_window(demod, num, y, body, res) else {
+        return false;
+    };
+    if frac != 0.0 {
+        for (k, r) in res.iter_mut().enumerate() {
+            *r *= fraction_phasor(num, k, frac);
+        }
+    }
+    true
+}
+
+/// `demod_symbol_at` with the fraction's ramp kept in `ramp` between calls (the same values).
+pub fn demod_symbol_with(
+    demod: &mut OfdmDemodulator,
+    ramp: &mut FracRamp,
+    num: &Numerology,
+    y: &[Complex32],
+    body: f64,
+    res: &mut [Complex32],
+) -> bool {
+    let Some(frac) = demod_window(demod, num, y, body, res) else {
+        return false;
+    };
+    if frac != 0.0 {
+        let n = res.len();
+        for (r, &p) in res.iter_mut().zip(ramp.get(num, n, frac)) {
+            *r *= p;
+        }
+    }
+    true
+}
+
+/// The FFT window at the sample nearest `body` demodulated into `res`, and the fraction of a sample
+/// it opened early; None if it does not fit in `y`.
+fn demod_window(
+    demod: &mut OfdmDemodulator,
+    num: &Numerology,
+    y: &[Complex32],
+    body: f64,
+    res: &mut [Complex32],
+) -> Option<f64> {
+    let start = body.round();
+    if start < 0.0 {
+        return None;
+    }
+    let s = start as usize;
+    if s + num.fft_size > y.len() {
+        return None;
+    }
+    demod.demodulate_symbol(&y[s..s + num.fft_size], res);
+    Some(body - start)
+}
+
+/// The window opened `frac` samples early, so the symbol sits `frac` late in it and subcarrier f
+/// carries exp(-j 2 pi f frac / N): the phasor exp(j 2 pi f frac / N) of subcarrier `k` undoes it.
+fn fraction_phasor(num: &Numerology, k: usize, frac: f64) -> Complex32 {
+    let f = num.subcarrier_freq_index(k) as f64;
+    let ph = 2.0 * std::f64::consts::PI * f * frac / num.fft_size as f64;
+    Complex32::from_polar(1.0, ph as f32)
 }
 
 /// The phase ramp that removes a timing fraction, kept for the next symbol: one sin/cos per
@@ -30,49 +88,16 @@ pub struct FracRamp {
 }
 
 impl FracRamp {
-    /// exp(j 2 pi f frac / N) for the `n_sc` subcarriers f of `num`.
+    /// `fraction_phasor` of the `n_sc` subcarriers of `num` for `frac`.
     fn get(&mut self, num: &Numerology, n_sc: usize, frac: f64) -> &[Complex32] {
         if self.frac_bits != Some(frac.to_bits()) || self.ramp.len() != n_sc {
             self.ramp.clear();
-            self.ramp.extend((0..n_sc).map(|k| {
-                let f = num.subcarrier_freq_index(k) as f64;
-                let ph = 2.0 * std::f64::consts::PI * f * frac / num.fft_size as f64;
-                Complex32::from_polar(1.0, ph as f32)
-            }));
+            self.ramp
+                .extend((0..n_sc).map(|k| fraction_phasor(num, k, frac)));
             self.frac_bits = Some(frac.to_bits());
         }
         &self.ramp
     }
-}
-
-/// `demod_symbol_at` with the fraction's ramp kept in `ramp` between calls (the same values).
-pub fn demod_symbol_with(
-    demod: &mut OfdmDemodulator,
-    ramp: &mut FracRamp,
-    num: &Numerology,
-    y: &[Complex32],
-    body: f64,
-    res: &mut [Complex32],
-) -> bool {
-    let start = body.round();
-    if start < 0.0 {
-        return false;
-    }
-    let s = start as usize;
-    if s + num.fft_size > y.len() {
-        return false;
-    }
-    demod.demodulate_symbol(&y[s..s + num.fft_size], res);
-    // The window opened `frac` samples early, so the symbol sits `frac` late in it and subcarrier f
-    // carries exp(-j 2 pi f frac / N); undo it.
-    let frac = body - start;
-    if frac != 0.0 {
-        let n = res.len();
-        for (r, &p) in res.iter_mut().zip(ramp.get(num, n, frac)) {
-            *r *= p;
-        }
-    }
-    true
 }
 
 /// Demodulates the subframe that starts at fractional index `start` of `y`. None if it does not fit.
