@@ -10,14 +10,16 @@ use planner::search::{self, Heuristic, Space};
 use planner::table::Transmitter;
 use rand::{Rng, SeedableRng};
 
+/// The map in `text`, through a file of its own: tests run in parallel in one process, so the name must be
+/// unique per call (a name from the text's length let two tests of equal-length maps overwrite each other).
 fn boxes(text: &str) -> Map {
-    let p = std::env::temp_dir().join(format!(
-        "cellnav_search_{}_{}.json",
-        std::process::id(),
-        text.len()
-    ));
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let p = std::env::temp_dir().join(format!("cellnav_search_{}_{n}.json", std::process::id()));
     std::fs::write(&p, text).unwrap();
-    Map::load(&p, None).unwrap()
+    let m = Map::load(&p, None).unwrap();
+    let _ = std::fs::remove_file(&p);
+    m
 }
 
 #[test]

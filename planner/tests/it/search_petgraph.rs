@@ -14,8 +14,11 @@ use rand::{Rng, SeedableRng};
 const HEURISTICS: [Heuristic; 3] = [Heuristic::Zero, Heuristic::StraightLine, Heuristic::Grid26];
 
 fn boxes(text: &str, tag: usize) -> Map {
+    // Unique per call: tests run in parallel in one process and may pass the same tag.
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let p = std::env::temp_dir().join(format!(
-        "cellnav_search_petgraph_{}_{tag}.json",
+        "cellnav_search_petgraph_{}_{tag}_{n}.json",
         std::process::id()
     ));
     std::fs::write(&p, text).unwrap();
