@@ -11,7 +11,8 @@ use cellnav::replay::measurement::TowerRadio;
 use cellnav::replay::scenario::Scenario;
 use cellnav::replay::signal::{run_capture, sample_rate, CaptureSpec};
 use cellnav::replay::world::scene_for_replay;
-use channel::{Polarimetry, Polarisation, RayOptions, RayTracer};
+use cellnav::replay::{radios, ray_options};
+use channel::RayTracer;
 use receiver::synth::Channel;
 use std::sync::Arc;
 use std::time::Instant;
@@ -25,27 +26,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ch = &f.channel;
     let tracer = Arc::new(RayTracer::try_new(
         Arc::new(scene_for_replay(&s.map, ch)?),
-        RayOptions {
-            carrier_hz: ch.carrier_hz,
-            polarimetry: Polarimetry::Scalar(Polarisation::Average),
-            penetration_loss_db: ch.penetration_loss_db,
-            blocked_reflections: ch.blocked_reflections,
-            max_order: ch.max_order,
-            diffraction: ch.diffraction,
-            diffraction_coefficients: ch.diffraction_coefficients,
-        },
+        ray_options(ch),
     )?);
-    let towers: Vec<TowerRadio> = f
-        .towers
-        .iter()
-        .map(|t| TowerRadio {
-            pci: t.pci,
-            pos: t.position,
-            n_rb: t.n_rb,
-            power_db: t.power_db,
-            clock_offset_s: t.clock_offset_s,
-        })
-        .collect();
+    let towers: Vec<TowerRadio> = radios(&s);
     let traj = Arc::new(
         Trajectory::new(&[f.flight.start, f.flight.target], f.flight.speed_mps)
             .with_hover(f.flight.hover_s)

@@ -193,28 +193,50 @@ pub fn best_interval(points: &[CalPoint], criterion: Criterion) -> Option<(f64, 
         c1[k + 1] = c1[k] + h1[k];
         c0[k + 1] = c0[k] + h0[k];
     }
-    // Scores are compared as (cost, width): lower is better; F1 = 2 TP / (2 TP + FP + FN) is maximised
-    // as the cost -F1.
-    let mut best: Option<(f64, usize, usize, usize)> = None;
+    let mut best = BestWindow::default();
     for lo in 0..nb {
         for hi in lo + 1..=nb {
-            let tp = c1[hi] - c1[lo];
-            let fp = c0[hi] - c0[lo];
-            let fn_ = total1 - tp;
-            let cost = match criterion {
-                Criterion::MinErrors => (fp + fn_) as f64,
-                Criterion::F1 => -(2.0 * tp as f64) / (2 * tp + fp + fn_) as f64,
-            };
-            let better = match best {
-                None => true,
-                Some((c, w, _, _)) => cost < c || (cost == c && hi - lo < w),
-            };
-            if better {
-                best = Some((cost, hi - lo, lo, hi));
-            }
+            best.consider(criterion, lo, hi, c1[hi] - c1[lo], c0[hi] - c0[lo], total1);
         }
     }
-    best.map(|(_, _, lo, hi)| (lo as f64 * TAU_STEP_M, hi as f64 * TAU_STEP_M))
+    best.window_m()
+}
+
+/// The best grid window `[lo, hi)` seen so far. Scores are compared as (cost, width): lower is better; F1 =
+/// 2 TP / (2 TP + FP + FN) is maximised as the cost -F1; ties go to the narrower, then the first seen.
+#[derive(Debug, Default)]
+pub(crate) struct BestWindow(Option<(f64, usize, usize, usize)>);
+
+impl BestWindow {
+    /// Scores `[lo, hi)` flagging `tp` of the `total1` harmful samples and `fp` harmless ones.
+    pub(crate) fn consider(
+        &mut self,
+        criterion: Criterion,
+        lo: usize,
+        hi: usize,
+        tp: usize,
+        fp: usize,
+        total1: usize,
+    ) {
+        let fn_ = total1 - tp;
+        let cost = match criterion {
+            Criterion::MinErrors => (fp + fn_) as f64,
+            Criterion::F1 => -(2.0 * tp as f64) / (2 * tp + fp + fn_) as f64,
+        };
+        let better = match self.0 {
+            None => true,
+            Some((c, w, _, _)) => cost < c || (cost == c && hi - lo < w),
+        };
+        if better {
+            self.0 = Some((cost, hi - lo, lo, hi));
+        }
+    }
+
+    /// The window in metres, None when nothing was considered.
+    pub(crate) fn window_m(&self) -> Option<(f64, f64)> {
+        self.0
+            .map(|(_, _, lo, hi)| (lo as f64 * TAU_STEP_M, hi as f64 * TAU_STEP_M))
+    }
 }
 
 /// The figures of the interval `[tau_min, tau_max)` on `points`: the paper's precision and recall (of the

@@ -389,7 +389,8 @@ fn nav_table(
     navigator::table::RowTable::new(rows, pcis).with_bias_bound(b_max_m)
 }
 
-fn radios(s: &Scenario) -> Vec<TowerRadio> {
+/// The scenario's towers as the channel and the receiver see them.
+pub fn radios(s: &Scenario) -> Vec<TowerRadio> {
     s.file
         .towers
         .iter()

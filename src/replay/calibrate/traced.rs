@@ -15,10 +15,10 @@
 //! The channel is traced on the planner's map, not on a `[world]`: the calibration is what the planner can
 //! know before the flight.
 
-use super::{ratio, Criterion, TAU_RANGE_M, TAU_STEP_M};
-use crate::replay::measurement::{see_paths, TowerRadio};
+use super::{ratio, BestWindow, Criterion, TAU_RANGE_M, TAU_STEP_M};
+use crate::replay::measurement::see_paths;
 use crate::replay::scenario::{ChannelSpec, Scenario};
-use crate::replay::{link_of, ray_options, world};
+use crate::replay::{link_of, radios, ray_options, world};
 use crate::{Error, Result};
 use ::channel::{PathKind, RayPath, RayTracer, GROUND_ID};
 use planner::building::V3;
@@ -176,7 +176,7 @@ pub fn best_window(points: &[(Vec<usize>, bool)], criterion: Criterion) -> Optio
     // count the pairs by that first bin (nb = none), then sweep hi. Bins are sorted, so each pair's
     // cursor only moves forward as lo grows.
     let mut cursor = vec![0usize; points.len()];
-    let mut best: Option<(f64, usize, usize, usize)> = None;
+    let mut best = BestWindow::default();
     let (mut n1, mut n0) = (vec![0usize; nb + 1], vec![0usize; nb + 1]);
     for lo in 0..nb {
         n1.iter_mut().for_each(|c| *c = 0);
@@ -196,21 +196,10 @@ pub fn best_window(points: &[(Vec<usize>, bool)], criterion: Criterion) -> Optio
         for hi in lo + 1..=nb {
             tp += n1[hi - 1];
             fp += n0[hi - 1];
-            let fn_ = total1 - tp;
-            let cost = match criterion {
-                Criterion::MinErrors => (fp + fn_) as f64,
-                Criterion::F1 => -(2.0 * tp as f64) / (2 * tp + fp + fn_) as f64,
-            };
-            let better = match best {
-                None => true,
-                Some((c, w, _, _)) => cost < c || (cost == c && hi - lo < w),
-            };
-            if better {
-                best = Some((cost, hi - lo, lo, hi));
-            }
+            best.consider(criterion, lo, hi, tp, fp, total1);
         }
     }
-    best.map(|(_, _, lo, hi)| (lo as f64 * TAU_STEP_M, hi as f64 * TAU_STEP_M))
+    best.window_m()
 }
 
 /// The grid bins (sorted, distinct) of the delays below [`TAU_RANGE_M`].
@@ -270,18 +259,7 @@ pub fn calibrate_traced(s: &Scenario, cfg: &TracedConfig) -> Result<TracedCalibr
     let scene = world::scene_for_replay(&s.map, ch)?;
     let tracer = Arc::new(RayTracer::try_new(Arc::new(scene), ray_options(ch))?);
     let link = link_of(s);
-    let towers: Vec<TowerRadio> = s
-        .file
-        .towers
-        .iter()
-        .map(|t| TowerRadio {
-            pci: t.pci,
-            pos: t.position,
-            n_rb: t.n_rb,
-            power_db: t.power_db,
-            clock_offset_s: t.clock_offset_s,
-        })
-        .collect();
+    let towers = radios(s);
     if towers.is_empty() {
         return Err(Error::Invalid(
             "scenario table `towers`: no tower to calibrate against".into(),
