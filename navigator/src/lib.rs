@@ -4,6 +4,7 @@
 pub mod accuracy;
 pub mod ekf;
 pub mod error;
+pub mod evidence;
 pub mod export;
 pub mod io;
 pub mod model;

@@ -95,13 +95,16 @@ pub struct FilterConfig {
     pub table_radius_m: f64,
     /// Off-table policy.
     pub off_table: OffTablePolicy,
-    /// On the table: 0 (default) drops a tower flagged with probability >= 0.5 over the rows weighted by
-    /// the position's density (`RowTable::lookup_uncertain`); k > 0 drops it when any row within k sigma of
-    /// the estimate horizontally flags it (`RowTable::lookup_region`; 3 = `table::REGION_SIGMA` holds a
-    /// flagged stretch's edge, and costs the Delft replay: docs/decisions.md).
+    /// The table's region rule: k > 0 (default `table::REGION_SIGMA` = 3) drops a tower when a row within
+    /// k sigma of the estimate horizontally flags it (`RowTable::lookup_region`), unless the evidence of
+    /// its innovations says it agrees with the towers not flagged at the likely position
+    /// (`navigate::tower_agrees`); 0 drops only the towers flagged with probability >= 0.5 over the rows
+    /// weighted by the position's density (`RowTable::lookup_uncertain`), re-admitting one on one epoch's
+    /// agreement (the rule before 2026-12-24; docs/decisions.md).
     pub table_region_sigma: f64,
     /// Sigmas of the position error's share taken off b_max when re-admitting a flagged tower (>= 0;
-    /// 0 default; `navigate::READMIT_SIGMA` = 2 with the region rule).
+    /// 0 default; `navigate::READMIT_SIGMA` = 2 is stricter at a stretch's edge and costs the real-map
+    /// replays: docs/decisions.md).
     pub readmit_sigma: f64,
     /// Initial velocity 1-sigma, m/s.
     pub init_velocity_sigma_mps: f64,
@@ -121,7 +124,7 @@ impl Default for FilterConfig {
             epoch_gate_probability: EPOCH_GATE_PROBABILITY,
             table_radius_m: TABLE_RADIUS_M,
             off_table: OffTablePolicy::UseAll,
-            table_region_sigma: 0.0,
+            table_region_sigma: crate::table::REGION_SIGMA,
             readmit_sigma: 0.0,
             init_velocity_sigma_mps: INIT_VELOCITY_SIGMA_MPS,
             init_drift_sigma_mps: INIT_DRIFT_SIGMA_MPS,

@@ -1,11 +1,15 @@
 //! The navigation run: pairs UAV and base pseudoranges, groups them with GNSS fixes into epochs, drops the
 //! towers the table flags (unless consistent with the others within its b_max), runs the EKF in time order.
 //!
-//! Off the table (no row within `table_radius_m`) the configured [`OffTablePolicy`] applies. Towers in the
+//! The table's verdict has two tiers under the region rule (`table_region_sigma` = k > 0, the default):
+//! a tower flagged where the estimate most likely is comes back only on evidence that it agrees with the
+//! unflagged towers (averaged over its run of flagged epochs, [`crate::evidence`]); a tower flagged only
+//! elsewhere in the k-sigma region stays unless the evidence shows it disagrees. Off the table (no row within `table_radius_m`) the configured [`OffTablePolicy`] applies. Towers in the
 //! pseudoranges but not in the tower list are skipped and listed once each in [`Counters::unknown_towers`].
 
 use crate::ekf::{predicted_drho, Ekf, GnssFix, TowerMeas};
 use crate::error::Result;
+use crate::evidence::Evidence;
 use crate::model::{Cov, Model, OffTablePolicy, State, MAX_TOWERS, N};
 use crate::pairing::{pair, PairStats, Paired};
 use crate::table::{Region, RowTable, REGION_SIGMA};
@@ -96,6 +100,9 @@ pub struct Counters {
     /// Towers the table flagged that were used all the same: they agreed with the unflagged towers to
     /// within the table's b_max ([`consistent_flagged`]).
     pub tower_reinstated: usize,
+    /// Of `tower_excluded`, the towers flagged only elsewhere in the position's k-sigma region (the
+    /// region rule, `table_region_sigma`) whose evidence showed them disagreeing.
+    pub tower_excluded_edge: usize,
     pub tower_rejected: usize,
     pub tower_overflow: usize,
     pub gnss_used: usize,
@@ -180,6 +187,7 @@ pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> R
     items.sort_by(|a, b| a.0.total_cmp(&b.0));
 
     let mut ekf = Ekf::new(model.clone());
+    let mut evidence = Evidence::default();
     let mut towers: Vec<TowerMeas> = Vec::with_capacity(MAX_TOWERS * 2);
     let mut k = 0;
     while k < items.len() {
@@ -216,6 +224,7 @@ pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> R
             model,
             inputs.table,
             c,
+            &mut evidence,
             t0,
             fix,
             &mut towers,
@@ -250,6 +259,9 @@ pub fn navigate(inputs: &Inputs<'_>, model: &Model, keep_predictions: bool) -> R
 /// "within b_max" only where the difference stays inside b_max by [`READMIT_SIGMA`] times that share's
 /// sigma under the position covariance `p` (a tight position: nearly the whole b_max; several metres of
 /// uncertainty at a stretch's edge: nothing).
+///
+/// This is one epoch's test: the rule with `table_region_sigma` = 0, and under the region rule the
+/// test of a tower's first flagged epochs, before its average speaks ([`crate::evidence`]).
 pub fn consistent_flagged(
     x: &State,
     p: &Cov,
@@ -258,46 +270,192 @@ pub fn consistent_flagged(
     b_max_m: f64,
     readmit_sigma: f64,
 ) -> Vec<u16> {
-    let innovation = |m: &TowerMeas| m.drho_m - predicted_drho(x, m);
-    let mut refs: Vec<(f64, [f64; 3])> = towers
-        .iter()
-        .filter(|m| !flagged.contains(&m.pci))
-        .map(|m| (innovation(m), unit_to(x, m)))
-        .filter(|(y, _)| y.is_finite())
-        .collect();
-    if refs.len() < MIN_REFERENCE_TOWERS || !b_max_m.is_finite() {
+    let Some(r) = Reference::of(x, towers, |pci| flagged.contains(&pci), b_max_m) else {
         return Vec::new();
-    }
-    refs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-    let n = refs.len();
-    // Two references must vouch for each other; three or more outvote one biased reference.
-    if n == 2 && (refs[1].0 - refs[0].0).abs() > b_max_m {
-        return Vec::new();
-    }
-    let (reference, u_ref) = if n % 2 == 1 {
-        refs[n / 2]
-    } else {
-        let (a, b) = (refs[n / 2 - 1], refs[n / 2]);
-        (
-            0.5 * (a.0 + b.0),
-            [0, 1, 2].map(|i| 0.5 * (a.1[i] + b.1[i])),
-        )
     };
     towers
         .iter()
         .filter(|m| flagged.contains(&m.pci))
         .filter(|m| {
-            let u = unit_to(x, m);
-            let g = [0, 1, 2].map(|i| u_ref[i] - u[i]);
-            let var: f64 = (0..3)
-                .map(|a| (0..3).map(|b| g[a] * p[(a, b)] * g[b]).sum::<f64>())
-                .sum();
-            let margin = readmit_sigma * var.max(0.0).sqrt();
-            (innovation(m) - reference).abs() <= b_max_m - margin
+            let margin = readmit_sigma * r.share_sigma_m(x, p, m);
+            r.difference_m(x, m).abs() <= b_max_m - margin
         })
         .map(|m| m.pci)
         .collect()
 }
+
+/// The reference of the consistency check: the median innovation of the reference towers and the
+/// matching unit vector (the mean of the two middle ones' for an even count).
+#[derive(Debug, Clone, Copy)]
+struct Reference {
+    innovation_m: f64,
+    u: [f64; 3],
+}
+
+impl Reference {
+    /// The reference from the towers `excluded` does not name: None with fewer than
+    /// [`MIN_REFERENCE_TOWERS`], with two that disagree by more than `b_max_m`, or without a b_max.
+    fn of(
+        x: &State,
+        towers: &[TowerMeas],
+        excluded: impl Fn(u16) -> bool,
+        b_max_m: f64,
+    ) -> Option<Reference> {
+        let mut refs: Vec<(f64, [f64; 3])> = towers
+            .iter()
+            .filter(|m| !excluded(m.pci))
+            .map(|m| (innovation(x, m), unit_to(x, m)))
+            .filter(|(y, _)| y.is_finite())
+            .collect();
+        if refs.len() < MIN_REFERENCE_TOWERS || !b_max_m.is_finite() {
+            return None;
+        }
+        refs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let n = refs.len();
+        // Two references must vouch for each other; three or more outvote one biased reference.
+        if n == 2 && (refs[1].0 - refs[0].0).abs() > b_max_m {
+            return None;
+        }
+        let (innovation_m, u) = if n % 2 == 1 {
+            refs[n / 2]
+        } else {
+            let (a, b) = (refs[n / 2 - 1], refs[n / 2]);
+            (
+                0.5 * (a.0 + b.0),
+                [0, 1, 2].map(|i| 0.5 * (a.1[i] + b.1[i])),
+            )
+        };
+        Some(Reference { innovation_m, u })
+    }
+
+    /// Tower `m`'s innovation less the reference's, m: its bias against the reference's, plus the
+    /// geometry's share of the position error and the noise.
+    fn difference_m(&self, x: &State, m: &TowerMeas) -> f64 {
+        innovation(x, m) - self.innovation_m
+    }
+
+    /// The 1-sigma of the position error's share in [`Reference::difference_m`] under the position
+    /// covariance `p`, m: `sqrt(g^T P g)` with `g = u_ref - u_m`.
+    fn share_sigma_m(&self, x: &State, p: &Cov, m: &TowerMeas) -> f64 {
+        let u = unit_to(x, m);
+        let g = [0, 1, 2].map(|i| self.u[i] - u[i]);
+        let var: f64 = (0..3)
+            .map(|a| (0..3).map(|b| g[a] * p[(a, b)] * g[b]).sum::<f64>())
+            .sum();
+        var.max(0.0).sqrt()
+    }
+}
+
+fn innovation(x: &State, m: &TowerMeas) -> f64 {
+    m.drho_m - predicted_drho(x, m)
+}
+
+/// Records, for every tower the table flags at the likely position or in the region (`suspect`), its
+/// innovation difference against the towers not flagged at the likely position (`likely`), itself left
+/// out: the history [`agreement`] weighs. The others' histories are forgotten.
+fn observe_differences(
+    x: &State,
+    towers: &[TowerMeas],
+    likely: &[u16],
+    suspect: impl Fn(u16) -> bool,
+    b_max_m: f64,
+    evidence: &mut Evidence,
+    t_s: f64,
+) {
+    for m in towers {
+        if !suspect(m.pci) {
+            evidence.forget(m.pci);
+            continue;
+        }
+        let excluded = |pci: u16| pci == m.pci || likely.contains(&pci);
+        if let Some(r) = Reference::of(x, towers, excluded, b_max_m) {
+            evidence.observe(m.pci, t_s, r.difference_m(x, m));
+        }
+    }
+}
+
+/// What the evidence says of tower `m`, which the table flags at the likely position or elsewhere in
+/// its region: its innovation difference against the towers not flagged at the likely position
+/// (`likely`), itself left out, now and on average over its run of flagged epochs. None when those
+/// towers make no reference ([`Reference::of`]).
+#[allow(clippy::too_many_arguments)]
+fn agreement(
+    x: &State,
+    p: &Cov,
+    model: &Model,
+    towers: &[TowerMeas],
+    m: &TowerMeas,
+    likely: &[u16],
+    b_max_m: f64,
+    evidence: &Evidence,
+    t_s: f64,
+) -> Option<Agreement> {
+    let excluded = |pci: u16| pci == m.pci || likely.contains(&pci);
+    let r = Reference::of(x, towers, excluded, b_max_m)?;
+    Some(Agreement {
+        now_m: r.difference_m(x, m),
+        history: evidence.mean_m(m.pci, t_s),
+        // The difference's noise: the tower's and (about) the reference's, one R each.
+        noise_m: (2.0 * model.tower_variance(m.receiver_var_m2)).sqrt(),
+        share_m: model.readmit_sigma * r.share_sigma_m(x, p, m),
+    })
+}
+
+/// One flagged tower's evidence ([`agreement`]), m.
+#[derive(Debug, Clone, Copy)]
+struct Agreement {
+    now_m: f64,
+    /// The average over the tower's current run of flagged epochs and its standard error, once it
+    /// has [`crate::evidence::MIN_EVIDENCE_WEIGHT`].
+    history: Option<(f64, f64)>,
+    noise_m: f64,
+    /// `readmit_sigma` times the position error's share in the difference.
+    share_m: f64,
+}
+
+impl Agreement {
+    /// Within b_max + [`EDGE_NOISE_SIGMA`] sigmas of one epoch's noise now: a step such as a +25 m
+    /// NLOS bias is seen at once.
+    fn plausible_now(&self, b_max_m: f64) -> bool {
+        self.now_m.abs() <= b_max_m + EDGE_NOISE_SIGMA * self.noise_m
+    }
+
+    /// A tower flagged where the estimate most likely is comes back only on evidence that it agrees:
+    /// plausible now and its average within b_max by [`EVIDENCE_SIGMA`] standard errors and the
+    /// position's share (a persistent bias of a few metres is seen through the noise, which one
+    /// epoch's test lets through one time in four at 2 b_max). Before the average speaks, one epoch's
+    /// difference within b_max less the share ([`consistent_flagged`]'s test).
+    fn readmits(&self, b_max_m: f64) -> bool {
+        match self.history {
+            Some((mean, se)) => {
+                self.plausible_now(b_max_m)
+                    && mean.abs() <= b_max_m - self.share_m - EVIDENCE_SIGMA * se
+            }
+            None => self.now_m.abs() <= b_max_m - self.share_m,
+        }
+    }
+
+    /// A tower flagged only elsewhere in the region (the likely verdict: clean) stays unless the
+    /// evidence shows it disagrees: implausible now, or its average beyond b_max by more than
+    /// [`EVIDENCE_SIGMA`] standard errors and the position's share (at a flagged stretch's end the
+    /// tower's average still holds the stretch's bias).
+    fn keeps(&self, b_max_m: f64) -> bool {
+        self.plausible_now(b_max_m)
+            && self
+                .history
+                .is_none_or(|(mean, se)| mean.abs() <= b_max_m + self.share_m + EVIDENCE_SIGMA * se)
+    }
+}
+
+/// Standard errors of the averaged difference taken off b_max ([`agreement`]): 2, so the noise left
+/// in a second's average (about 1 m under the paper's R at 10 Hz) cannot make a bias beyond b_max look
+/// within it more than 2.5% of the time.
+pub const EVIDENCE_SIGMA: f64 = 2.0;
+
+/// Sigmas of an epoch's noise beyond b_max that an edge tower's innovation difference may reach while
+/// its average agrees ([`agreement`]): 3, so a clean tower fails 0.3% of epochs on noise alone,
+/// while a bias of b_max + 3 sigma (17 m under the paper's R) is refused in its first epoch.
+pub const EDGE_NOISE_SIGMA: f64 = 3.0;
 
 /// Sigmas of the position error's share in a flagged tower's innovation difference that
 /// [`consistent_flagged`] takes off b_max: 2, so that a position error the covariance allows (95% of
@@ -318,15 +476,18 @@ fn unit_to(x: &State, m: &TowerMeas) -> [f64; 3] {
 /// One epoch of the filter, shared by the batch run and the online navigator so both give the same
 /// numbers: predicts to `t0`, drops the towers the table flags at the predicted position given its
 /// covariance ([`RowTable::lookup_uncertain`]) unless the table knows its b_max and they agree with the
-/// unflagged towers to within it ([`consistent_flagged`]; or all of them
-/// off the table under `ExcludeAll`), updates, counts into `c` and hands each rejected measurement to
-/// `reject`. None while the filter is not initialised (before the first GNSS fix).
+/// unflagged towers to within it ([`consistent_flagged`], or under the region rule the averaged
+/// evidence kept in `evidence`), and the towers flagged only elsewhere in the region whose evidence
+/// shows them disagreeing (or all of them off the table under `ExcludeAll`), updates, counts into `c`
+/// and hands each rejected measurement to `reject`. None while the filter is not initialised (before
+/// the first GNSS fix).
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn filter_epoch(
     ekf: &mut Ekf,
     model: &Model,
     table: Option<&RowTable>,
     c: &mut Counters,
+    evidence: &mut Evidence,
     t0: f64,
     fix: Option<&GnssFix>,
     towers: &mut Vec<TowerMeas>,
@@ -338,6 +499,7 @@ pub(crate) fn filter_epoch(
     // The table's exclusion at the predicted position.
     let mut excluded = 0u32;
     let mut reinstated = 0usize;
+    let mut edge_excluded = 0usize;
     let mut off_table = false;
     if let (true, Some(table)) = (was_init, table) {
         let pos = ekf.position();
@@ -347,23 +509,68 @@ pub(crate) fn filter_epoch(
             [p[(1, 0)], p[(1, 1)], p[(1, 2)]],
             [p[(2, 0)], p[(2, 1)], p[(2, 2)]],
         ];
-        let region = if model.table_region_sigma > 0.0 {
-            table.lookup_region(pos, &cov, model.table_radius_m, model.table_region_sigma)
-        } else {
-            match table.lookup_uncertain(pos, &cov, model.table_radius_m) {
-                Some(flagged) => Region {
+        // The towers flagged where the estimate most likely is, and (region rule) those flagged only
+        // elsewhere in its k-sigma region: the edge of a flagged stretch the estimate may be on the wrong
+        // side of.
+        let (region, edge) = match table.lookup_uncertain(pos, &cov, model.table_radius_m) {
+            Some(flagged) => {
+                let edge = if model.table_region_sigma > 0.0 {
+                    table
+                        .lookup_region(pos, &cov, model.table_radius_m, model.table_region_sigma)
+                        .flagged
+                        .into_iter()
+                        .filter(|pci| !flagged.contains(pci))
+                        .collect()
+                } else {
+                    Vec::new()
+                };
+                let region = Region {
                     on_table: true,
                     any_row: true,
                     flagged,
-                },
-                // Off the table: the rows within a few sigma still speak.
-                None => table.lookup_region(pos, &cov, model.table_radius_m, OFF_TABLE_SIGMA),
+                };
+                (region, edge)
+            }
+            // Off the table: the rows within a few sigma still speak.
+            None => {
+                let k = model.table_region_sigma.max(OFF_TABLE_SIGMA);
+                let region = table.lookup_region(pos, &cov, model.table_radius_m, k);
+                (region, Vec::new())
             }
         };
         off_table = !region.on_table;
         if region.any_row {
             let flagged = region.flagged;
             let keep = match table.bias_bound_m() {
+                // The region rule: the evidence, now and over the last second, decides for every
+                // tower the region flags; where it cannot speak (no reference), the likely verdict.
+                Some(b) if model.table_region_sigma > 0.0 => {
+                    let suspect = |pci: u16| flagged.contains(&pci) || edge.contains(&pci);
+                    observe_differences(ekf.state(), towers, &flagged, suspect, b, evidence, t0);
+                    towers
+                        .iter()
+                        .filter(|m| suspect(m.pci))
+                        .filter(|m| {
+                            let edge_only = edge.contains(&m.pci);
+                            match agreement(
+                                ekf.state(),
+                                ekf.covariance(),
+                                model,
+                                towers,
+                                m,
+                                &flagged,
+                                b,
+                                evidence,
+                                t0,
+                            ) {
+                                Some(a) if edge_only => a.keeps(b),
+                                Some(a) => a.readmits(b),
+                                None => edge_only,
+                            }
+                        })
+                        .map(|m| m.pci)
+                        .collect()
+                }
                 Some(b) if !flagged.is_empty() => consistent_flagged(
                     ekf.state(),
                     ekf.covariance(),
@@ -374,9 +581,16 @@ pub(crate) fn filter_epoch(
                 ),
                 _ => Vec::new(),
             };
-            reinstated = keep.len();
+            reinstated = keep.iter().filter(|pci| flagged.contains(pci)).count();
             let before = towers.len();
-            towers.retain(|m| !flagged.contains(&m.pci) || keep.contains(&m.pci));
+            let dropped = |m: &TowerMeas| {
+                (flagged.contains(&m.pci) || edge.contains(&m.pci)) && !keep.contains(&m.pci)
+            };
+            edge_excluded = towers
+                .iter()
+                .filter(|m| dropped(m) && edge.contains(&m.pci))
+                .count();
+            towers.retain(|m| !dropped(m));
             excluded = (before - towers.len()) as u32;
         } else if model.off_table == OffTablePolicy::ExcludeAll {
             excluded = towers.len() as u32;
@@ -392,6 +606,7 @@ pub(crate) fn filter_epoch(
         // The epoch that initialised: its towers are not applied (the clock comes with the next one).
         excluded = 0;
         reinstated = 0;
+        edge_excluded = 0;
     }
     if off_table {
         c.off_table_epochs += 1;
@@ -400,6 +615,7 @@ pub(crate) fn filter_epoch(
     c.tower_used += rep.used as usize;
     c.tower_excluded += excluded as usize;
     c.tower_reinstated += reinstated;
+    c.tower_excluded_edge += edge_excluded;
     c.tower_rejected += rep.rejected as usize;
     c.tower_overflow += rep.overflow as usize;
     c.gnss_used += usize::from(rep.gnss_used);
@@ -555,5 +771,36 @@ mod tests {
             ),
             vec![14]
         );
+    }
+
+    #[test]
+    fn the_burden_of_proof_follows_the_tables_likely_verdict() {
+        // b_max 4 m, one epoch's noise 4.5 m (the paper's R), no position share.
+        let b = 4.0;
+        let a = |now_m: f64, history: Option<(f64, f64)>| Agreement {
+            now_m,
+            history,
+            noise_m: 4.5,
+            share_m: 0.0,
+        };
+        // One noisy epoch 6 m off, nothing averaged yet: a tower flagged only at the region's edge
+        // stays (the likely verdict is clean), one flagged where the estimate likely is stays out.
+        assert!(a(6.0, None).keeps(b));
+        assert!(!a(6.0, None).readmits(b));
+        // A second's average at 1 m (standard error 0.5 m): evidence for agreement; both are used.
+        assert!(a(6.0, Some((1.0, 0.5))).keeps(b));
+        assert!(a(6.0, Some((1.0, 0.5))).readmits(b));
+        // An average at 6 m: evidence of a bias beyond b_max; neither is used, though this epoch
+        // alone would agree.
+        assert!(!a(0.5, Some((6.0, 0.5))).keeps(b));
+        assert!(!a(0.5, Some((6.0, 0.5))).readmits(b));
+        // An average at 3.5 m, within b_max but not by two standard errors: the likely-flagged tower
+        // is not shown clean, the edge tower is not shown biased.
+        assert!(a(3.0, Some((3.5, 0.5))).keeps(b));
+        assert!(!a(3.0, Some((3.5, 0.5))).readmits(b));
+        // A +25 m step is refused in its first epoch, whatever the history.
+        assert!(!a(25.0, Some((0.0, 0.5))).keeps(b));
+        assert!(!a(25.0, Some((0.0, 0.5))).readmits(b));
+        assert!(!a(f64::NAN, None).keeps(b));
     }
 }

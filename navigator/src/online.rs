@@ -12,6 +12,7 @@
 
 use crate::ekf::{Ekf, GnssFix, TowerMeas};
 use crate::error::Result;
+use crate::evidence::Evidence;
 use crate::model::{Model, MAX_TOWERS};
 use crate::navigate::{
     dist, filter_epoch, Counters, NavEpoch, Rejection, TowerPosition, EPOCH_GROUP_S,
@@ -72,6 +73,8 @@ pub struct OnlineNavigator {
     /// UAV data time a row waits for its base row before counting as missing, s.
     pub base_wait_s: f64,
     counters: Counters,
+    /// The re-admission evidence of the region rule.
+    evidence: Evidence,
     rejections: Vec<Rejection>,
 }
 
@@ -101,6 +104,7 @@ impl OnlineNavigator {
             gnss_wm: f64::NEG_INFINITY,
             base_wait_s: BASE_WAIT_S,
             counters: Counters::default(),
+            evidence: Evidence::default(),
             rejections: Vec::new(),
         }
     }
@@ -324,6 +328,7 @@ impl OnlineNavigator {
             &self.model,
             self.table.as_ref(),
             &mut self.counters,
+            &mut self.evidence,
             t0,
             fix.as_ref(),
             &mut towers,

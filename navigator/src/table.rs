@@ -13,13 +13,13 @@ const INDEX_CELL_M: f64 = 10.0;
 /// using a biased tower and of dropping a clean one; measured on the Delft replay, where a 5 m vertical sigma
 /// made the nearest-row rule drop 11% of clean measurements (docs/replay.md).
 pub const DROP_PROBABILITY: f64 = 0.5;
-/// Mahalanobis radius k of the position's region in which a table flag drops a tower
+/// Mahalanobis radius k of the position's region in which a table flag makes a tower suspect
 /// ([`RowTable::lookup_region`]): the rows within k = 3 sigma of the estimate (the ellipsoid that holds 97%
-/// of a Gaussian, 99.7% along each axis) when the filter asks for the region rule
-/// (`FilterConfig::table_region_sigma`), and off the table always. At a flagged stretch's edge the
-/// estimate may sit on the wrong side of the boundary by its error (navigator/tests/it/navigate_edges.rs: the tower
-/// returned early, a few metres off); dropping on any flag within 3 sigma keeps it out until the region has
-/// left the stretch. On the real-map replays it drops too much to be the default (docs/decisions.md).
+/// of a Gaussian, 99.7% along each axis), the filter's default (`FilterConfig::table_region_sigma`), and
+/// off the table always. At a flagged stretch's edge the estimate may sit on the wrong side of the
+/// boundary by its error (navigator/tests/it/navigate_edges.rs: the tower returned early, a few metres
+/// off); a tower flagged within 3 sigma stays out unless its innovations show it agrees
+/// (`navigate::consistent_flagged`, the evidence in `crate::evidence`; docs/decisions.md).
 pub const REGION_SIGMA: f64 = 3.0;
 /// Farthest a row may lie from the estimate and still count in its region, m: a lost filter's covariance
 /// (hundreds of metres) must not make every lookup scan the table.

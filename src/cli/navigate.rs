@@ -351,12 +351,13 @@ fn log_counters(run: &navigator::navigate::NavRun, towers_path: &std::path::Path
     }
     tracing::info!(
         "gates rejected {} tower measurements of {} and {} GNSS fixes of {} (each at debug level, --log debug); \
-         the table dropped {} (re-admitted {}); {} epochs off the table, {} towers dropped there",
+         the table dropped {} ({} of them at its edge; re-admitted {}); {} epochs off the table, {} towers dropped there",
         c.tower_rejected,
         c.tower_used + c.tower_rejected,
         c.gnss_rejected,
         c.gnss_used + c.gnss_rejected,
         c.tower_excluded,
+        c.tower_excluded_edge,
         c.tower_reinstated,
         c.off_table_epochs,
         c.off_table_excluded

@@ -128,12 +128,11 @@ fn run_navigator(f: &Flight, table: &RowTable) -> NavRun {
     run_with(f, table, &gnss, &FilterConfig::default())
 }
 
-/// The filter with the table's region rule: a flag anywhere within 3 sigma drops, re-admission within
-/// b_max less 2 sigma of the position's share.
-fn region_rule() -> FilterConfig {
+/// The filter's rule before the region rule became the default (2026-12-24): only the towers flagged
+/// where the estimate most likely is are dropped, and one epoch's agreement within b_max re-admits one.
+fn likely_position_rule() -> FilterConfig {
     FilterConfig {
-        table_region_sigma: navigator::table::REGION_SIGMA,
-        readmit_sigma: navigator::navigate::READMIT_SIGMA,
+        table_region_sigma: 0.0,
         ..FilterConfig::default()
     }
 }
@@ -238,9 +237,11 @@ fn a_flagged_tower_stays_out_at_the_end_of_its_stretch_when_the_estimate_is_metr
     // the flagged tower came back into the filter (used 4, excluded 0) and the error doubled. Here the
     // GNSS fixes of the stretch's last 10 s are 5 m ahead along the track, so the estimate leaves the
     // flagged rows before the UAV does; the tower's +8 m bias is inside the gates (the table alone can
-    // stop it). The default rule (weighted rows, then agreement within b_max) applies it; the region
-    // rule (`table_region_sigma` = 3, `readmit_sigma` = 2) keeps it out.
-    let (mut total, mut total_default) = (0, 0);
+    // stop it). The likely-position rule (k = 0) applies it at the end without b_max, and with b_max
+    // also all along the stretch: one epoch's difference, 4.5 m of noise beside the 8 m bias, lands
+    // within b_max one time in four. The default region rule keeps it out at the end, and its
+    // averaged evidence keeps it out along the stretch.
+    let (mut total, mut total_likely) = (0, 0);
     for with_b_max in [false, true] {
         for seed in [1, 2, 3] {
             let (f, table) = edge_flight(seed, 8.0);
@@ -261,29 +262,29 @@ fn a_flagged_tower_stays_out_at_the_end_of_its_stretch_when_the_estimate_is_metr
                     g
                 })
                 .collect();
-            let run = run_with(&f, &table, &gnss, &region_rule());
+            let run = run_with(&f, &table, &gnss, &FilterConfig::default());
             let (used, end_err) = nlos_used_and_end_error(&f, &run);
-            let default = run_with(&f, &table, &gnss, &FilterConfig::default());
-            let (used_default, _) = nlos_used_and_end_error(&f, &default);
+            let likely = run_with(&f, &table, &gnss, &likely_position_rule());
+            let (used_likely, _) = nlos_used_and_end_error(&f, &likely);
             eprintln!(
                 "seed {seed}, b_max known {with_b_max}: the flagged tower applied in {used} epochs of its stretch \
-                 (default rule: {used_default}), max 2-D error in its last 5 s {end_err:.2} m"
+                 (likely-position rule: {used_likely}), max 2-D error in its last 5 s {end_err:.2} m"
             );
             // One epoch at the very edge, where the estimate (biased by the fixes it trusts) is beyond
-            // its own 3 sigma; with b_max, a tower 2.5 differential-noise sigmas past it can agree on a
-            // lucky draw: at most 1% of the stretch.
+            // its own 3 sigma; with b_max, the first epochs after the bias appears, before the tower's
+            // average has taken it in: at most 1% of the 300 epochs.
             let allowed = if with_b_max { 3 } else { 1 };
             assert!(
                 used <= allowed,
                 "seed {seed}: the flagged tower was applied in {used} epochs of its stretch"
             );
             total += used;
-            total_default += used_default;
+            total_likely += used_likely;
         }
     }
     assert!(
-        total < total_default,
-        "region rule {total} epochs, default rule {total_default}"
+        10 * total < total_likely,
+        "region rule {total} epochs, likely-position rule {total_likely}"
     );
 }
 
