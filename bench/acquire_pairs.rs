@@ -7,9 +7,14 @@
 //! CELLNAV_SEED=<seed> runs that one trial (with CELLNAV_LOG=receiver=debug for its trace).
 //! CELLNAV_FIGURE=1 draws docs/figures/acquire_pairs.svg: 0.02-1.5 us, 0 and 6 dB apart, the stronger
 //! cell at 10, 0 and -4 dB per RE.
+//! CELLNAV_CSV=<path> also writes each point's counts there (for bench/plot_acquisition.py), one row per
+//! point: `snr_db,sep_us,diff_db,trials,cells,found,stronger,weaker,neither,wrong` (found counts cells of
+//! `cells`; stronger, weaker and neither count trials; wrong counts reported PCIs not on the air).
 
 #[path = "plot.rs"]
 mod plot;
+
+use std::io::Write as _;
 
 use rand::{Rng, SeedableRng};
 use receiver::acquire::{acquire, AcquireConfig};
@@ -158,7 +163,34 @@ fn list(var: &str, default: &[f64]) -> Vec<f64> {
     )
 }
 
+/// The per-point CSV of CELLNAV_CSV, created before the run so that a bad path costs no trials.
+fn csv_writer() -> Option<(String, std::io::BufWriter<std::fs::File>)> {
+    let path = std::env::var("CELLNAV_CSV").ok()?;
+    match std::fs::File::create(&path) {
+        Ok(f) => Some((path, std::io::BufWriter::new(f))),
+        Err(e) => {
+            eprintln!("error: CELLNAV_CSV {path}: cannot create: {e}");
+            std::process::exit(2);
+        }
+    }
+}
+
+/// Writes one CSV line; a failed write ends the run with exit 2 (a partial CSV would plot as data).
+fn csv_line(csv: &mut Option<(String, std::io::BufWriter<std::fs::File>)>, line: &str) {
+    if let Some((path, w)) = csv {
+        if let Err(e) = writeln!(w, "{line}").and_then(|()| w.flush()) {
+            eprintln!("error: CELLNAV_CSV {path}: cannot write: {e}");
+            std::process::exit(2);
+        }
+    }
+}
+
 fn main() {
+    let mut csv = csv_writer();
+    csv_line(
+        &mut csv,
+        "snr_db,sep_us,diff_db,trials,cells,found,stronger,weaker,neither,wrong",
+    );
     let trials: u32 = std::env::var("CELLNAV_TRIALS")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -213,6 +245,13 @@ fn main() {
                 f64::from(r.weaker) / n,
                 r.neither,
                 r.wrong
+            );
+            csv_line(
+                &mut csv,
+                &format!(
+                    "{snr},{sep},{diff},{},{},{},{},{},{},{}",
+                    r.trials, r.cells, r.found, r.stronger, r.weaker, r.neither, r.wrong
+                ),
             );
             found.push((sep, f64::from(r.found) / f64::from(r.cells.max(1))));
         }

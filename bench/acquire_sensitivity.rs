@@ -9,12 +9,17 @@
 //! one trial (with CELLNAV_LOG=receiver=debug for its trace). CELLNAV_FIGURE=1 draws
 //! docs/figures/acquire_sensitivity.svg instead: 40 ms, 200 ms and 1 s captures (CELLNAV_TRIALS per
 //! point, a quarter of them at 1 s).
+//! CELLNAV_CSV=<path> also writes each point's counts there (for bench/plot_acquisition.py), one row per
+//! point: `kind,capture_ms,snr_db,trials,found,mib,wrong_pci,timing_slips`; kind `signal` has the
+//! columns of the table as counts of trials, kind `noise` (empty snr_db) counts in wrong_pci the
+//! noise-only captures that gave a cell.
 
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use receiver::acquire::{acquire, AcquireConfig};
 use receiver::synth::{generate, CellSpec, SynthConfig};
 use receiver::Complex32;
+use std::io::Write as _;
 #[path = "plot.rs"]
 mod plot;
 
@@ -154,6 +159,47 @@ fn run_point(snr: Option<f64>, trials: u32, base_seed: u64, ms: f64) -> Tally {
     })
 }
 
+/// The per-point CSV of CELLNAV_CSV, created before the run so that a bad path costs no trials.
+struct Csv(Option<(String, std::io::BufWriter<std::fs::File>)>);
+
+impl Csv {
+    fn from_env() -> Self {
+        let Ok(path) = std::env::var("CELLNAV_CSV") else {
+            return Self(None);
+        };
+        match std::fs::File::create(&path) {
+            Ok(f) => {
+                let mut csv = Self(Some((path, std::io::BufWriter::new(f))));
+                csv.line("kind,capture_ms,snr_db,trials,found,mib,wrong_pci,timing_slips");
+                csv
+            }
+            Err(e) => {
+                eprintln!("error: CELLNAV_CSV {path}: cannot create: {e}");
+                std::process::exit(2);
+            }
+        }
+    }
+
+    /// One point's counts; `snr` None is the noise-only point.
+    fn point(&mut self, ms: f64, snr: Option<f64>, r: &Tally) {
+        let (kind, snr) = snr.map_or(("noise", String::new()), |s| ("signal", s.to_string()));
+        self.line(&format!(
+            "{kind},{ms},{snr},{},{},{},{},{}",
+            r.trials, r.found, r.mib, r.false_cells, r.slips
+        ));
+    }
+
+    /// A failed write ends the run with exit 2: a partial CSV would plot as data.
+    fn line(&mut self, line: &str) {
+        if let Some((path, w)) = &mut self.0 {
+            if let Err(e) = writeln!(w, "{line}").and_then(|()| w.flush()) {
+                eprintln!("error: CELLNAV_CSV {path}: cannot write: {e}");
+                std::process::exit(2);
+            }
+        }
+    }
+}
+
 fn main() {
     if let Ok(filter) = tracing_subscriber::EnvFilter::try_from_env("CELLNAV_LOG") {
         tracing_subscriber::fmt().with_env_filter(filter).init();
@@ -173,8 +219,9 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(200);
+    let mut csv = Csv::from_env();
     if std::env::var_os("CELLNAV_FIGURE").is_some() {
-        figure(trials);
+        figure(trials, &mut csv);
         return;
     }
     let quick: Option<Vec<f64>> = std::env::var("CELLNAV_SNRS")
@@ -201,6 +248,7 @@ fn main() {
             "{snr:8.1} {pf:12.3} {pm:10.3} {:10} {:13}",
             r.false_cells, r.slips
         );
+        csv.point(duration_ms(), Some(snr), &r);
         rows.push((snr, pf, pm));
     }
     let noise_trials: u32 = std::env::var("CELLNAV_NOISE_TRIALS")
@@ -208,6 +256,9 @@ fn main() {
         .and_then(|v| v.parse().ok())
         .unwrap_or(trials);
     let fa = run_point(None, noise_trials, 99_000_000, duration_ms());
+    if noise_trials > 0 {
+        csv.point(duration_ms(), None, &fa);
+    }
     println!(
         "noise only: {} of {} captures gave a cell (false-alarm rate {:.3})",
         fa.false_cells,
@@ -267,7 +318,7 @@ fn series(
 }
 
 /// docs/figures/acquire_sensitivity.svg: found and MIB against SNR from 40 ms, found from 200 ms and 1 s.
-fn figure(trials: u32) {
+fn figure(trials: u32, csv: &mut Csv) {
     let mut all = Vec::new();
     for (ms, snrs, color, mib) in [
         (
@@ -294,6 +345,7 @@ fn figure(trials: u32) {
             .map(|&snr| (snr, run_point(Some(snr), n, seed_of(snr), ms)))
             .collect();
         for (snr, r) in &rows {
+            csv.point(ms, Some(*snr), r);
             println!(
                 "{ms:6} ms {snr:6.1} dB: found {:.3} MIB {:.3} wrong PCI {} slips {} ({} trials)",
                 f64::from(r.found) / f64::from(r.trials.max(1)),
