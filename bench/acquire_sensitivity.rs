@@ -12,7 +12,7 @@
 //! CELLNAV_CSV=<path> also writes each point's counts there (for bench/plot_acquisition.py), one row per
 //! point: `kind,capture_ms,snr_db,trials,found,mib,wrong_pci,timing_slips`; kind `signal` has the
 //! columns of the table as counts of trials, kind `noise` (empty snr_db) counts in wrong_pci the
-//! noise-only captures that gave a cell.
+//! noise-only captures that gave a cell (no noise row when CELLNAV_NOISE_TRIALS=0).
 
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
