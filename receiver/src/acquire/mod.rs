@@ -504,7 +504,9 @@ fn cancellation_rounds(
         }
         let common = cells[0].cfo_hz;
         let turned = kernels::rotated(&residual, -common, SEARCH_RATE_HZ, 0.0);
-        let surface = narrow.search(&turned);
+        // At even lags (then their strongest exactly): a cell found here is proven by its MIB or
+        // its CRS, not by the threshold alone.
+        let surface = narrow.search_even(&turned);
         let before = cells.len();
         let theta = surface_threshold(&surface, cfg.false_alarm);
         let candidates = peaks(&surface, theta, 4 * cfg.max_cells);

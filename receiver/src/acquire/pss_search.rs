@@ -27,13 +27,56 @@ pub const SEARCH_RATE_HZ: f64 = 1.92e6;
 const PSS_HALF_WIDTH_HZ: f64 = 31.0 * 15e3;
 /// Length of the PSS template: one OFDM symbol body at 1.92 Msps.
 pub const TEMPLATE_LEN: usize = kernels::DOT_LEN;
-/// Overlap-save FFT size; each block yields STEP = BLOCK - TEMPLATE_LEN + 1 valid lags, all used. A
-/// range of STEP lags is accumulated over every half-frame while its sums (hypotheses x STEP floats)
-/// stay in cache (the last range of a half-frame is shorter); 1024 was the fastest size measured
-/// (256: 51 ms, 512: 43, 1024: 40, 2048: 41 ms per 40 ms capture, whole acquisition, full
-/// 123-filter search).
+/// Overlap-save FFT size; each block yields BLOCK - TEMPLATE_LEN + 1 = 897 valid lags, of which the
+/// STEP (even) first are used. A range of STEP lags is accumulated over every half-frame while its
+/// sums (hypotheses x STEP / 2 floats) stay in cache (the last range of a half-frame is shorter);
+/// 1024 was the fastest size measured (256: 51 ms, 512: 43, 1024: 40, 2048: 41 ms per 40 ms capture,
+/// whole acquisition, full 123-filter search).
 const BLOCK: usize = 1024;
+/// A search at even lags only (`Lags::Even`) takes the even outputs of the BLOCK-point inverse
+/// transform, which a HALF_BLOCK-point inverse transform of the product folded onto its first half
+/// (bins k and k + HALF_BLOCK added) gives exactly, at 0.45x the cost. A peak can then lie a whole
+/// sample from the nearest even lag, where the PSS correlation keeps |sinc(930 kHz * 0.52 us)|^2 =
+/// 0.43 of its power (3.6 dB; 0.82 half a sample off, the worst case of a search at every lag):
+/// fine for ranking lags that are then computed exactly when the cells sought are strong (the early
+/// search, the screening after cancellation), not for the weak-signal search, which stays at every
+/// lag (measured: P(PCI+time) at -12 dB per RE 0.74 -> 0.63, 200 ms at -18 dB 0.61 -> 0.49 with it).
+const HALF_BLOCK: usize = BLOCK / 2;
+/// Valid lags per block, all used by a search at every lag (`Lags::All`).
 const STEP: usize = BLOCK - TEMPLATE_LEN + 1;
+/// Lags per range and block of a search at even lags (`Lags::Even`): STEP rounded down to even, so
+/// that every range and every block starts at an even lag (HALF_FRAME is even).
+const STEP_EVEN: usize = STEP & !1;
+
+/// The lags the overlap-save stage computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Lags {
+    /// Every lag (BLOCK-point inverse transforms): the surface of a single-offset search whose
+    /// peaks time the cells directly.
+    All,
+    /// The even lags (HALF_BLOCK), then the neighbours of the strongest exactly: a search whose
+    /// peaks are rescored (`PssSearcher::rescore`) or only screened for new cells
+    /// (`PssSearcher::fill_odd_lags`).
+    Even,
+}
+
+impl Lags {
+    /// Lags apart of two outputs of one block.
+    fn stride(self) -> usize {
+        match self {
+            Lags::All => 1,
+            Lags::Even => 2,
+        }
+    }
+
+    /// Lags per range and block.
+    fn step(self) -> usize {
+        match self {
+            Lags::All => STEP,
+            Lags::Even => STEP_EVEN,
+        }
+    }
+}
 
 /// Carrier offsets the coarse stage searches exactly, +- Hz: one and a half subcarriers (15 kHz, TS
 /// 36.211 6.12) each side. Within it the two-stage search equals the full one, so the sensitivity
@@ -58,7 +101,9 @@ const RESCORE_EXCLUSION: usize = 2;
 /// the amplitude of g's best image: the others cannot hold g's strongest coarse response.
 const IMAGE_MARGIN: f32 = 0.9;
 /// Lags each side of the image-implied one that are rescored: the image lag is the argmax of a
-/// noiseless correlation; noise moves a weak coarse peak by a sample.
+/// noiseless correlation, known to within a sample from the even lags of the coarse stage (HALF_BLOCK);
+/// noise moves a weak coarse peak by one more, searched on the side of the stronger even neighbour
+/// (`rescore_lags`).
 const RESCORE_LAG_SPREAD: i64 = 1;
 
 /// Settings of the PSS search.
@@ -226,8 +271,6 @@ fn image_table(step_hz: f64, span: usize) -> Arc<[Vec<Image>; 3]> {
 
 /// The exact stage of a two-stage search.
 struct Rescorer {
-    /// Conjugated templates turned by each grid offset, [root][grid].
-    templates: Vec<Vec<[Complex32; TEMPLATE_LEN]>>,
     /// For each root and coarse hypothesis, the grid offsets it rescores with their image shifts.
     plan: Vec<Vec<Vec<(usize, i64)>>>,
 }
@@ -244,9 +287,14 @@ pub struct PssSearcher {
     /// `filters`; the products are formed there only.
     bands: Vec<[std::ops::Range<usize>; 2]>,
     template_energy: f32,
+    /// Conjugated templates turned by each grid offset, [root][grid]: the exact correlations of the
+    /// rescoring and of the odd lags.
+    templates: Vec<Vec<[Complex32; TEMPLATE_LEN]>>,
     rescorer: Option<Rescorer>,
     fft: Arc<dyn Fft<f32>>,
     ifft: Arc<dyn Fft<f32>>,
+    /// The HALF_BLOCK-point inverse transform of the folded products (`Lags::Even`).
+    ifft_half: Arc<dyn Fft<f32>>,
 }
 
 impl std::fmt::Debug for PssSearcher {
@@ -285,6 +333,7 @@ impl PssSearcher {
         let mut planner = FftPlanner::new();
         let fft = planner.plan_fft_forward(BLOCK);
         let ifft = planner.plan_fft_inverse(BLOCK);
+        let ifft_half = planner.plan_fft_inverse(HALF_BLOCK);
         let mut filters = Vec::with_capacity(3 * coarse.len());
         let mut bands = Vec::with_capacity(3 * coarse.len());
         let mut template_energy = 0.0;
@@ -347,31 +396,33 @@ impl PssSearcher {
                         .collect()
                 })
                 .collect();
-            let templates = templates
-                .iter()
-                .map(|t| {
-                    cfos.iter()
-                        .map(|&f| {
-                            let mut c = [Complex32::default(); TEMPLATE_LEN];
-                            for (m, (o, &v)) in c.iter_mut().zip(t.iter()).enumerate() {
-                                *o = (v * turn(f, m)).conj();
-                            }
-                            c
-                        })
-                        .collect()
-                })
-                .collect();
-            Rescorer { templates, plan }
+            Rescorer { plan }
         });
+        let templates = templates
+            .iter()
+            .map(|t| {
+                cfos.iter()
+                    .map(|&f| {
+                        let mut c = [Complex32::default(); TEMPLATE_LEN];
+                        for (m, (o, &v)) in c.iter_mut().zip(t.iter()).enumerate() {
+                            *o = (v * turn(f, m)).conj();
+                        }
+                        c
+                    })
+                    .collect()
+            })
+            .collect();
         Ok(PssSearcher {
             cfos,
             coarse,
             filters,
             bands,
             template_energy,
+            templates,
             rescorer,
             fft,
             ifft,
+            ifft_half,
         })
     }
 
@@ -403,22 +454,32 @@ impl PssSearcher {
         &self.cfos
     }
 
-    /// Correlates `y` (1.92 Msps) with every root and offset and accumulates over half-frames.
+    /// Correlates `y` (1.92 Msps) with every root and offset and accumulates over half-frames, at
+    /// every lag.
     pub fn search(&self, y: &[Complex32]) -> PssSurface {
-        self.search_with(y, true, None)
+        self.search_with(y, true, None, Lags::All)
     }
 
-    /// `search` without the noise floors (`floor` left at 1): for a caller that uses only the
-    /// statistic, as the early test does; the medians cost a selection over every lag of each root.
+    /// `search` at even lags (HALF_BLOCK): a two-stage search rescores its strongest exactly, a
+    /// single-offset one computes their odd neighbours exactly (`fill_odd_lags`). For a search
+    /// whose cells are strong against the noise (the screening after cancellation: a cell found
+    /// there must show its MIB or CRS).
+    pub fn search_even(&self, y: &[Complex32]) -> PssSurface {
+        self.search_with(y, true, None, Lags::Even)
+    }
+
+    /// `search_even` without the noise floors (`floor` left at 1): for a caller that uses only the
+    /// statistic, as the early test does (a wrong early decision costs only time); the medians
+    /// cost a selection over the lags of each root.
     pub fn search_without_floor(&self, y: &[Complex32]) -> PssSurface {
-        self.search_with(y, false, None)
+        self.search_with(y, false, None, Lags::Even)
     }
 
     /// `search` of only the roots in `roots`, the others left at 0: a root's values (statistic,
     /// offsets, floor) are exactly those `search` gives, for a third of its cost per root left out.
     /// For a caller that knows which roots its cells have.
     pub fn search_roots(&self, y: &[Complex32], roots: &[usize]) -> PssSurface {
-        self.search_with(y, true, Some(roots))
+        self.search_with(y, true, Some(roots), Lags::All)
     }
 
     fn search_with(
@@ -426,6 +487,7 @@ impl PssSearcher {
         y: &[Complex32],
         with_floor: bool,
         roots: Option<&[usize]>,
+        lags: Lags,
     ) -> PssSurface {
         let wanted_root = |root: usize| roots.is_none_or(|w| w.contains(&root));
         let n_cfo = self.coarse.len();
@@ -445,19 +507,27 @@ impl PssSearcher {
         let mut full_blocks = 0usize;
         let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
         let mut cfo_index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
-        let mut acc = vec![0.0f32; n_hyp * STEP];
-        let mut best = vec![0.0f32; STEP];
-        let mut best_k = vec![0u32; STEP];
+        let (stride, step) = (lags.stride(), lags.step());
+        // Outputs of one block per hypothesis: the even lags of the folded transform, or all.
+        let outs = step.div_ceil(stride);
+        let mut acc = vec![0.0f32; n_hyp * outs];
+        let mut best = vec![0.0f32; outs];
+        let mut best_k = vec![0u32; outs];
         let mut blk = vec![Complex32::default(); BLOCK];
-        let mut prod = vec![Complex32::default(); BLOCK];
+        let (ifft, n_prod) = match lags {
+            Lags::All => (&self.ifft, BLOCK),
+            Lags::Even => (&self.ifft_half, HALF_BLOCK),
+        };
+        let mut prod = vec![Complex32::default(); n_prod];
         let mut scratch = vec![
             Complex32::default();
             self.fft
                 .get_inplace_scratch_len()
                 .max(self.ifft.get_inplace_scratch_len())
         ];
-        for lag0 in (0..HALF_FRAME.min(n_lags)).step_by(STEP) {
-            let width = STEP.min(HALF_FRAME - lag0);
+        for lag0 in (0..HALF_FRAME.min(n_lags)).step_by(step) {
+            let width = step.min(HALF_FRAME - lag0);
+            let width_out = width.div_ceil(stride);
             let mut start = lag0;
             while start < n_lags {
                 let first = start == lag0;
@@ -473,30 +543,28 @@ impl PssSearcher {
                         .sum::<f64>();
                     full_blocks += 1;
                 }
-                let valid = width.min(n_lags - start);
+                // Output m of a block is the lag start + stride m.
+                let valid = width.min(n_lags - start).div_ceil(stride);
                 for (i, ((filt, band), row)) in self
                     .filters
                     .iter()
                     .zip(&self.bands)
-                    .zip(acc.chunks_exact_mut(STEP))
+                    .zip(acc.chunks_exact_mut(outs))
                     .enumerate()
                 {
                     if !wanted_root(i / n_cfo) {
                         continue;
                     }
-                    // Products on the filter's band only, zeros elsewhere (what the whole
-                    // block's products would give there, for the cost of a fill).
-                    let [pos, neg] = band;
-                    prod[pos.end..neg.start].fill(Complex32::default());
-                    for r in [pos, neg] {
-                        kernels::mul_into(&mut prod[r.clone()], &blk[r.clone()], &filt[r.clone()]);
+                    match lags {
+                        Lags::All => band_product(&mut prod, &blk, filt, band),
+                        Lags::Even => fold_product(&mut prod, &blk, filt, band),
                     }
-                    self.ifft.process_with_scratch(&mut prod, &mut scratch);
+                    ifft.process_with_scratch(&mut prod, &mut scratch);
                     // The first half-frame stores its sums (no clearing pass over the
                     // accumulators), the others add to them.
                     if first {
                         kernels::norm_sqr_into(&mut row[..valid], &prod[..valid]);
-                        row[valid..width].fill(0.0);
+                        row[valid..width_out].fill(0.0);
                     } else {
                         kernels::accumulate_norm_sqr(&mut row[..valid], &prod[..valid]);
                     }
@@ -506,21 +574,31 @@ impl PssSearcher {
             // The best carrier offset per root and lag of this range (the first of equal values
             // wins, as in a scan per lag).
             for root in (0..3).filter(|&r| wanted_root(r)) {
-                let rows = &acc[root * n_cfo * STEP..(root + 1) * n_cfo * STEP];
-                kernels::argmax_rows(rows, STEP, n_cfo, &mut best[..width], &mut best_k[..width]);
-                let counts = &count[lag0..lag0 + width];
-                // Branch-free so that the divisions vectorise; a lag no block reached stays 0.
-                for ((st, &b), &c) in stat[root][lag0..lag0 + width]
+                let rows = &acc[root * n_cfo * outs..(root + 1) * n_cfo * outs];
+                kernels::argmax_rows(
+                    rows,
+                    outs,
+                    n_cfo,
+                    &mut best[..width_out],
+                    &mut best_k[..width_out],
+                );
+                let range = lag0..lag0 + width;
+                let counts = count[range.clone()].iter().step_by(stride);
+                // Branch-free so that the divisions vectorise; a lag no block reached stays 0 (and
+                // so do the odd lags of `Lags::Even` here).
+                for ((st, &b), &c) in stat[root][range.clone()]
                     .iter_mut()
-                    .zip(&best[..width])
-                    .zip(counts)
+                    .step_by(stride)
+                    .zip(&best[..width_out])
+                    .zip(counts.clone())
                 {
                     let q = b / c as f32;
                     *st = if c == 0 { 0.0 } else { q };
                 }
-                for ((ix, &k), &c) in cfo_index[root][lag0..lag0 + width]
+                for ((ix, &k), &c) in cfo_index[root][range]
                     .iter_mut()
-                    .zip(&best_k[..width])
+                    .step_by(stride)
+                    .zip(&best_k[..width_out])
                     .zip(counts)
                 {
                     if c > 0 {
@@ -535,7 +613,13 @@ impl PssSearcher {
         } else {
             y.iter().map(|v| v.norm_sqr()).sum::<f32>() / y.len().max(1) as f32
         };
-        self.surface(y, sigma2, (stat, cfo_index), &count, (with_floor, roots))
+        self.surface(
+            y,
+            sigma2,
+            (stat, cfo_index),
+            &count,
+            (with_floor, roots, lags),
+        )
     }
 
     /// The surface from the per-root statistics and offsets: normalised by the noise (`sigma2`, the
@@ -549,7 +633,7 @@ impl PssSearcher {
         sigma2: f32,
         (mut stat, mut cfo_index): ([Vec<f32>; 3], [Vec<u16>; 3]),
         count: &[u32],
-        (with_floor, roots): (bool, Option<&[usize]>),
+        (with_floor, roots, lags): (bool, Option<&[usize]>, Lags),
     ) -> PssSurface {
         let noise = (sigma2 * self.template_energy).max(f32::MIN_POSITIVE);
         let norm = noise * (BLOCK * BLOCK) as f32;
@@ -558,17 +642,26 @@ impl PssSearcher {
                 *v /= norm;
             }
         }
+        // Over the lags the overlap-save stage computed.
         let floor: [f64; 3] = std::array::from_fn(|root| {
             if with_floor && roots.is_none_or(|w| w.contains(&root)) {
-                f64::from(median(&stat[root])).max(1e-12)
+                let m = match lags {
+                    Lags::All => median(&stat[root]),
+                    Lags::Even => {
+                        median(&stat[root].iter().step_by(2).copied().collect::<Vec<_>>())
+                    }
+                };
+                f64::from(m).max(1e-12)
             } else {
                 1.0
             }
         });
         if let Some(r) = &self.rescorer {
-            let (stat_x, index_x) = self.rescore(r, y, &stat, &cfo_index, count, noise);
+            let (stat_x, index_x) = self.rescore(r, y, &stat, &cfo_index, count, (noise, lags));
             stat = stat_x;
             cfo_index = index_x;
+        } else if lags == Lags::Even {
+            self.fill_odd_lags(y, (&mut stat, &mut cfo_index), count, noise, roots);
         }
         let half_frames = count.iter().copied().filter(|&c| c > 0).min().unwrap_or(0);
         PssSurface {
@@ -642,8 +735,62 @@ impl PssSearcher {
         out
     }
 
+    /// The normalised statistic of root `root` at grid offset `g` and lag `l` with the exact
+    /// template, accumulated over the half-frames of `y` (`noise`: sigma^2 * E_t); None for a lag
+    /// no half-frame reaches.
+    fn exact(
+        &self,
+        y: &[Complex32],
+        (root, g, l): (usize, usize, usize),
+        count: &[u32],
+        noise: f32,
+    ) -> Option<f32> {
+        if count[l] == 0 {
+            return None;
+        }
+        let t = &self.templates[root][g];
+        let mut sum = 0.0f32;
+        let mut s = l;
+        while s + TEMPLATE_LEN <= y.len() {
+            if let Ok(w) = <&[Complex32; TEMPLATE_LEN]>::try_from(&y[s..s + TEMPLATE_LEN]) {
+                sum += kernels::dot_norm_sqr(w, t);
+            }
+            s += HALF_FRAME;
+        }
+        Some(sum / (count[l] as f32 * noise))
+    }
+
+    /// A search without rescoring: the odd neighbours of the strongest even lags of each root
+    /// searched (`roots`, or all) computed exactly at their offset, so that a peak between two even
+    /// lags is found at its own lag and strength (HALF_BLOCK).
+    fn fill_odd_lags(
+        &self,
+        y: &[Complex32],
+        (stat, cfo_index): (&mut [Vec<f32>; 3], &mut [Vec<u16>; 3]),
+        count: &[u32],
+        noise: f32,
+        roots: Option<&[usize]>,
+    ) {
+        for root in (0..3).filter(|r| roots.is_none_or(|w| w.contains(r))) {
+            for lag in top_lags(&stat[root], RESCORE_PER_ROOT, RESCORE_EXCLUSION) {
+                if stat[root][lag] <= 0.0 {
+                    continue;
+                }
+                let g = cfo_index[root][lag];
+                for l in [lag + HALF_FRAME - 1, lag + 1].map(|l| l % HALF_FRAME) {
+                    if let Some(v) = self.exact(y, (root, usize::from(g), l), count, noise) {
+                        stat[root][l] = v;
+                        cfo_index[root][l] = g;
+                    }
+                }
+            }
+        }
+    }
+
     /// The exact stage: the strongest coarse lags of each root, rescored at every grid offset they
     /// may be an image of, with the exact template at the implied lag (`noise`: sigma^2 * E_t).
+    /// The coarse lags are even (HALF_BLOCK): a coarse peak is within a sample of its image's lag,
+    /// on the side of its stronger even neighbour.
     fn rescore(
         &self,
         r: &Rescorer,
@@ -651,7 +798,7 @@ impl PssSearcher {
         coarse_stat: &[Vec<f32>; 3],
         coarse_index: &[Vec<u16>; 3],
         count: &[u32],
-        noise: f32,
+        (noise, lags): (f32, Lags),
     ) -> ([Vec<f32>; 3], [Vec<u16>; 3]) {
         let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
         let mut index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
@@ -662,25 +809,15 @@ impl PssSearcher {
                 let Some(h) = self.coarse.iter().position(|&g| g == g_coarse) else {
                     continue;
                 };
+                let side = (lags == Lags::Even).then(|| rescore_side(&coarse_stat[root], lag));
                 for &(g, shift) in &r.plan[root][h] {
-                    let t = &r.templates[root][g];
                     let centre = lag as i64 - shift;
-                    for d in -RESCORE_LAG_SPREAD..=RESCORE_LAG_SPREAD {
+                    let spread = (-RESCORE_LAG_SPREAD..=RESCORE_LAG_SPREAD).chain(side);
+                    for d in spread {
                         let l = (centre + d).rem_euclid(hf) as usize;
-                        if count[l] == 0 {
+                        let Some(v) = self.exact(y, (root, g, l), count, noise) else {
                             continue;
-                        }
-                        let mut sum = 0.0f32;
-                        let mut s = l;
-                        while s + TEMPLATE_LEN <= y.len() {
-                            if let Ok(w) =
-                                <&[Complex32; TEMPLATE_LEN]>::try_from(&y[s..s + TEMPLATE_LEN])
-                            {
-                                sum += kernels::dot_norm_sqr(w, t);
-                            }
-                            s += HALF_FRAME;
-                        }
-                        let v = sum / (count[l] as f32 * noise);
+                        };
                         if v > stat[root][l] {
                             stat[root][l] = v;
                             index[root][l] = g as u16;
@@ -690,6 +827,62 @@ impl PssSearcher {
             }
         }
         (stat, index)
+    }
+}
+
+/// The extra lag offset rescored about an image-implied lag from the even coarse lag `lag` of
+/// `coarse` (its statistic at even lags): RESCORE_LAG_SPREAD + 1 towards the stronger even
+/// neighbour, where the coarse peak's own lag more likely lies.
+fn rescore_side(coarse: &[f32], lag: usize) -> i64 {
+    let n = coarse.len();
+    let (before, after) = (coarse[(lag + n - 2) % n], coarse[(lag + 2) % n]);
+    if after > before {
+        RESCORE_LAG_SPREAD + 1
+    } else {
+        -(RESCORE_LAG_SPREAD + 1)
+    }
+}
+
+/// The product of the block spectrum `blk` and a filter `filt` on its `band`, zeros elsewhere (what
+/// the whole block's products would give there, for the cost of a fill).
+fn band_product(
+    out: &mut [Complex32],
+    blk: &[Complex32],
+    filt: &[Complex32],
+    [pos, neg]: &[std::ops::Range<usize>; 2],
+) {
+    out[pos.end..neg.start].fill(Complex32::default());
+    for r in [pos, neg] {
+        kernels::mul_into(&mut out[r.clone()], &blk[r.clone()], &filt[r.clone()]);
+    }
+}
+
+/// The product of the block spectrum `blk` and a filter `filt` on its `band` (quad-aligned, as
+/// `quad_aligned` gives), folded onto HALF_BLOCK bins: out[k] = sum over k' = k mod HALF_BLOCK of
+/// blk[k'] filt[k'], zeros where the band has no bin. Its HALF_BLOCK-point inverse transform is
+/// the BLOCK-point one's even outputs.
+fn fold_product(
+    out: &mut [Complex32],
+    blk: &[Complex32],
+    filt: &[Complex32],
+    [pos, neg]: &[std::ops::Range<usize>; 2],
+) {
+    // The band's negative frequencies land at neg.start - HALF_BLOCK .. HALF_BLOCK; the two parts
+    // overlap where a band is wider than half the bins.
+    let neg_lo = neg.start.saturating_sub(HALF_BLOCK);
+    let pos_end = pos.end.min(HALF_BLOCK);
+    if pos_end < neg_lo {
+        out[pos_end..neg_lo].fill(Complex32::default());
+    }
+    kernels::mul_into(&mut out[..pos_end], &blk[..pos_end], &filt[..pos_end]);
+    let split = pos_end.max(neg_lo);
+    kernels::mul_into(
+        &mut out[split..HALF_BLOCK],
+        &blk[split + HALF_BLOCK..BLOCK],
+        &filt[split + HALF_BLOCK..BLOCK],
+    );
+    for k in neg_lo..split {
+        out[k] += blk[k + HALF_BLOCK] * filt[k + HALF_BLOCK];
     }
 }
 
