@@ -1045,6 +1045,74 @@ mod tests {
         println!("rescored offsets per coarse offset: {sizes:?}");
     }
 
+    /// The folded product's HALF_BLOCK-point inverse transform is the BLOCK-point inverse
+    /// transform's even outputs, for every filter band of the default search and of the
+    /// single-offset one.
+    #[test]
+    fn folded_transform_gives_the_even_outputs() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(5);
+        for cfg in [PssSearchConfig::default(), PssSearchConfig::single_offset()] {
+            let s = PssSearcher::new(&cfg).expect("valid config");
+            let mut blk: Vec<Complex32> = (0..BLOCK)
+                .map(|_| Complex32::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)))
+                .collect();
+            s.fft.process(&mut blk);
+            for (filt, band) in s.filters.iter().zip(&s.bands) {
+                let mut full = vec![Complex32::default(); BLOCK];
+                band_product(&mut full, &blk, filt, band);
+                s.ifft.process(&mut full);
+                let mut half = vec![Complex32::new(9.0, 9.0); HALF_BLOCK];
+                fold_product(&mut half, &blk, filt, band);
+                s.ifft_half.process(&mut half);
+                let scale = full.iter().map(|v| v.norm()).fold(0.0f32, f32::max);
+                for (m, h) in half.iter().enumerate() {
+                    let err = (h - full[2 * m]).norm();
+                    assert!(
+                        err <= 1e-5 * scale,
+                        "band {band:?} output {m}: {err} of {scale}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// A search at even lags finds a PSS whose body starts at an odd lag at that lag (as the search
+    /// at every lag does), with the value the exact correlation gives there.
+    #[test]
+    fn even_lag_search_finds_a_peak_at_an_odd_lag_exactly() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(8);
+        let s = PssSearcher::new(&PssSearchConfig::single_offset()).expect("valid config");
+        let t = pss_template(1);
+        let mut y: Vec<Complex32> = (0..4 * HALF_FRAME)
+            .map(|_| Complex32::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)))
+            .collect();
+        let body = 4321;
+        for j in 0..4 {
+            for (m, &v) in t.iter().enumerate() {
+                y[body + j * HALF_FRAME + m] += v * 0.3;
+            }
+        }
+        let even = s.search_even(&y);
+        let all = s.search(&y);
+        let argmax = |v: &[f32]| {
+            v.iter()
+                .enumerate()
+                .fold((0, 0.0f32), |b, (l, &x)| if x > b.1 { (l, x) } else { b })
+        };
+        let (lag, v) = argmax(&even.stat[1]);
+        assert_eq!(lag, body);
+        assert_eq!(argmax(&all.stat[1]).0, body);
+        let count: Vec<u32> = (0..HALF_FRAME)
+            .map(|l| ((y.len() - TEMPLATE_LEN - l) / HALF_FRAME + 1) as u32)
+            .collect();
+        let exact = s
+            .exact(&y, (1, 0, body), &count, even.noise)
+            .expect("a lag every half-frame reaches");
+        assert!((v - exact).abs() <= 1e-4 * exact, "{v} against {exact}");
+    }
+
     #[test]
     fn two_stage_search_finds_a_pss_far_off_the_coarse_span() {
         use rand::{Rng, SeedableRng};
