@@ -691,7 +691,7 @@ impl PssSearcher {
         let mut planner = FftPlanner::new();
         let mut out = Vec::new();
         for (root, stat) in surface.stat.iter().enumerate() {
-            for lag in top_lags(stat, per_root, RESCORE_EXCLUSION) {
+            for lag in top_lags(stat, per_root, RESCORE_EXCLUSION, 1) {
                 if stat[lag] <= 0.0 {
                     continue;
                 }
@@ -772,7 +772,7 @@ impl PssSearcher {
         roots: Option<&[usize]>,
     ) {
         for root in (0..3).filter(|r| roots.is_none_or(|w| w.contains(r))) {
-            for lag in top_lags(&stat[root], RESCORE_PER_ROOT, RESCORE_EXCLUSION) {
+            for lag in top_lags(&stat[root], RESCORE_PER_ROOT, RESCORE_EXCLUSION, 2) {
                 if stat[root][lag] <= 0.0 {
                     continue;
                 }
@@ -803,8 +803,18 @@ impl PssSearcher {
         let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
         let mut index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
         let hf = HALF_FRAME as i64;
+        // The (offset, lag) pairs of a root already rescored: a cell's images at several coarse
+        // offsets imply the same ones.
+        let mut done = vec![0u64; (self.cfos.len() * HALF_FRAME).div_ceil(64)];
         for root in 0..3 {
-            for lag in top_lags(&coarse_stat[root], RESCORE_PER_ROOT, RESCORE_EXCLUSION) {
+            done.fill(0);
+            let coarse_lags = top_lags(
+                &coarse_stat[root],
+                RESCORE_PER_ROOT,
+                RESCORE_EXCLUSION,
+                lags.stride(),
+            );
+            for lag in coarse_lags {
                 let g_coarse = usize::from(coarse_index[root][lag]);
                 let Some(h) = self.coarse.iter().position(|&g| g == g_coarse) else {
                     continue;
@@ -815,6 +825,12 @@ impl PssSearcher {
                     let spread = (-RESCORE_LAG_SPREAD..=RESCORE_LAG_SPREAD).chain(side);
                     for d in spread {
                         let l = (centre + d).rem_euclid(hf) as usize;
+                        let key = g * HALF_FRAME + l;
+                        let (word, bit) = (key / 64, 1u64 << (key % 64));
+                        if done[word] & bit != 0 {
+                            continue;
+                        }
+                        done[word] |= bit;
                         let Some(v) = self.exact(y, (root, g, l), count, noise) else {
                             continue;
                         };
@@ -963,14 +979,16 @@ fn turn(f_hz: f64, m: usize) -> Complex32 {
     Complex32::from_polar(1.0, ph as f32)
 }
 
-/// The indices of the `n` largest values of `v`, each at least `exclusion` + 1 (circularly) from a
-/// larger one taken before it.
-fn top_lags(v: &[f32], n: usize, exclusion: usize) -> Vec<usize> {
+/// The indices of the `n` largest values of `v` among every `stride`-th (from 0: the lags a
+/// `Lags` search computed), each at least `exclusion` + 1 (circularly) from a larger one taken
+/// before it.
+fn top_lags(v: &[f32], n: usize, exclusion: usize, stride: usize) -> Vec<usize> {
     // Keys that sort as the values do, largest first (ties by index), with the index in the low
     // bits: selection and sorting then compare integers, not values looked up through indices.
     let mut order: Vec<u64> = v
         .iter()
         .enumerate()
+        .step_by(stride.max(1))
         .map(|(i, &x)| (u64::from(!total_order_key(x)) << 32) | i as u64)
         .collect();
     // Only the best few hundred can matter: partial selection first.
