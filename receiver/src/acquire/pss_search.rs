@@ -803,11 +803,7 @@ impl PssSearcher {
         let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
         let mut index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
         let hf = HALF_FRAME as i64;
-        // The (offset, lag) pairs of a root already rescored: a cell's images at several coarse
-        // offsets imply the same ones.
-        let mut done = vec![0u64; (self.cfos.len() * HALF_FRAME).div_ceil(64)];
         for root in 0..3 {
-            done.fill(0);
             let coarse_lags = top_lags(
                 &coarse_stat[root],
                 RESCORE_PER_ROOT,
@@ -825,12 +821,6 @@ impl PssSearcher {
                     let spread = (-RESCORE_LAG_SPREAD..=RESCORE_LAG_SPREAD).chain(side);
                     for d in spread {
                         let l = (centre + d).rem_euclid(hf) as usize;
-                        let key = g * HALF_FRAME + l;
-                        let (word, bit) = (key / 64, 1u64 << (key % 64));
-                        if done[word] & bit != 0 {
-                            continue;
-                        }
-                        done[word] |= bit;
                         let Some(v) = self.exact(y, (root, g, l), count, noise) else {
                             continue;
                         };
