@@ -27,11 +27,11 @@ pub const SEARCH_RATE_HZ: f64 = 1.92e6;
 const PSS_HALF_WIDTH_HZ: f64 = 31.0 * 15e3;
 /// Length of the PSS template: one OFDM symbol body at 1.92 Msps.
 pub const TEMPLATE_LEN: usize = kernels::DOT_LEN;
-/// Overlap-save FFT size; each block yields BLOCK - TEMPLATE_LEN + 1 = 897 valid lags, of which the
-/// STEP (even) first are used. A range of STEP lags is accumulated over every half-frame while its
-/// sums (hypotheses x STEP / 2 floats) stay in cache (the last range of a half-frame is shorter);
-/// 1024 was the fastest size measured (256: 51 ms, 512: 43, 1024: 40, 2048: 41 ms per 40 ms capture,
-/// whole acquisition, full 123-filter search).
+/// Overlap-save FFT size; each block yields STEP = BLOCK - TEMPLATE_LEN + 1 valid lags (STEP_EVEN of
+/// them at even lags). A range of that many lags is accumulated over every half-frame while its sums
+/// (hypotheses x outputs floats) stay in cache (the last range of a half-frame is shorter); 1024 was
+/// the fastest size measured (256: 51 ms, 512: 43, 1024: 40, 2048: 41 ms per 40 ms capture, whole
+/// acquisition, full 123-filter search).
 const BLOCK: usize = 1024;
 /// A search at even lags only (`Lags::Even`) takes the even outputs of the BLOCK-point inverse
 /// transform, which a HALF_BLOCK-point inverse transform of the product folded onto its first half
@@ -101,9 +101,9 @@ const RESCORE_EXCLUSION: usize = 2;
 /// the amplitude of g's best image: the others cannot hold g's strongest coarse response.
 const IMAGE_MARGIN: f32 = 0.9;
 /// Lags each side of the image-implied one that are rescored: the image lag is the argmax of a
-/// noiseless correlation, known to within a sample from the even lags of the coarse stage (HALF_BLOCK);
-/// noise moves a weak coarse peak by one more, searched on the side of the stronger even neighbour
-/// (`rescore_lags`).
+/// noiseless correlation; noise moves a weak coarse peak by a sample. From the even lags of a
+/// `Lags::Even` coarse stage the image lag is known to within a sample, and one lag more is
+/// rescored on the side of the stronger even neighbour (`rescore_side`).
 const RESCORE_LAG_SPREAD: i64 = 1;
 
 /// Settings of the PSS search.
@@ -524,6 +524,7 @@ impl PssSearcher {
             self.fft
                 .get_inplace_scratch_len()
                 .max(self.ifft.get_inplace_scratch_len())
+                .max(self.ifft_half.get_inplace_scratch_len())
         ];
         for lag0 in (0..HALF_FRAME.min(n_lags)).step_by(step) {
             let width = step.min(HALF_FRAME - lag0);
