@@ -52,6 +52,11 @@ def parse_args():
     p.add_argument("--grid", help="NX,NY,DZ: receivers on a lattice over the map's extent at DZ m above the ground"
                    " (instead of --rx); with --tx-rel FX,FY,DZ the transmitter at fractions of the extent")
     p.add_argument("--tx-rel")
+    p.add_argument("--dump-diffraction", action="store_true",
+                   help="also write OUT/diffraction.csv: every matched first-order diffraction with both gains, the "
+                        "diffraction point, Sionna's wedge (its triangles' faces, buildings, materials, angle, how many "
+                        "triangles share the edge) and ours (reconstructed from the scene JSON as the tracer pairs faces), "
+                        "and print what the paths with |dG| > 0.1 dB have in common")
     return p.parse_args()
 
 
@@ -163,14 +168,17 @@ def triangulate(face):
     return out
 
 
-def build_sionna_scene(sc, work, extent_margin=2000.0):
-    """One PLY per material (vertices welded at 1 mm so that wedges share edges), plus the ground."""
+def build_sionna_scene(sc, work, extent_margin=2000.0, tri_faces=None):
+    """One PLY per material (vertices welded at 1 mm so that wedges share edges), plus the ground.
+    `tri_faces`, if given, receives for each material the index of the scene face of every triangle."""
     meshes = {}
     allpts = []
-    for f in sc["faces"]:
+    for fi, f in enumerate(sc["faces"]):
         m = sc["materials"][f["material"]]["name"]
         verts, index, tris = meshes.setdefault(m, ([], {}, []))
         for tri in triangulate(f):
+            if tri_faces is not None:
+                tri_faces.setdefault(m, []).append(fi)
             ids = []
             for p in tri:
                 k = tuple(int(round(v * 1000)) for v in p)
@@ -241,7 +249,13 @@ def run_sionna(a, xml, tx, rxs):
     inter = inter[:, :, 0, :] if inter.ndim == 4 else inter[:, :, 0, 0, 0, :]
     objs = np.array(paths.objects)
     objs = objs[:, :, 0, :] if objs.ndim == 4 else objs[:, :, 0, 0, 0, :]
-    out = {}
+    verts = prims = None
+    if a.dump_diffraction:
+        verts = np.array(paths.vertices)
+        verts = verts[:, :, 0, :, :] if verts.ndim == 5 else verts[:, :, 0, 0, 0, :, :]
+        prims = np.array(paths.primitives)
+        prims = prims[:, :, 0, :] if prims.ndim == 4 else prims[:, :, 0, 0, 0, :]
+    out, diffr = {}, []
     for i in range(len(rxs)):
         lst = []
         for p in np.nonzero(valid[i])[0]:
@@ -256,8 +270,213 @@ def run_sionna(a, xml, tx, rxs):
                 kind = "reflection" if g == 0 else ("ground" if g == order else "reflection+ground")
             amp = complex(ar[i, p], ai[i, p])
             gdb = 20 * np.log10(abs(amp)) if abs(amp) > 0 else -300.0
+            if kind == "diffraction" and verts is not None:
+                diffr.append({"rx": i, "k": len(lst), "p": int(p), "q": [float(v) for v in verts[0, i, p]],
+                              "object": int(objs[0, i, p]), "prim": int(prims[0, i, p])})
             lst.append((kind, order, float(tau[i, p] * C), float(gdb)))
         out[i] = lst
+    if diffr:
+        sionna_wedges(scene, paths, diffr, mi)
+    return out, diffr
+
+
+def sionna_wedges(scene, paths, diffr, mi):
+    """Sionna's own wedge of every first-order diffraction, read from its paths buffer (the wedge its candidate
+    generator built: the hit triangle's edge, the triangle across it by Mitsuba's directed edges, faces swapped
+    so that the transmitter sees the 0-face). Adds the triangles, normals, interior angle, distance of the
+    diffraction point from the edge's ends, and how many triangles of the mesh share that edge."""
+    buf = paths._paths_buffer
+    w = buf.diffracting_wedges
+    rx_ind, path_ind = np.array(paths._rx_ind, np.int64), np.array(paths._path_ind, np.int64)
+    where = {(int(r), int(k)): b for b, (r, k) in enumerate(zip(rx_ind, path_ind))}
+    cols = {f: np.array(getattr(w, f), float) for f in ("prim0", "primn", "length")}
+    vec = {f: np.array(getattr(w, f), float).T.reshape(-1, 3) for f in ("o", "e_hat", "n0", "nn")}
+    by_id = {o.object_id: (name, o.mi_mesh) for name, o in scene.objects.items()}
+    shares = {}
+    for d in diffr:
+        b = where[(d["rx"], d["p"])]
+        d["prim0"], d["primn"] = int(cols["prim0"][b]), int(cols["primn"][b])
+        d["edge_len_m"] = float(cols["length"][b])
+        for f in vec:
+            d[f] = [float(v) for v in vec[f][b]]
+        d["interior_deg"] = float(np.degrees(np.arccos(np.clip(-np.dot(vec["n0"][b], vec["nn"][b]), -1, 1))))
+        s = float(np.dot(np.array(d["q"]) - vec["o"][b], vec["e_hat"][b]))
+        d["end_dist_m"] = min(s, d["edge_len_m"] - s)
+        name, mesh = by_id[d["object"]]
+        d["mesh"] = name
+        if name not in shares:
+            V = np.array(mesh.vertex_positions_buffer(), float).reshape(-1, 3)
+            F = np.array(mesh.faces_buffer(), np.int64).reshape(-1, 3)
+            sh = {}
+            for t in F:
+                for e in range(3):
+                    sh.setdefault(tuple(sorted((int(t[e]), int(t[(e + 1) % 3])))), []).append(int(t[e]))
+            shares[name] = (V, F, sh)
+        V, F, sh = shares[name]
+        d["tri0"], d["trin"] = V[F[d["prim0"]]].tolist(), V[F[d["primn"]]].tolist()
+        # The edge of the 0-face triangle that holds the wedge's two ends.
+        o, e = np.array(d["o"]), np.array(d["o"]) + d["edge_len_m"] * np.array(d["e_hat"])
+        t = F[d["prim0"]]
+        best = min(range(3), key=lambda k: min(np.linalg.norm(V[t[k]] - o) + np.linalg.norm(V[t[(k + 1) % 3]] - e),
+                                               np.linalg.norm(V[t[k]] - e) + np.linalg.norm(V[t[(k + 1) % 3]] - o)))
+        d["edge_shared_by"] = len(sh[tuple(sorted((int(t[best]), int(t[(best + 1) % 3]))))])
+
+
+def our_segments(sc):
+    """Every face's boundary segments keyed by their ends welded at 1 mm, as `channel::scene::find_edges` keys
+    them: key -> [(face, a, b)]. A key with exactly two faces whose wedge is convex is one of our edges."""
+    seen = {}
+    for fi, f in enumerate(sc["faces"]):
+        for r in f["rings"]:
+            for k in range(len(r)):
+                a, b = r[k], r[(k + 1) % len(r)]
+                ka, kb = (tuple(int(round(v * 1000)) for v in p) for p in (a, b))
+                if ka == kb:
+                    continue
+                v = seen.setdefault(min(ka, kb) + max(ka, kb), [])
+                if not any(g == fi for g, _, _ in v):
+                    v.append((fi, np.array(a, float), np.array(b, float)))
+    return seen
+
+
+def _in_face(face, p):
+    n = np.array(face["normal"], float)
+    ax = [i for i in range(3) if i != int(np.argmax(np.abs(n)))]
+    x, y = p[ax[0]], p[ax[1]]
+    inside = False
+    for r in face["rings"]:
+        for i in range(len(r)):
+            pi, pj = r[i], r[i - 1]
+            if (pi[ax[1]] > y) != (pj[ax[1]] > y):
+                xc = pj[ax[0]] + (y - pj[ax[1]]) * (pi[ax[0]] - pj[ax[0]]) / (pi[ax[1]] - pj[ax[1]])
+                if x < xc:
+                    inside = not inside
+    return inside
+
+
+def _into(face, a, b):
+    """Unit vector in `face`, perpendicular to the edge a-b, pointing into the face (probe near the midpoint)."""
+    d = (b - a) / np.linalg.norm(b - a)
+    t = np.cross(np.array(face["normal"], float), d)
+    t /= np.linalg.norm(t)
+    mid, h = 0.5 * (a + b), max(1e-3, 1e-4 * np.linalg.norm(b - a))
+    if _in_face(face, mid + h * t):
+        return t
+    if _in_face(face, mid - h * t):
+        return -t
+    return None
+
+
+def diffraction_dump(ours, theirs, diffr, sc, tri_faces, tx, rxs, inside, work, tail_db=0.1):
+    """Matched first-order diffractions (as `compare` matches them), each with both gains, Sionna's wedge and
+    ours, written to WORK/diffraction.csv; prints the counts of what the paths beyond `tail_db` share."""
+    segs = our_segments(sc)
+    faces = sc["faces"]
+    mat = lambda f: sc["materials"][faces[f]["material"]]["name"]
+    rec = {(d["rx"], d["k"]): d for d in diffr}
+    tx = np.array(tx, float)
+    rows = []
+    for i in range(len(rxs)):
+        if i in inside:
+            continue
+        o, s = ours.get(i, []), theirs.get(i, [])
+        for io, k, tied in match_diffractions(o, s):
+            _, _, l, g = o[io]
+            p = s[k]
+            d = rec[(i, k)]
+            q, rx = np.array(d["q"]), np.array(rxs[i], float)
+            # Sionna's wedge faces as our faces.
+            names = tri_faces[d["mesh"].removeprefix("bld-")] if d["mesh"].startswith("bld-") else None
+            sf0 = names[d["prim0"]] if names else -1
+            sfn = names[d["primn"]] if names else -1
+            # Every boundary segment through q (within 5 mm of its line, inside its span).
+            through = []
+            for key, v in segs.items():
+                f0, a0, b0 = v[0]
+                dd = b0 - a0
+                L = np.linalg.norm(dd)
+                u = dd / L
+                t = np.dot(q - a0, u)
+                if t < -1e-3 or t > L + 1e-3 or np.linalg.norm(q - a0 - t * u) > 5e-3:
+                    continue
+                through.append((key, v, min(t, L - t), L))
+            ours_e = [(key, v, ed, L) for key, v, ed, L in through if len(v) == 2]
+            faces_at = sorted({f for _, v, _, _ in through for f, _, _ in v})
+            blds = sorted({faces[f]["building"] for f in faces_at})
+            row = {"rx": i, "length_m": l, "g_ours_db": g, "g_sionna_db": p[3], "dg_db": p[3] - g, "tied": tied,
+                   "q": "%.3f %.3f %.3f" % tuple(q), "sionna_interior_deg": d["interior_deg"],
+                   "sionna_edge_len_m": d["edge_len_m"], "sionna_end_dist_m": d["end_dist_m"],
+                   "sionna_edge_shared_by": d["edge_shared_by"], "sionna_f0": sf0, "sionna_fn": sfn,
+                   "sionna_b0": faces[sf0]["building"] if sf0 >= 0 else -1,
+                   "sionna_bn": faces[sfn]["building"] if sfn >= 0 else -1,
+                   "sionna_mat0": mat(sf0) if sf0 >= 0 else "", "sionna_matn": mat(sfn) if sfn >= 0 else "",
+                   "faces_at_q": len(faces_at), "buildings_at_q": len(blds),
+                   "segments_at_q": len(through), "our_edges_at_q": len(ours_e)}
+            # How far Sionna's triangle normals are from the normals of the faces they belong to (a sliver
+            # triangle of a nearly planar face can tilt).
+            for tag, sf, nv in (("0", sf0, d["n0"]), ("n", sfn, d["nn"])):
+                if sf >= 0:
+                    c = abs(np.dot(np.array(faces[sf]["normal"], float), np.array(nv)))
+                    row[f"sionna_n{tag}_tilt_deg"] = float(np.degrees(np.arccos(min(1.0, c))))
+            if ours_e:
+                # The one of our edges through q whose faces Sionna's wedge uses, else the first.
+                pick = next((e for e in ours_e if {f for f, _, _ in e[1]} == {sf0, sfn}), ours_e[0])
+                key, v, ed, L = pick
+                (f0, a0, b0), (f1, _, _) = v
+                n0, nn = np.array(faces[f0]["normal"], float), np.array(faces[f1]["normal"], float)
+                t0, tn = _into(faces[f0], a0, b0), _into(faces[f1], a0, b0)
+                row.update({"our_f0": f0, "our_fn": f1, "our_b0": faces[f0]["building"],
+                            "our_bn": faces[f1]["building"], "our_mat0": mat(f0), "our_matn": mat(f1),
+                            "our_edge_len_m": L, "our_end_dist_m": ed,
+                            "same_faces": {f0, f1} == {sf0, sfn}})
+                if t0 is not None and tn is not None:
+                    ang = np.arctan2(np.dot(tn, n0), np.dot(tn, t0)) % (2 * np.pi)
+                    row["our_exterior_deg"] = float(np.degrees(ang))
+                    e = (b0 - a0) / np.linalg.norm(b0 - a0)
+
+                    def phi(x):
+                        w = x - q
+                        w = w - e * np.dot(w, e)
+                        return float(np.degrees(np.arctan2(np.dot(w, n0), np.dot(w, t0)) % (2 * np.pi)))
+
+                    pp, pr = phi(tx), phi(rx)
+                    nd = float(np.degrees(ang))
+                    # The face the transmitter lights is the 0-face (as Sionna labels it).
+                    lit = pp if pp < 180 else nd - pp
+                    # Distances (deg) to the shadow boundary and the two reflection boundaries.
+                    row.update({"phi_tx_deg": pp, "phi_rx_deg": pr, "to_sb_deg": abs(pr - (180 + pp)),
+                                "to_rb0_deg": abs(pr - (180 - pp)), "to_rbn_deg": abs(pr - (2 * nd - 180 - pp)),
+                                "n_face_lit": nd <= 180 + lit})
+            rows.append(row)
+    cols = []
+    for r in rows:
+        cols += [c for c in r if c not in cols]
+    with open(os.path.join(work, "diffraction.csv"), "w") as f:
+        f.write(",".join(cols) + "\n")
+        for r in rows:
+            f.write(",".join(str(r.get(c, "")) for c in cols) + "\n")
+    return rows
+
+
+def tail_summary(rows, tail_db=0.1):
+    """How often each trait occurs among the matched diffractions beyond `tail_db` and among the rest."""
+    traits = {
+        "sionna_wedge_not_our_faces": lambda r: r.get("same_faces") is not True,
+        "several_buildings_at_q": lambda r: r["buildings_at_q"] > 1,
+        "sionna_edge_shared_by_more_than_2": lambda r: r["sionna_edge_shared_by"] > 2,
+        "sionna_faces_two_buildings": lambda r: r["sionna_b0"] != r["sionna_bn"],
+        "sionna_edge_shorter_than_ours": lambda r: "our_edge_len_m" in r and r["sionna_edge_len_m"] < r["our_edge_len_m"] - 0.01,
+        "within_1m_of_an_edge_end": lambda r: min(r["sionna_end_dist_m"], r.get("our_end_dist_m", 1e9)) < 1.0,
+        "within_2deg_of_a_boundary": lambda r: min(r.get("to_sb_deg", 1e9), r.get("to_rb0_deg", 1e9), r.get("to_rbn_deg", 1e9)) < 2.0,
+        "n_face_lit": lambda r: r.get("n_face_lit") is True,
+        "faces_of_two_materials": lambda r: r["sionna_mat0"] != r["sionna_matn"],
+        "right_angle_wedge": lambda r: abs(r["sionna_interior_deg"] - 90) < 1,
+    }
+    tail = [r for r in rows if abs(r["dg_db"]) > tail_db]
+    rest = [r for r in rows if abs(r["dg_db"]) <= tail_db]
+    out = {"matched": len(rows), f"beyond_{tail_db}_db": len(tail)}
+    for k, f in traits.items():
+        out[k] = f"{sum(1 for r in tail if f(r))} of {len(tail)} / {sum(1 for r in rest if f(r))} of {len(rest)}"
     return out
 
 
@@ -277,11 +496,43 @@ def strongest_echo(paths):
     return ex, g
 
 
+# A diffraction is matched when the lengths agree within this, metres: Sionna's float32 lengths of the same
+# path are within 0.1 mm at 300 m (all of Brussels' 528, 380 of Munich's 390 at 1e7 rays), while diffractions
+# on distinct edges differ by a centimetre or more (the 5 cm of the specular matching paired such paths).
+DIFF_MATCH_M = 1e-3
+# Candidates whose length differences are within this of the nearest pair's are tied, metres: the same
+# diffraction point on coincident edges (the corner line or roof line two touching buildings share, each
+# building its own wedge there), which length cannot tell apart (a few float32 ulps at 300 m).
+TIE_M = 2e-4
+
+
+def match_diffractions(o, s):
+    """First-order diffractions of one receiver matched by length (within DIFF_MATCH_M, nearest pairs first,
+    each path once): [(index in o, index in s, tied)]. Where the nearest pair is tied with others sharing one
+    of its paths (within TIE_M: one point on coincident edges, of which one tracer may trace only one), the
+    tied pair nearest in gain is taken and flagged `tied`, for the summary to count apart."""
+    od = [k for k, p in enumerate(o) if p[0] == "diffraction"]
+    sd = [k for k, p in enumerate(s) if p[0] == "diffraction"]
+    pairs = sorted((abs(s[js][2] - o[io][2]), io, js) for io in od for js in sd
+                   if abs(s[js][2] - o[io][2]) < DIFF_MATCH_M)
+    used_o, used_s, out = set(), set(), []
+    for dl, io, js in pairs:
+        if io in used_o or js in used_s:
+            continue
+        ties = [(i2, j2) for d2, i2, j2 in pairs if (i2 == io or j2 == js) and i2 not in used_o
+                and j2 not in used_s and d2 - dl < TIE_M]
+        bo, bs = min(ties, key=lambda t: abs(s[t[1]][3] - o[t[0]][3]))
+        used_o.add(bo)
+        used_s.add(bs)
+        out.append((bo, bs, len(ties) > 1))
+    return out
+
+
 def compare(ours, theirs, rxs, inside=()):
     los_eq, n = 0, len(rxs)
     dl, dg, n_spec, n_match = [], [], 0, 0
     dp_nlos, echo_dl, echo_dg = [], [], []
-    diff_dl, diff_dg = [], []
+    diff_dl, diff_dg, diff_tied = [], [], []
     rows = []
     for i in range(n):
         if i in inside:
@@ -307,18 +558,10 @@ def compare(ours, theirs, rxs, inside=()):
                 n_match += 1
                 dl.append(abs(spec_s[best][2] - l))
                 dg.append(abs(spec_s[best][3] - g))
-        # First-order diffraction matched by length, as the specular paths.
-        dif_s = [p for p in s if p[0] == "diffraction"]
-        used_d = set()
-        for k, order, l, g in o:
-            if k != "diffraction":
-                continue
-            cand = [(abs(p[2] - l), j) for j, p in enumerate(dif_s) if j not in used_d and abs(p[2] - l) < 0.05]
-            if cand:
-                _, j = min(cand)
-                used_d.add(j)
-                diff_dl.append(abs(dif_s[j][2] - l))
-                diff_dg.append(dif_s[j][3] - g)
+        for io, js, tied in match_diffractions(o, s):
+            diff_dl.append(abs(s[js][2] - o[io][2]))
+            diff_dg.append(s[js][3] - o[io][3])
+            diff_tied.append(tied)
         if not lo and not ls:
             dp_nlos.append(abs(power_db(o) - power_db(s)))
         eo, es = strongest_echo(o), strongest_echo(s)
@@ -328,6 +571,7 @@ def compare(ours, theirs, rxs, inside=()):
         rows.append((i, lo, ls, len(o), len(s), power_db(o), power_db(s), eo, es))
     med = lambda v: float(np.median(v)) if v else float("nan")
     p95 = lambda v: float(np.percentile(v, 95)) if v else float("nan")
+    p90 = lambda v: float(np.percentile(v, 90)) if v else float("nan")
     summary = {
         "receivers": n - len(inside),
         "receivers_inside_skipped": len(inside),
@@ -345,6 +589,12 @@ def compare(ours, theirs, rxs, inside=()):
         "diffraction_dl_median_m": med(diff_dl),
         "diffraction_dg_median_db": med(diff_dg),
         "diffraction_absdg_median_db": med([abs(x) for x in diff_dg]),
+        "diffraction_absdg_p90_db": p90([abs(x) for x in diff_dg]),
+        "diffraction_absdg_p95_db": p95([abs(x) for x in diff_dg]),
+        "diffraction_beyond_0.1_db": sum(1 for x in diff_dg if abs(x) > 0.1),
+        "diffraction_tied": sum(diff_tied),
+        "diffraction_untied_absdg_p95_db": p95([abs(x) for x, t in zip(diff_dg, diff_tied) if not t]),
+        "diffraction_untied_beyond_0.1_db": sum(1 for x, t in zip(diff_dg, diff_tied) if not t and abs(x) > 0.1),
         "diffraction_sionna_first_order": sum(1 for v in theirs.values() for p in v if p[0] == "diffraction"),
         "diffraction_sionna": sum(1 for v in theirs.values() for p in v if p[0].startswith("diffraction")),
     }
@@ -367,9 +617,15 @@ def main():
     ours, sc, inside = run_cellnav(a, mp, tx, rp, work)
     rxs = [[float(v) for v in l.split(",")] for l in open(rp).read().splitlines()[1:] if l.strip()]
     txp = [float(v) for v in tx.split(",")]
-    xml = build_sionna_scene(sc, work)
-    theirs = run_sionna(a, xml, txp, rxs)
+    tri_faces = {}
+    xml = build_sionna_scene(sc, work, tri_faces=tri_faces)
+    theirs, diffr = run_sionna(a, xml, txp, rxs)
     summary, rows = compare(ours, theirs, rxs, inside)
+    if a.dump_diffraction:
+        json.dump({"diffr": diffr, "tri_faces": tri_faces}, open(os.path.join(work, "sionna_diffraction.json"), "w"))
+        drows = diffraction_dump(ours, theirs, diffr, sc, tri_faces, txp, rxs, inside, work)
+        summary["diffraction_dump"] = os.path.join(work, "diffraction.csv")
+        summary["diffraction_tail"] = tail_summary(drows)
     json.dump({"ours": ours, "sionna": theirs}, open(os.path.join(work, "paths_both.json"), "w"))
     json.dump({"summary": summary, "rows": [list(map(str, r)) for r in rows]}, open(os.path.join(work, "compare.json"), "w"), indent=1)
     print(f"{a.label} " + json.dumps(summary, indent=1))

@@ -30,7 +30,51 @@ TX = (-50.0, 10.0, 10.0)
 RX = [(10.0, 2.001, 10.0), (10.0, 1.999, 10.0), (10.0, -1.999, 10.0), (10.0, -2.001, 10.0)]
 
 
+def grazing():
+    """`--grazing`: the same box, receivers r = 50 m from the corner edge (0, 0) at delta degrees from the plane
+    of the east wall (the n-face, which the transmitter does not light; GRAZING_FACE=lit: of the north wall, the
+    0-face it lights; GRAZING_BASE_Z lifts the scene), our sionna-rt gain against Sionna's.
+    Sionna's form makes the diffracted field vanish on a face (D1 - D4 and D2 - D3 both go to zero as
+    phi -> n pi), so near the face each term is a small difference of order-one numbers."""
+    spec = importlib.util.spec_from_file_location("compare_sionna", os.path.join(HERE, "compare_sionna.py"))
+    cs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cs)
+    work = tempfile.mkdtemp(prefix="sionna_grazing_")
+    z0 = float(os.environ.get("GRAZING_BASE_Z", "0"))
+    mp = os.path.join(work, "box.json")
+    json.dump({"boxes": [{"min": [-100, -100, z0], "max": [0, 0, z0 + 50], "material": "brick", "id": "b"}]},
+              open(mp, "w"))
+    tx = (-50.0, 10.0, z0 + 10.0)
+    deltas = [3.0, 1.0, 0.3, 0.1, 0.03, 0.01, 0.003]
+    if os.environ.get("GRAZING_FACE", "unlit") == "lit":
+        # In front of the north wall (the 0-face, which the transmitter lights), delta above its plane.
+        rx = [(float(-50 * np.cos(np.radians(d))), float(50 * np.sin(np.radians(d))), z0 + 10.0) for d in deltas]
+    else:
+        rx = [(float(50 * np.sin(np.radians(d))), float(-50 * np.cos(np.radians(d))), z0 + 10.0) for d in deltas]
+    rp = os.path.join(work, "rx.csv")
+    open(rp, "w").write("x_m,y_m,z_m\n" + "".join(f"{x},{y},{z}\n" for x, y, z in rx))
+    sj, out = os.path.join(work, "scene.json"), os.path.join(work, "paths.csv")
+    cellnav = sys.argv[2] if len(sys.argv) > 2 else "target/release/cellnav"
+    subprocess.run([cellnav, "trace", "--map", mp, "--tx=" + ",".join(map(str, tx)), "--rx", rp, "--max-order", "1",
+                    "--carrier-hz", str(F), "--diffraction", "--diffraction-coefficients", "sionna-rt",
+                    "--scene-json", sj, "--out", out], check=True, capture_output=True)
+    ours = {}
+    for l in open(out).read().splitlines()[1:]:
+        r, kind, order, length, g, ph = l.split(",")
+        ours.setdefault(int(r), []).append((kind, int(order), float(length), float(g)))
+    a = type("A", (), {"carrier_hz": F, "max_order": 1, "no_diffraction": False, "samples": 10_000_000,
+                       "dump_diffraction": False})()
+    theirs, _ = cs.run_sionna(a, cs.build_sionna_scene(json.load(open(sj)), work), list(tx), rx)
+    print("delta_deg length_m ours_db sionna_db dG_db")
+    for i, d in enumerate(deltas):
+        for io, js, _ in cs.match_diffractions(ours.get(i, []), theirs.get(i, [])):
+            o, t = ours[i][io], theirs[i][js]
+            print(f"{d:g} {o[2]:.4f} {o[3]:.4f} {t[3]:.4f} {t[3] - o[3]:+.4f}")
+
+
 def main():
+    if len(sys.argv) > 1 and sys.argv[1] == "--grazing":
+        return grazing()
     spec = importlib.util.spec_from_file_location("compare_sionna", os.path.join(HERE, "compare_sionna.py"))
     cs = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(cs)

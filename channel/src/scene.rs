@@ -20,6 +20,21 @@ const WELD_M: f64 = 1e-3;
 /// it (concave corners) do not diffract, radians.
 const FLAT_EDGE_RAD: f64 = 1e-3;
 
+/// How far into a wedge face its edge is probed for a face of another solid covering it, metres: past the
+/// 1 mm weld, and well inside any face of a map (the faces of city models are decimetres across or more).
+const COVER_PROBE_M: f64 = 0.01;
+
+/// A face covers a wedge face when it lies in that face's plane within this, metres: the party walls of two
+/// touching buildings coincide to the maps' mm quantisation (and within the planarity tolerance).
+const COVER_PLANE_M: f64 = 0.01;
+
+/// ... and faces the other way: the cosine between their normals below `COVER_ANTIPARALLEL - 1` (within
+/// about 2.6 degrees of opposite), dimensionless.
+const COVER_ANTIPARALLEL: f64 = 1e-3;
+
+/// Uncovered pieces of an edge shorter than this are dropped, metres (the weld).
+const MIN_EDGE_M: f64 = WELD_M;
+
 /// A material: its name (for exports) and complex relative permittivity `eps' - j eps''` at the carrier.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneMaterial {
@@ -336,7 +351,8 @@ impl Scene {
 }
 
 /// Convex wedges from boundary segments that exactly two faces share. A segment shared by more faces (the
-/// party wall of two terraced buildings, where facades continue flush) is no wedge of one solid: skipped.
+/// party wall of two terraced buildings, where facades continue flush) is no wedge of one solid: skipped;
+/// so are the parts of a wedge where a touching building's face covers one of its faces ([`uncovered`]).
 fn find_edges(faces: &[Face], prepared: &[Prepared]) -> Vec<Edge> {
     type Key = ([i64; 3], [i64; 3]);
     let mut seen: HashMap<Key, Vec<(u32, V3, V3)>> = HashMap::new();
@@ -366,12 +382,101 @@ fn find_edges(faces: &[Face], prepared: &[Prepared]) -> Vec<Edge> {
         if let Some(v) = seen.get(&k) {
             if let [(f0, a0, b0), (f1, _, _)] = v.as_slice() {
                 if let Some(e) = wedge(prepared, *f0, *f1, *a0, *b0) {
-                    out.push(e);
+                    out.extend(uncovered(e, prepared));
                 }
             }
         }
     }
     out
+}
+
+/// The pieces of `e` where neither of its faces is covered by a coincident face turned the other way: the
+/// party wall of a touching building (a different height, or footprints offset along the wall, so that the
+/// segments differ and `find_edges` pairs each building's faces alone). Where it is covered the wedge is not
+/// an edge of the block but a flat facade or an interior corner, and nothing diffracts there.
+fn uncovered(e: Edge, prepared: &[Prepared]) -> Vec<Edge> {
+    let ang = e.n * std::f64::consts::PI;
+    let tn = crate::vec3::add(scale(e.t0, ang.cos()), scale(e.n0, ang.sin()));
+    let mut covered: Vec<(f64, f64)> = Vec::new();
+    for (f, t) in [(e.faces[0], e.t0), (e.faces[1], tn)] {
+        let nf = prepared[f as usize].normal;
+        let p0 = crate::vec3::add(e.a, scale(t, COVER_PROBE_M));
+        let p1 = crate::vec3::add(e.b, scale(t, COVER_PROBE_M));
+        for (g, pg) in prepared.iter().enumerate() {
+            if e.faces.contains(&(g as u32))
+                || dot(pg.normal, nf) > COVER_ANTIPARALLEL - 1.0
+                || dot(sub(p0, pg.origin), pg.normal).abs() > COVER_PLANE_M
+                || (0..3).any(|k| {
+                    p0[k].max(p1[k]) < pg.bbox[k] - COVER_PLANE_M
+                        || p0[k].min(p1[k]) > pg.bbox[k + 3] + COVER_PLANE_M
+                })
+            {
+                continue;
+            }
+            covered.extend(covered_spans(pg, p0, p1, e.len));
+        }
+    }
+    if covered.is_empty() {
+        return vec![e];
+    }
+    covered.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let mut out = Vec::new();
+    let mut from = 0.0;
+    let piece = |s0: f64, s1: f64, out: &mut Vec<Edge>| {
+        if s1 - s0 >= MIN_EDGE_M {
+            out.push(Edge {
+                a: crate::vec3::add(e.a, scale(e.dir, s0)),
+                b: crate::vec3::add(e.a, scale(e.dir, s1)),
+                len: s1 - s0,
+                ..e
+            });
+        }
+    };
+    for (c0, c1) in covered {
+        if c0 > from {
+            piece(from, c0, &mut out);
+        }
+        from = from.max(c1);
+    }
+    if from < e.len {
+        piece(from, e.len, &mut out);
+    }
+    out
+}
+
+/// The spans (distances from `p0`) of the segment p0 -> p1, of length `len` and in the plane of `g`, that lie
+/// inside `g`: the segment cut where it crosses the face's rings, each piece tested at its middle.
+fn covered_spans(g: &Prepared, p0: V3, p1: V3, len: f64) -> Vec<(f64, f64)> {
+    let (u0, u1) = ([p0[g.ax.0], p0[g.ax.1]], [p1[g.ax.0], p1[g.ax.1]]);
+    let d = [u1[0] - u0[0], u1[1] - u0[1]];
+    let mut cuts = vec![0.0, 1.0];
+    for r in &g.rings2 {
+        for k in 0..r.len() {
+            let (a, b) = (r[k], r[(k + 1) % r.len()]);
+            let w = [b[0] - a[0], b[1] - a[1]];
+            let den = d[0] * w[1] - d[1] * w[0];
+            if den.abs() < 1e-15 {
+                continue;
+            }
+            let ap = [a[0] - u0[0], a[1] - u0[1]];
+            let s = (ap[0] * w[1] - ap[1] * w[0]) / den;
+            let t = (ap[0] * d[1] - ap[1] * d[0]) / den;
+            if s > 0.0 && s < 1.0 && (0.0..=1.0).contains(&t) {
+                cuts.push(s);
+            }
+        }
+    }
+    cuts.sort_by(f64::total_cmp);
+    cuts.windows(2)
+        .filter(|c| {
+            c[1] > c[0]
+                && g.contains(crate::vec3::add(
+                    p0,
+                    scale(sub(p1, p0), 0.5 * (c[0] + c[1])),
+                ))
+        })
+        .map(|c| (c[0] * len, c[1] * len))
+        .collect()
 }
 
 fn wedge(prepared: &[Prepared], f0: u32, fnn: u32, a: V3, b: V3) -> Option<Edge> {
@@ -431,4 +536,88 @@ fn wedge(prepared: &[Prepared], f0: u32, fnn: u32, a: V3, b: V3) -> Option<Edge>
         nn: pn.normal,
         n: ang / std::f64::consts::PI,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
+    use super::*;
+
+    /// The four walls and the roof of an axis-aligned box (outward normals), as the maps' prisms give them.
+    fn prism(min: V3, max: V3, building: u32, out: &mut Vec<Face>) {
+        let [x0, y0, z0] = min;
+        let [x1, y1, z1] = max;
+        let quads: [(V3, [V3; 4]); 5] = [
+            (
+                [0.0, -1.0, 0.0],
+                [[x0, y0, z0], [x1, y0, z0], [x1, y0, z1], [x0, y0, z1]],
+            ),
+            (
+                [1.0, 0.0, 0.0],
+                [[x1, y0, z0], [x1, y1, z0], [x1, y1, z1], [x1, y0, z1]],
+            ),
+            (
+                [0.0, 1.0, 0.0],
+                [[x1, y1, z0], [x0, y1, z0], [x0, y1, z1], [x1, y1, z1]],
+            ),
+            (
+                [-1.0, 0.0, 0.0],
+                [[x0, y1, z0], [x0, y0, z0], [x0, y0, z1], [x0, y1, z1]],
+            ),
+            (
+                [0.0, 0.0, 1.0],
+                [[x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]],
+            ),
+        ];
+        for (normal, ring) in quads {
+            out.push(Face {
+                rings: vec![ring.to_vec()],
+                normal,
+                material: 0,
+                building,
+            });
+        }
+    }
+
+    fn brick() -> Vec<SceneMaterial> {
+        vec![SceneMaterial {
+            name: "brick".into(),
+            permittivity: Complex64::new(3.9, -0.1),
+        }]
+    }
+
+    #[test]
+    fn touching_buildings_of_different_heights_diffract_only_where_their_party_wall_is_exposed() {
+        // A (10 m) against B (15 m) along the wall x = 10, their facades y = 0 and y = 10 flush.
+        let mut faces = Vec::new();
+        prism([0.0, 0.0, 0.0], [10.0, 10.0, 10.0], 0, &mut faces);
+        prism([10.0, 0.0, 0.0], [20.0, 10.0, 15.0], 1, &mut faces);
+        let s = Scene::new(faces, brick(), None).unwrap();
+        let on_wall = |e: &Edge| (e.a[0] - 10.0).abs() < 1e-9 && (e.b[0] - 10.0).abs() < 1e-9;
+        // A's roof edge on the wall meets B's wall (an interior corner) and A's and B's vertical corners on it
+        // are a flat facade below 10 m: none diffracts. B's corners there are edges above A's roof only, and
+        // B's roof edge over the wall (exposed above A) stays whole.
+        let along: Vec<&Edge> = s.edges.iter().filter(|e| on_wall(e)).collect();
+        assert_eq!(along.len(), 3, "{along:?}");
+        let vertical: Vec<&&Edge> = along.iter().filter(|e| e.dir[2].abs() > 0.5).collect();
+        assert_eq!(vertical.len(), 2, "{along:?}");
+        for e in vertical {
+            let (z0, z1) = (e.a[2].min(e.b[2]), e.a[2].max(e.b[2]));
+            assert!(
+                (z0 - 10.0).abs() < 1e-9 && (z1 - 15.0).abs() < 1e-9,
+                "{e:?}"
+            );
+        }
+        assert!(along.iter().any(|e| e.dir[2].abs() < 0.5
+            && (e.a[2] - 15.0).abs() < 1e-9
+            && (e.len - 10.0).abs() < 1e-9));
+        // Elsewhere each box keeps its own: A's three other roof edges and two far corners, B's the same.
+        assert_eq!(s.edges.len(), 3 + 5 + 5, "{:?}", s.edges);
+        // Apart, the same boxes keep all 16 of their edges whole: the cut needs the touching face.
+        let mut apart = Vec::new();
+        prism([0.0, 0.0, 0.0], [10.0, 10.0, 10.0], 0, &mut apart);
+        prism([10.5, 0.0, 0.0], [20.0, 10.0, 15.0], 1, &mut apart);
+        let s = Scene::new(apart, brick(), None).unwrap();
+        assert_eq!(s.edges.len(), 16, "{:?}", s.edges);
+    }
 }
