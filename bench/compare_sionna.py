@@ -17,7 +17,10 @@ rectangle at the same height, medium-dry ground), isotropic antennas with vertic
 receivers. Diffuse reflection and refraction are off in Sionna; its wedge diffraction is on (free edges off).
 Printed per run: LOS status agreement, specular paths matched by length (order and kind equal, within 5 cm),
 their length and gain differences, received power (sum of path powers) where the LOS is blocked, and the
-strongest echo within 100 m after the first path.
+strongest echo within 100 m after the first path; first-order diffractions matched by length within 1 mm,
+nearest pairs first (ties, one point on the coincident edges of touching buildings, counted apart), with
+their gain differences. `--dump-diffraction` adds a per-path table of both tracers' wedges (OUT/diffraction.csv)
+and the traits of the paths beyond 0.1 dB (docs/replay_channel.md, "The tail, examined").
 """
 import argparse
 import json

@@ -13,6 +13,11 @@ The box [-100, 0] x [-100, 0] x [0, 50] m (ITU brick, a 10 m slab), transmitter 
 isotropic vertical antennas, receivers at x = 10, z = 10 just either side of the north wall's reflection
 boundary (y = 2) and of the corner's shadow boundary (y = -2). Rows: receiver, interaction types (0 LOS,
 1 specular, 8 diffraction), length m, gain dB, phase rad (with the delay); then the receiver's total field.
+
+    python bench/sionna_wedge.py --grazing [CELLNAV]
+
+compares our sionna-rt diffraction with Sionna's for receivers ever closer to the plane of a face (see
+`grazing`), where Sionna's form makes the diffracted field vanish and its float32 loses digits.
 """
 import importlib.util
 import json
