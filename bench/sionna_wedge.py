@@ -17,7 +17,11 @@ boundary (y = 2) and of the corner's shadow boundary (y = -2). Rows: receiver, i
     python bench/sionna_wedge.py --grazing [CELLNAV]
 
 compares our sionna-rt diffraction with Sionna's for receivers ever closer to the plane of a face (see
-`grazing`), where Sionna's form makes the diffracted field vanish and its float32 loses digits.
+`grazing`), where Sionna's form makes the diffracted field vanish and its float32 loses digits, and
+
+    python bench/sionna_wedge.py --touching [CELLNAV]
+
+lists both tracers' diffractions on two touching boxes (see `touching`).
 """
 import importlib.util
 import json
@@ -77,9 +81,45 @@ def grazing():
             print(f"{d:g} {o[2]:.4f} {o[3]:.4f} {t[3]:.4f} {t[3] - o[3]:+.4f}")
 
 
+def touching():
+    """`--touching`: two brick boxes against each other along x = 0, A [-100, 0] x [-100, 0] x [0, 20] and
+    B [0, 100] x [-100, 0] x [0, 30], their facades y = 0 flush, so that below 20 m the corner line (0, 0) is a
+    flat facade; tx and rx in front at 10 m. Prints every first-order diffraction of both tracers with its point:
+    Sionna diffracts on each box's own wedge there (one face of each is the covered party wall)."""
+    spec = importlib.util.spec_from_file_location("compare_sionna", os.path.join(HERE, "compare_sionna.py"))
+    cs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cs)
+    work = tempfile.mkdtemp(prefix="sionna_touching_")
+    mp = os.path.join(work, "boxes.json")
+    json.dump({"boxes": [{"min": [-100, -100, 0], "max": [0, 0, 20], "material": "brick", "id": "a"},
+                         {"min": [0, -100, 0], "max": [100, 0, 30], "material": "brick", "id": "b"}]}, open(mp, "w"))
+    tx = (-30.0, 40.0, 10.0)
+    rx = [(30.0, 40.0, 10.0), (60.0, 20.0, 10.0), (20.0, 5.0, 10.0)]
+    rp = os.path.join(work, "rx.csv")
+    open(rp, "w").write("x_m,y_m,z_m\n" + "".join(f"{x},{y},{z}\n" for x, y, z in rx))
+    sj, out = os.path.join(work, "scene.json"), os.path.join(work, "paths.csv")
+    cellnav = sys.argv[2] if len(sys.argv) > 2 else "target/release/cellnav"
+    r = subprocess.run([cellnav, "trace", "--map", mp, "--tx=" + ",".join(map(str, tx)), "--rx", rp, "--max-order",
+                        "1", "--carrier-hz", str(F), "--diffraction", "--diffraction-coefficients", "sionna-rt",
+                        "--scene-json", sj, "--out", out], check=True, capture_output=True, text=True)
+    print("ours:", r.stdout.strip())
+    for l in open(out).read().splitlines()[1:]:
+        if ",diffraction," in l:
+            print("  ours", l)
+    a = type("A", (), {"carrier_hz": F, "max_order": 1, "no_diffraction": False, "samples": 10_000_000,
+                       "dump_diffraction": True})()
+    theirs, diffr = cs.run_sionna(a, cs.build_sionna_scene(json.load(open(sj)), work), list(tx), rx)
+    for d in diffr:
+        p = theirs[d["rx"]][d["k"]]
+        print(f"  sionna rx {d['rx']} length {p[2]:.4f} gain {p[3]:.4f} point {np.round(d['q'], 3).tolist()} "
+              f"interior {d['interior_deg']:.1f} deg")
+
+
 def main():
     if len(sys.argv) > 1 and sys.argv[1] == "--grazing":
         return grazing()
+    if len(sys.argv) > 1 and sys.argv[1] == "--touching":
+        return touching()
     spec = importlib.util.spec_from_file_location("compare_sionna", os.path.join(HERE, "compare_sionna.py"))
     cs = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(cs)
