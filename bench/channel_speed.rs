@@ -128,9 +128,6 @@ fn main() {
         }
         before.sort_by(f64::total_cmp);
         rates.sort_by(f64::total_cmp);
-        if before.is_empty() {
-            before.push(f64::NAN);
-        }
         println!(
             "order {order}, diffraction {diffraction}: {:.0} points/s/tower (median of {}; min {:.0}, max {:.0}), \
              {:.1} paths per point, image tree {:.3} s per tower (target >= 20000 points/s/tower at order 2 with diffraction)",
@@ -141,11 +138,15 @@ fn main() {
             paths as f64 / (pts.len() * towers.len()) as f64,
             trees.iter().sum::<f64>() / trees.len() as f64
         );
-        println!(
-            "  exhaustive (no culling, every 10th point): {:.0} points/s/tower (median of {}); culled / exhaustive {:.1}",
-            before[before.len() / 2],
-            before.len(),
-            rates[rates.len() / 2] / before[before.len() / 2]
-        );
+        if before.is_empty() {
+            println!("  exhaustive baseline skipped (CHANNEL_SPEED_ONLY=2d)");
+        } else {
+            println!(
+                "  exhaustive (no culling, every 10th point): {:.0} points/s/tower (median of {}); culled / exhaustive {:.1}",
+                before[before.len() / 2],
+                before.len(),
+                rates[rates.len() / 2] / before[before.len() / 2]
+            );
+        }
     }
 }
