@@ -30,6 +30,13 @@ pub const MIN_SAMPLE_RATE_HZ: f64 = 1.92e6;
 /// The PSS lags within this many samples (1.92 Msps) of a found peak of the same root belong to it
 /// (main lobe and the first sidelobes of the ZC autocorrelation, plus a little delay spread).
 const PEAK_EXCLUSION: usize = 4;
+/// When a PSS peak yields no confirmed cell, this many other carrier offsets of it are examined
+/// (`shadowed`). A peak of the surface is one offset per lag, and PEAK_EXCLUSION merges lags across
+/// offsets: two cells of one N_ID_2 ~2 samples apart can put a Zadoff-Chu image (-80 kHz for -7 kHz,
+/// lag +2) above their own offset, which then hides the true one (docs/acquisition.md, pairs).
+/// Two: the images on either side of the ridge (measured: the runner-ups of the two failing trials
+/// were the true offset, then the image on the other side).
+const GHOST_RETRIES: usize = 2;
 /// An SSS decision counts only if its metric beats the best other N_ID_1 by this ratio; under noise
 /// the best of 336 hypotheses beats the runner-up by < 1.3 in 99% of trials (measured, 40 ms captures).
 const SSS_MIN_RATIO: f64 = 1.3;
@@ -235,7 +242,7 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
             let turned = Some(turned.as_slice());
             let candidates = peaks(&surface, theta, 4 * cfg.max_cells);
             examine_candidates(
-                &y, turned, &surface, candidates, common, true, cfg, tol, &mut cells,
+                &y, turned, &surface, candidates, theta, common, true, cfg, tol, &mut cells,
             );
             tracing::debug!(common, ?roots, found = cells.len(), "early search");
         }
@@ -275,7 +282,7 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
             }
         }
         examine_candidates(
-            &y, None, &surface, candidates, 0.0, true, cfg, tol, &mut cells,
+            &y, None, &surface, candidates, theta, 0.0, true, cfg, tol, &mut cells,
         );
     }
     if !cells.is_empty() {
@@ -415,6 +422,7 @@ fn examine_candidates(
     turned: Option<&[Complex32]>,
     surface: &PssSurface,
     candidates: Vec<(usize, usize, f32)>,
+    theta: f64,
     cfo_base: f64,
     first: bool,
     cfg: &AcquireConfig,
@@ -434,36 +442,85 @@ fn examine_candidates(
         .map(|w| w[1] - w[0])
         .fold(0.0f64, f64::max);
     // Each peak is examined at most once; a few more than max_cells allow for rejected candidates.
-    for (root, lag, s) in candidates {
-        if cells.len() >= cfg.max_cells {
-            break;
-        }
-        let coarse = cfo_base + surface.cfos[usize::from(surface.cfo_index[root][lag])];
-        // The strongest confirmed cell fixes the receiver's carrier offset for all others; a grid
-        // point farther than the tolerance plus one step cannot hold a cell that agrees with it.
-        let reference = cells.first().map(|c| c.cfo_hz);
-        if reference.is_some_and(|r| (coarse - r).abs() > CFO_COMMON_TOL_HZ + step) {
-            continue;
-        }
-        let psr = f64::from(s) / floors[root];
-        // A candidate at the surface's own offset starts from the copy already turned by it. A cell
-        // with a CRC-passing MIB is proven; any other must show its CRS (CRS_FALSE_ALARM).
-        let pre = turned.filter(|_| coarse == cfo_base);
-        for cell in examine(
-            y, pre, root as u8, lag, coarse, psr, start_tol, reference, true,
-        ) {
+    for candidate in candidates {
+        // The peak's own offset first; if it gives no cell, its other offsets (`shadowed`).
+        let mut tried: Vec<f64> = Vec::new();
+        let mut next = Some(candidate);
+        while let Some((root, lag, s)) = next.take() {
             if cells.len() >= cfg.max_cells {
-                break;
+                return;
             }
-            match cells.iter_mut().find(|c| c.pci == cell.pci) {
-                // The same cell again (a multipath echo, or a neighbouring offset): keep the
-                // stronger.
-                Some(c) if !first || c.psr >= cell.psr => {}
-                Some(c) => *c = cell,
-                None => cells.push(cell),
+            let coarse = cfo_base + surface.cfos[usize::from(surface.cfo_index[root][lag])];
+            tried.push(coarse);
+            // The strongest confirmed cell fixes the receiver's carrier offset for all others; a
+            // grid point farther than the tolerance plus one step cannot hold a cell that agrees
+            // with it.
+            let reference = cells.first().map(|c| c.cfo_hz);
+            if reference.is_some_and(|r| (coarse - r).abs() > CFO_COMMON_TOL_HZ + step) {
+                continue;
+            }
+            let psr = f64::from(s) / floors[root];
+            // A candidate at the surface's own offset starts from the copy already turned by it. A
+            // cell with a CRC-passing MIB is proven; any other must show its CRS (CRS_FALSE_ALARM).
+            let pre = turned.filter(|_| coarse == cfo_base);
+            let found = examine(
+                y, pre, root as u8, lag, coarse, psr, start_tol, reference, true,
+            );
+            if found.is_empty() && tried.len() <= GHOST_RETRIES {
+                next = shadowed(surface, theta, (root, lag), cfo_base, &tried, step);
+                if let Some((_, l, v)) = next {
+                    tracing::debug!(
+                        root,
+                        lag,
+                        coarse,
+                        next_lag = l,
+                        stat = v,
+                        "no cell: next offset of the peak"
+                    );
+                }
+            }
+            for cell in found {
+                if cells.len() >= cfg.max_cells {
+                    break;
+                }
+                match cells.iter_mut().find(|c| c.pci == cell.pci) {
+                    // The same cell again (a multipath echo, or a neighbouring offset): keep the
+                    // stronger.
+                    Some(c) if !first || c.psr >= cell.psr => {}
+                    Some(c) => *c = cell,
+                    None => cells.push(cell),
+                }
             }
         }
     }
+}
+
+/// The strongest lag above `theta` within PEAK_EXCLUSION of `lag` (root `root`) whose offset is
+/// another ridge than every offset in `tried` (farther than CFO_COMMON_TOL_HZ plus a grid `step`):
+/// a peak that `peaks` merged into the one at `lag` although it lies at another carrier offset
+/// (`cfo_base` plus the surface's grid). None if there is none.
+fn shadowed(
+    surface: &PssSurface,
+    theta: f64,
+    (root, lag): (usize, usize),
+    cfo_base: f64,
+    tried: &[f64],
+    step: f64,
+) -> Option<(usize, usize, f32)> {
+    let stat = &surface.stat[root];
+    let mut best: Option<(usize, usize, f32)> = None;
+    for d in 0..=2 * PEAK_EXCLUSION {
+        let l = (lag + HALF_FRAME + d - PEAK_EXCLUSION) % HALF_FRAME;
+        let v = stat[l];
+        let f = cfo_base + surface.cfos[usize::from(surface.cfo_index[root][l])];
+        let other = tried
+            .iter()
+            .all(|t| (f - t).abs() > CFO_COMMON_TOL_HZ + step);
+        if f64::from(v) >= theta && other && best.is_none_or(|b| v > b.2) {
+            best = Some((root, l, v));
+        }
+    }
+    best
 }
 
 /// Successive cancellation: the known signals of every cell found so far are subtracted and the
@@ -515,6 +572,7 @@ fn cancellation_rounds(
             Some(turned.as_slice()),
             &surface,
             candidates,
+            theta,
             common,
             false,
             cfg,
