@@ -467,7 +467,8 @@ fn examine_candidates(
                 y, pre, root as u8, lag, coarse, psr, start_tol, reference, true,
             );
             if found.is_empty() && tried.len() <= GHOST_RETRIES {
-                next = shadowed(surface, theta, (root, lag), cfo_base, &tried, step);
+                // About the merged peak's own lag, so that a retry does not walk off it.
+                next = shadowed(surface, theta, (root, candidate.1), cfo_base, &tried, step);
                 if let Some((_, l, v)) = next {
                     tracing::debug!(
                         root,
@@ -790,5 +791,109 @@ mod tests {
             passed <= 1,
             "{passed} of {TRIALS} noise captures took the early path"
         );
+    }
+
+    /// A surface of root 0 over the default grid with `(lag, grid index, value)` set, the rest 0.
+    fn surface_with(points: &[(usize, u16, f32)]) -> PssSurface {
+        let cfos: Vec<f64> = (-20..=20).map(|i| f64::from(i) * 5e3).collect();
+        let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
+        let mut cfo_index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
+        for &(lag, g, v) in points {
+            stat[0][lag] = v;
+            cfo_index[0][lag] = g;
+        }
+        PssSurface {
+            cfos,
+            stat,
+            cfo_index,
+            half_frames: 7,
+            floor: [1.0; 3],
+            noise: 1.0,
+        }
+    }
+
+    /// The measured case (seed 91000022 of acquire_pairs): the image at -80 kHz, lag 1604 (16.1)
+    /// hides the cells' own -5 kHz peak at lag 1602 (15.6) from `peaks`; `shadowed` gives that
+    /// peak back, then the image on the other side (+70 kHz, 12.0), and nothing at an offset tried
+    /// already, below the threshold or beyond PEAK_EXCLUSION.
+    #[test]
+    fn shadowed_gives_the_other_offsets_of_a_merged_peak() {
+        let s = surface_with(&[
+            (1604, 4, 16.1),
+            (1603, 4, 12.8),
+            (1602, 19, 15.6),
+            (1601, 19, 14.4),
+            (1600, 34, 12.0),
+            (1597, 20, 3.0),
+            (1596, 19, 30.0),
+        ]);
+        let theta = 4.47;
+        let merged = peaks(&s, theta, 32);
+        assert!(!merged.iter().any(|p| p.1 == 1602), "{merged:?}");
+        assert!(merged.iter().any(|p| p.1 == 1596), "{merged:?}");
+        let step = 5e3;
+        let first = shadowed(&s, theta, (0, 1604), 0.0, &[-80e3], step);
+        assert_eq!(first, Some((0, 1602, 15.6)));
+        let second = shadowed(&s, theta, (0, 1604), 0.0, &[-80e3, -5e3], step);
+        assert_eq!(second, Some((0, 1600, 12.0)));
+        assert_eq!(
+            shadowed(&s, theta, (0, 1604), 0.0, &[-80e3, -5e3, 70e3], step),
+            None
+        );
+        // A single-offset surface has no other offset.
+        let single = surface_with(&[(1604, 20, 16.1), (1602, 20, 15.6)]);
+        assert_eq!(shadowed(&single, theta, (0, 1604), 0.0, &[0.0], step), None);
+    }
+
+    /// Two cells of one N_ID_2 at equal power, -4 dB per RE, 0.9 us apart (acquire_pairs' trial of
+    /// seed 91000022, drawn the same way): both are found with their frame timing, where the
+    /// Zadoff-Chu image of their shared peak used to give neither.
+    #[test]
+    fn equal_pair_behind_a_zc_image_is_found() {
+        use crate::synth::{generate, CellSpec, SynthConfig};
+        const FS: f64 = 7.68e6;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(91_000_022);
+        let n_id_2 = rng.gen_range(0..3u16);
+        let a = rng.gen_range(0..168u16);
+        let mut b = rng.gen_range(0..167u16);
+        if b >= a {
+            b += 1;
+        }
+        let cfo = rng.gen_range(-20e3..20e3);
+        let base = rng.gen_range(0.0..200.0);
+        let mut strong = CellSpec::new(3 * a + n_id_2, 25);
+        strong.cfo = cfo;
+        strong.delay = base;
+        strong.sfn = rng.gen_range(0..1024);
+        let mut weak = CellSpec::new(3 * b + n_id_2, 25);
+        weak.cfo = cfo + 100.0 * rng.gen_range(-1.0..1.0);
+        weak.delay = base + 0.9e-6 * FS;
+        weak.sfn = rng.gen_range(0..1024);
+        let cfg = SynthConfig {
+            sample_rate: Some(FS),
+            duration_ms: 40.0,
+            snr_db: Some(-4.0),
+            seed: 91_000_022,
+            center_frequency: Some(1.955e9),
+            datetime: None,
+            start_offset: rng.gen_range(0..76_800u64),
+            datatype: Default::default(),
+            carrier_phase: false,
+            cells: vec![strong, weak],
+        };
+        let (x, truth) = generate(&cfg, "pair").unwrap();
+        assert_eq!(
+            truth.cells.iter().map(|c| c.pci).collect::<Vec<_>>(),
+            [465, 111]
+        );
+        let cells = acquire(&x, FS, &AcquireConfig::default()).unwrap();
+        let frame = FS * 0.01;
+        for tc in &truth.cells {
+            let hit = cells.iter().any(|c| {
+                let d = (c.frame_start_sample - tc.frame_start_sample).rem_euclid(frame);
+                c.pci == tc.pci && d.min(frame - d) <= 0.5
+            });
+            assert!(hit, "PCI {} not found: {cells:?}", tc.pci);
+        }
     }
 }
