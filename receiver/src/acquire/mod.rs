@@ -30,6 +30,13 @@ pub const MIN_SAMPLE_RATE_HZ: f64 = 1.92e6;
 /// The PSS lags within this many samples (1.92 Msps) of a found peak of the same root belong to it
 /// (main lobe and the first sidelobes of the ZC autocorrelation, plus a little delay spread).
 const PEAK_EXCLUSION: usize = 4;
+/// When a PSS peak yields no confirmed cell, this many other carrier offsets of it are examined
+/// (`shadowed`). A peak of the surface is one offset per lag, and PEAK_EXCLUSION merges lags across
+/// offsets: two cells of one N_ID_2 ~2 samples apart can put a Zadoff-Chu image (-80 kHz for -7 kHz,
+/// lag +2) above their own offset, which then hides the true one (docs/acquisition.md, pairs).
+/// Two: the images on either side of the ridge (measured: the runner-ups of the two failing trials
+/// were the true offset, then the image on the other side).
+const GHOST_RETRIES: usize = 2;
 /// An SSS decision counts only if its metric beats the best other N_ID_1 by this ratio; under noise
 /// the best of 336 hypotheses beats the runner-up by < 1.3 in 99% of trials (measured, 40 ms captures).
 const SSS_MIN_RATIO: f64 = 1.3;
@@ -235,7 +242,7 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
             let turned = Some(turned.as_slice());
             let candidates = peaks(&surface, theta, 4 * cfg.max_cells);
             examine_candidates(
-                &y, turned, &surface, candidates, common, true, cfg, tol, &mut cells,
+                &y, turned, &surface, candidates, theta, common, true, cfg, tol, &mut cells,
             );
             tracing::debug!(common, ?roots, found = cells.len(), "early search");
         }
@@ -275,7 +282,7 @@ pub fn acquire(x: &[Complex32], fs: f64, cfg: &AcquireConfig) -> Result<Vec<Cell
             }
         }
         examine_candidates(
-            &y, None, &surface, candidates, 0.0, true, cfg, tol, &mut cells,
+            &y, None, &surface, candidates, theta, 0.0, true, cfg, tol, &mut cells,
         );
     }
     if !cells.is_empty() {
@@ -415,6 +422,7 @@ fn examine_candidates(
     turned: Option<&[Complex32]>,
     surface: &PssSurface,
     candidates: Vec<(usize, usize, f32)>,
+    theta: f64,
     cfo_base: f64,
     first: bool,
     cfg: &AcquireConfig,
@@ -434,36 +442,86 @@ fn examine_candidates(
         .map(|w| w[1] - w[0])
         .fold(0.0f64, f64::max);
     // Each peak is examined at most once; a few more than max_cells allow for rejected candidates.
-    for (root, lag, s) in candidates {
-        if cells.len() >= cfg.max_cells {
-            break;
-        }
-        let coarse = cfo_base + surface.cfos[usize::from(surface.cfo_index[root][lag])];
-        // The strongest confirmed cell fixes the receiver's carrier offset for all others; a grid
-        // point farther than the tolerance plus one step cannot hold a cell that agrees with it.
-        let reference = cells.first().map(|c| c.cfo_hz);
-        if reference.is_some_and(|r| (coarse - r).abs() > CFO_COMMON_TOL_HZ + step) {
-            continue;
-        }
-        let psr = f64::from(s) / floors[root];
-        // A candidate at the surface's own offset starts from the copy already turned by it. A cell
-        // with a CRC-passing MIB is proven; any other must show its CRS (CRS_FALSE_ALARM).
-        let pre = turned.filter(|_| coarse == cfo_base);
-        for cell in examine(
-            y, pre, root as u8, lag, coarse, psr, start_tol, reference, true,
-        ) {
+    for candidate in candidates {
+        // The peak's own offset first; if it gives no cell, its other offsets (`shadowed`).
+        let mut tried: Vec<f64> = Vec::new();
+        let mut next = Some(candidate);
+        while let Some((root, lag, s)) = next.take() {
             if cells.len() >= cfg.max_cells {
-                break;
+                return;
             }
-            match cells.iter_mut().find(|c| c.pci == cell.pci) {
-                // The same cell again (a multipath echo, or a neighbouring offset): keep the
-                // stronger.
-                Some(c) if !first || c.psr >= cell.psr => {}
-                Some(c) => *c = cell,
-                None => cells.push(cell),
+            let coarse = cfo_base + surface.cfos[usize::from(surface.cfo_index[root][lag])];
+            tried.push(coarse);
+            // The strongest confirmed cell fixes the receiver's carrier offset for all others; a
+            // grid point farther than the tolerance plus one step cannot hold a cell that agrees
+            // with it.
+            let reference = cells.first().map(|c| c.cfo_hz);
+            if reference.is_some_and(|r| (coarse - r).abs() > CFO_COMMON_TOL_HZ + step) {
+                continue;
+            }
+            let psr = f64::from(s) / floors[root];
+            // A candidate at the surface's own offset starts from the copy already turned by it. A
+            // cell with a CRC-passing MIB is proven; any other must show its CRS (CRS_FALSE_ALARM).
+            let pre = turned.filter(|_| coarse == cfo_base);
+            let found = examine(
+                y, pre, root as u8, lag, coarse, psr, start_tol, reference, true,
+            );
+            if found.is_empty() && tried.len() <= GHOST_RETRIES {
+                // About the merged peak's own lag, so that a retry does not walk off it.
+                next = shadowed(surface, theta, (root, candidate.1), cfo_base, &tried, step);
+                if let Some((_, l, v)) = next {
+                    tracing::debug!(
+                        root,
+                        lag,
+                        coarse,
+                        next_lag = l,
+                        stat = v,
+                        "no cell: next offset of the peak"
+                    );
+                }
+            }
+            for cell in found {
+                if cells.len() >= cfg.max_cells {
+                    break;
+                }
+                match cells.iter_mut().find(|c| c.pci == cell.pci) {
+                    // The same cell again (a multipath echo, or a neighbouring offset): keep the
+                    // stronger.
+                    Some(c) if !first || c.psr >= cell.psr => {}
+                    Some(c) => *c = cell,
+                    None => cells.push(cell),
+                }
             }
         }
     }
+}
+
+/// The strongest lag above `theta` within PEAK_EXCLUSION of `lag` (root `root`) whose offset is
+/// another ridge than every offset in `tried` (farther than CFO_COMMON_TOL_HZ plus a grid `step`):
+/// a peak that `peaks` merged into the one at `lag` although it lies at another carrier offset
+/// (`cfo_base` plus the surface's grid). None if there is none.
+fn shadowed(
+    surface: &PssSurface,
+    theta: f64,
+    (root, lag): (usize, usize),
+    cfo_base: f64,
+    tried: &[f64],
+    step: f64,
+) -> Option<(usize, usize, f32)> {
+    let stat = &surface.stat[root];
+    let mut best: Option<(usize, usize, f32)> = None;
+    for d in 0..=2 * PEAK_EXCLUSION {
+        let l = (lag + HALF_FRAME + d - PEAK_EXCLUSION) % HALF_FRAME;
+        let v = stat[l];
+        let f = cfo_base + surface.cfos[usize::from(surface.cfo_index[root][l])];
+        let other = tried
+            .iter()
+            .all(|t| (f - t).abs() > CFO_COMMON_TOL_HZ + step);
+        if f64::from(v) >= theta && other && best.is_none_or(|b| v > b.2) {
+            best = Some((root, l, v));
+        }
+    }
+    best
 }
 
 /// Successive cancellation: the known signals of every cell found so far are subtracted and the
@@ -515,6 +573,7 @@ fn cancellation_rounds(
             Some(turned.as_slice()),
             &surface,
             candidates,
+            theta,
             common,
             false,
             cfg,
@@ -732,5 +791,109 @@ mod tests {
             passed <= 1,
             "{passed} of {TRIALS} noise captures took the early path"
         );
+    }
+
+    /// A surface of root 0 over the default grid with `(lag, grid index, value)` set, the rest 0.
+    fn surface_with(points: &[(usize, u16, f32)]) -> PssSurface {
+        let cfos: Vec<f64> = (-20..=20).map(|i| f64::from(i) * 5e3).collect();
+        let mut stat: [Vec<f32>; 3] = std::array::from_fn(|_| vec![0.0; HALF_FRAME]);
+        let mut cfo_index: [Vec<u16>; 3] = std::array::from_fn(|_| vec![0; HALF_FRAME]);
+        for &(lag, g, v) in points {
+            stat[0][lag] = v;
+            cfo_index[0][lag] = g;
+        }
+        PssSurface {
+            cfos,
+            stat,
+            cfo_index,
+            half_frames: 7,
+            floor: [1.0; 3],
+            noise: 1.0,
+        }
+    }
+
+    /// The measured case (seed 91000022 of acquire_pairs): the image at -80 kHz, lag 1604 (16.1)
+    /// hides the cells' own -5 kHz peak at lag 1602 (15.6) from `peaks`; `shadowed` gives that
+    /// peak back, then the image on the other side (+70 kHz, 12.0), and nothing at an offset tried
+    /// already, below the threshold or beyond PEAK_EXCLUSION.
+    #[test]
+    fn shadowed_gives_the_other_offsets_of_a_merged_peak() {
+        let s = surface_with(&[
+            (1604, 4, 16.1),
+            (1603, 4, 12.8),
+            (1602, 19, 15.6),
+            (1601, 19, 14.4),
+            (1600, 34, 12.0),
+            (1597, 20, 3.0),
+            (1596, 19, 30.0),
+        ]);
+        let theta = 4.47;
+        let merged = peaks(&s, theta, 32);
+        assert!(!merged.iter().any(|p| p.1 == 1602), "{merged:?}");
+        assert!(merged.iter().any(|p| p.1 == 1596), "{merged:?}");
+        let step = 5e3;
+        let first = shadowed(&s, theta, (0, 1604), 0.0, &[-80e3], step);
+        assert_eq!(first, Some((0, 1602, 15.6)));
+        let second = shadowed(&s, theta, (0, 1604), 0.0, &[-80e3, -5e3], step);
+        assert_eq!(second, Some((0, 1600, 12.0)));
+        assert_eq!(
+            shadowed(&s, theta, (0, 1604), 0.0, &[-80e3, -5e3, 70e3], step),
+            None
+        );
+        // A single-offset surface has no other offset.
+        let single = surface_with(&[(1604, 20, 16.1), (1602, 20, 15.6)]);
+        assert_eq!(shadowed(&single, theta, (0, 1604), 0.0, &[0.0], step), None);
+    }
+
+    /// Two cells of one N_ID_2 at equal power, -4 dB per RE, 0.9 us apart (acquire_pairs' trial of
+    /// seed 91000022, drawn the same way): both are found with their frame timing, where the
+    /// Zadoff-Chu image of their shared peak used to give neither.
+    #[test]
+    fn equal_pair_behind_a_zc_image_is_found() {
+        use crate::synth::{generate, CellSpec, SynthConfig};
+        const FS: f64 = 7.68e6;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(91_000_022);
+        let n_id_2 = rng.gen_range(0..3u16);
+        let a = rng.gen_range(0..168u16);
+        let mut b = rng.gen_range(0..167u16);
+        if b >= a {
+            b += 1;
+        }
+        let cfo = rng.gen_range(-20e3..20e3);
+        let base = rng.gen_range(0.0..200.0);
+        let mut strong = CellSpec::new(3 * a + n_id_2, 25);
+        strong.cfo = cfo;
+        strong.delay = base;
+        strong.sfn = rng.gen_range(0..1024);
+        let mut weak = CellSpec::new(3 * b + n_id_2, 25);
+        weak.cfo = cfo + 100.0 * rng.gen_range(-1.0..1.0);
+        weak.delay = base + 0.9e-6 * FS;
+        weak.sfn = rng.gen_range(0..1024);
+        let cfg = SynthConfig {
+            sample_rate: Some(FS),
+            duration_ms: 40.0,
+            snr_db: Some(-4.0),
+            seed: 91_000_022,
+            center_frequency: Some(1.955e9),
+            datetime: None,
+            start_offset: rng.gen_range(0..76_800u64),
+            datatype: Default::default(),
+            carrier_phase: false,
+            cells: vec![strong, weak],
+        };
+        let (x, truth) = generate(&cfg, "pair").unwrap();
+        assert_eq!(
+            truth.cells.iter().map(|c| c.pci).collect::<Vec<_>>(),
+            [465, 111]
+        );
+        let cells = acquire(&x, FS, &AcquireConfig::default()).unwrap();
+        let frame = FS * 0.01;
+        for tc in &truth.cells {
+            let hit = cells.iter().any(|c| {
+                let d = (c.frame_start_sample - tc.frame_start_sample).rem_euclid(frame);
+                c.pci == tc.pci && d.min(frame - d) <= 0.5
+            });
+            assert!(hit, "PCI {} not found: {cells:?}", tc.pci);
+        }
     }
 }
