@@ -350,34 +350,11 @@ fn innovation(x: &State, m: &TowerMeas) -> f64 {
     m.drho_m - predicted_drho(x, m)
 }
 
-/// Records, for every tower the table flags at the likely position or in the region (`suspect`), its
-/// innovation difference against the towers not flagged at the likely position (`likely`), itself left
-/// out: the history [`agreement`] weighs. The others' histories are forgotten.
-fn observe_differences(
-    x: &State,
-    towers: &[TowerMeas],
-    likely: &[u16],
-    suspect: impl Fn(u16) -> bool,
-    b_max_m: f64,
-    evidence: &mut Evidence,
-    t_s: f64,
-) {
-    for m in towers {
-        if !suspect(m.pci) {
-            evidence.forget(m.pci);
-            continue;
-        }
-        let excluded = |pci: u16| pci == m.pci || likely.contains(&pci);
-        if let Some(r) = Reference::of(x, towers, excluded, b_max_m) {
-            evidence.observe(m.pci, t_s, r.difference_m(x, m));
-        }
-    }
-}
-
 /// What the evidence says of tower `m`, which the table flags at the likely position or elsewhere in
 /// its region: its innovation difference against the towers not flagged at the likely position
-/// (`likely`), itself left out, now and on average over its run of flagged epochs. None when those
-/// towers make no reference ([`Reference::of`]).
+/// (`likely`), itself left out, now and on average over its run of flagged epochs, this epoch's
+/// difference first recorded in `evidence`. None when those towers make no reference
+/// ([`Reference::of`]).
 #[allow(clippy::too_many_arguments)]
 fn agreement(
     x: &State,
@@ -387,13 +364,15 @@ fn agreement(
     m: &TowerMeas,
     likely: &[u16],
     b_max_m: f64,
-    evidence: &Evidence,
+    evidence: &mut Evidence,
     t_s: f64,
 ) -> Option<Agreement> {
     let excluded = |pci: u16| pci == m.pci || likely.contains(&pci);
     let r = Reference::of(x, towers, excluded, b_max_m)?;
+    let now_m = r.difference_m(x, m);
+    evidence.observe(m.pci, t_s, now_m);
     Some(Agreement {
-        now_m: r.difference_m(x, m),
+        now_m,
         history: evidence.mean_m(m.pci, t_s),
         // The difference's noise: the tower's and (about) the reference's, one R each.
         noise_m: (2.0 * model.tower_variance(m.receiver_var_m2)).sqrt(),
@@ -546,7 +525,12 @@ pub(crate) fn filter_epoch(
                 // tower the region flags; where it cannot speak (no reference), the likely verdict.
                 Some(b) if model.table_region_sigma > 0.0 => {
                     let suspect = |pci: u16| flagged.contains(&pci) || edge.contains(&pci);
-                    observe_differences(ekf.state(), towers, &flagged, suspect, b, evidence, t0);
+                    // What a tower showed while the table did not flag it must not vouch for it
+                    // when it is flagged again (at a flagged stretch's start the bias begins with
+                    // the flag).
+                    for m in towers.iter().filter(|m| !suspect(m.pci)) {
+                        evidence.forget(m.pci);
+                    }
                     towers
                         .iter()
                         .filter(|m| suspect(m.pci))

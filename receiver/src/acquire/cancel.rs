@@ -2,6 +2,7 @@
 //! and, with its MIB, the PBCH) are rebuilt in the central 6 RB and subtracted with a least-squares
 //! gain per antenna port and subframe, so that cells hidden under it can be searched for again.
 
+use super::demod::FracRamp;
 use super::{kernels, CellReport};
 use crate::lte::downlink::{CellConfig, DownlinkGenerator};
 use crate::lte::numerology::Numerology;
@@ -37,7 +38,7 @@ pub fn cancel_cell(y: &mut [Complex32], fs: f64, cell: &CellReport) {
     let sf_len = num.samples_per_subframe();
     let mut refs: Vec<Vec<Complex32>> = vec![vec![Complex32::default(); sf_len]; n_ports];
     let mut sym = vec![Complex32::default(); num.n_sc()];
-    let mut ramp = DelayRamp::default();
+    let mut ramp = FracRamp::default();
     let first = -((cell.frame_start_sample / sf_len as f64).ceil() as i64);
     let last = ((y.len() as f64 - cell.frame_start_sample) / sf_len as f64).ceil() as i64;
     let w = 2.0 * std::f64::consts::PI * cell.cfo_hz / fs;
@@ -105,14 +106,16 @@ fn modulate_delayed(
     num: &Numerology,
     grid: &ResourceGrid,
     frac: f64,
-    ramp: &mut DelayRamp,
+    ramp: &mut FracRamp,
     sym: &mut [Complex32],
     out: &mut [Complex32],
 ) {
     out.fill(Complex32::default());
     let per_slot = num.cp.symbols_per_slot();
     let mut buf = Vec::new();
-    let ramp = ramp.get(num, sym.len(), frac);
+    // A delay of `frac` is the ramp that removes a timing fraction of -frac, exp(-j 2 pi f frac / N),
+    // kept across subframes and ports while the fraction stays the same.
+    let ramp = ramp.get(num, sym.len(), -frac);
     for l in 0..grid.n_sym() {
         // Without data, most symbols carry nothing known (no CRS, PSS, SSS or PBCH): their
         // modulation would add zeros.
@@ -129,33 +132,6 @@ fn modulate_delayed(
         for (o, &v) in out[start..start + len].iter_mut().zip(&buf) {
             *o += v;
         }
-    }
-}
-
-/// The subcarrier phase ramp of a delay of `frac` samples, kept for the next subframe and port:
-/// one sin/cos per subcarrier, subframe and port was ~0.7 % of the acquisition's CPU. A cell's
-/// subframes start at the same fraction of a sample up to the rounding of their start (an integer
-/// added to the frame start keeps the fraction's bits within a binade), so the ramp is keyed by the
-/// fraction's bits and recomputed when they change: the same values as one ramp per subframe.
-#[derive(Debug, Default)]
-struct DelayRamp {
-    frac_bits: Option<u64>,
-    ramp: Vec<Complex32>,
-}
-
-impl DelayRamp {
-    /// exp(-j 2 pi f frac / N) for the `n_sc` subcarriers f of `num`, alike in every symbol.
-    fn get(&mut self, num: &Numerology, n_sc: usize, frac: f64) -> &[Complex32] {
-        if self.frac_bits != Some(frac.to_bits()) || self.ramp.len() != n_sc {
-            self.ramp.clear();
-            self.ramp.extend((0..n_sc).map(|k| {
-                let f = num.subcarrier_freq_index(k) as f64;
-                let ph = -2.0 * std::f64::consts::PI * f * frac / num.fft_size as f64;
-                Complex32::from_polar(1.0, ph as f32)
-            }));
-            self.frac_bits = Some(frac.to_bits());
-        }
-        &self.ramp
     }
 }
 

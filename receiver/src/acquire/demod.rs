@@ -80,7 +80,8 @@ fn fraction_phasor(num: &Numerology, k: usize, frac: f64) -> Complex32 {
 /// subcarrier and symbol was ~1.2 % of the acquisition's CPU. A cell's symbols start at the same
 /// fraction of a sample up to the rounding of their start (an integer added to the frame start keeps
 /// the fraction's bits within a binade), so the ramp is keyed by the fraction's bits and recomputed
-/// when they change: the same values as one ramp per symbol.
+/// when they change: the same values as one ramp per symbol. The cancellation modulator keeps its delay
+/// ramp here too (a delay of `frac` is the ramp of -frac; it was ~0.7 % of the CPU per subframe and port).
 #[derive(Debug, Default)]
 pub struct FracRamp {
     frac_bits: Option<u64>,
@@ -89,7 +90,7 @@ pub struct FracRamp {
 
 impl FracRamp {
     /// `fraction_phasor` of the `n_sc` subcarriers of `num` for `frac`.
-    fn get(&mut self, num: &Numerology, n_sc: usize, frac: f64) -> &[Complex32] {
+    pub(crate) fn get(&mut self, num: &Numerology, n_sc: usize, frac: f64) -> &[Complex32] {
         if self.frac_bits != Some(frac.to_bits()) || self.ramp.len() != n_sc {
             self.ramp.clear();
             self.ramp
