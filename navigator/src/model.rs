@@ -97,8 +97,8 @@ pub struct FilterConfig {
     pub off_table: OffTablePolicy,
     /// The table's region rule: k > 0 (default `table::REGION_SIGMA` = 3) drops a tower when a row within
     /// k sigma of the estimate horizontally flags it (`RowTable::lookup_region`), unless the evidence of
-    /// its innovations says it agrees with the towers not flagged at the likely position
-    /// (`navigate::tower_agrees`); 0 drops only the towers flagged with probability >= 0.5 over the rows
+    /// its innovations (averaged, `navigator::evidence`) says it agrees with the towers not flagged at
+    /// the likely position; 0 drops only the towers flagged with probability >= 0.5 over the rows
     /// weighted by the position's density (`RowTable::lookup_uncertain`), re-admitting one on one epoch's
     /// agreement (the rule before 2026-12-24; docs/decisions.md).
     pub table_region_sigma: f64,
