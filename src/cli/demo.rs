@@ -41,6 +41,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             monte_carlo: a.runs,
             signal: if a.quick { Some(0) } else { a.signal_runs },
             table_i_clock: true,
+            first_order_channel: true,
             seed: a.seed,
         },
     )

@@ -72,6 +72,10 @@ pub struct Options {
     /// Also fly the measurement-level runs under Table I's printed clock PSDs (the sensitivity row of
     /// report.md), unless the scenario's clock is that one.
     pub table_i_clock: bool,
+    /// Also fly the measurement-level runs through the first-order channel
+    /// ([`scenario::ChannelSpec::into_first_order`], the replay's channel before issue 18; the second
+    /// sensitivity row of report.md), unless the scenario's channel is that one.
+    pub first_order_channel: bool,
     /// The first seed (overrides runs.seed).
     pub seed: Option<u64>,
 }
@@ -138,6 +142,8 @@ pub struct RouteOutcome {
     pub measurement: Vec<RouteRun>,
     /// Measurement level, same seeds, under Table I's printed clock PSDs (empty when not run).
     pub table_i_clock: Vec<RouteRun>,
+    /// Measurement level, same seeds, through the first-order channel (empty when not run).
+    pub first_order_channel: Vec<RouteRun>,
     pub signal: Vec<RouteRun>,
     /// Epochs of the measurement-level channel track at which a tower was not received, per tower.
     pub epochs: usize,
@@ -199,6 +205,8 @@ pub struct Timings {
     pub measurement_runs: f64,
     /// The measurement-level runs under Table I's printed clock.
     pub table_i_clock_runs: f64,
+    /// The first-order channel's world, channel tracks and measurement-level runs.
+    pub first_order_channel_runs: f64,
     pub signal_runs: f64,
     /// Samples synthesised and received per second of wall time (all captures of the signal level).
     pub signal_samples_per_s: f64,
@@ -451,6 +459,7 @@ fn decimate(rows: Vec<TrackRow>, per: i64) -> Vec<TrackRow> {
         .collect()
 }
 
+#[derive(Clone)]
 struct RouteSetup {
     route: Route,
     traj: Arc<Trajectory>,
@@ -508,6 +517,8 @@ pub struct RunCounts {
     pub signal: usize,
     /// Measurement-level runs of the same flight under Table I's printed clock (0: not run).
     pub table_i_clock: usize,
+    /// Measurement-level runs of the same flight through the first-order channel (0: not run).
+    pub first_order_channel: usize,
 }
 
 impl RunCounts {
@@ -544,15 +555,21 @@ impl RunCounts {
         } else {
             0
         };
+        let first_order_channel = if opts.first_order_channel && !s.file.channel.is_first_order() {
+            measurement
+        } else {
+            0
+        };
         Ok(RunCounts {
             measurement,
             signal,
             table_i_clock,
+            first_order_channel,
         })
     }
 
     fn total(&self) -> usize {
-        self.measurement + self.signal + self.table_i_clock
+        self.measurement + self.signal + self.table_i_clock + self.first_order_channel
     }
 }
 
@@ -783,6 +800,28 @@ fn flights<'a>(s: &'a Scenario, world: &'a World, setups: Vec<RouteSetup>) -> Re
         tracks,
         gnss_tracks,
     })
+}
+
+/// `runs` measurement-level runs of the routes `setups` (planned on the scenario's map and channel as
+/// flown) through the first-order channel of the same link budget, the scenario's clock: the world is
+/// traced again, nothing is re-planned.
+fn first_order_runs(
+    s: &Scenario,
+    setups: &[RouteSetup],
+    runs: usize,
+    ticker: &RunTicker<'_>,
+) -> Result<Vec<Vec<RouteRun>>> {
+    let mut s1 = s.clone();
+    s1.file.channel = s.file.channel.clone().into_first_order();
+    let w1 = world(&s1)?;
+    let fl1 = flights(&s1, &w1, setups.to_vec())?;
+    measurement_runs(
+        &fl1,
+        runs,
+        ClockPsd::of(s),
+        "measurement-level runs, first-order channel",
+        ticker,
+    )
 }
 
 /// `runs` measurement-level runs of both routes (seeds seed, seed + 1, ...) with the UAV clock and the
@@ -1062,6 +1101,14 @@ pub fn run(mut s: Scenario, opts: &Options, progress: Progress<'_>) -> Result<Ou
     tm.table_i_clock_runs = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
+    let mut first_order = if counts.first_order_channel > 0 {
+        first_order_runs(&s, &fl.setups, counts.first_order_channel, &ticker)?
+    } else {
+        vec![Vec::new(); fl.setups.len()]
+    };
+    tm.first_order_channel_runs = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
     let mut sig = signal_runs(&fl, counts.signal, &ticker)?;
     tm.signal_runs = t.elapsed().as_secs_f64();
     tm.signal_samples = sig.samples;
@@ -1086,6 +1133,7 @@ pub fn run(mut s: Scenario, opts: &Options, progress: Progress<'_>) -> Result<Ou
             duration_s: r.traj.duration_s(),
             measurement: std::mem::take(&mut meas[i]),
             table_i_clock: std::mem::take(&mut table_i[i]),
+            first_order_channel: std::mem::take(&mut first_order[i]),
             signal: std::mem::take(&mut sig.runs[i]),
             epochs: track.t.len(),
             unseen_epochs: unseen,

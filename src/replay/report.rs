@@ -89,10 +89,14 @@ pub fn headline_level(o: &Outcome) -> &'static str {
 /// The level of the measurement-level runs under Table I's printed clock.
 pub const TABLE_I_CLOCK: &str = "table_i_clock";
 
+/// The level of the measurement-level runs through the first-order channel.
+pub const FIRST_ORDER_CHANNEL: &str = "first_order_channel";
+
 fn runs_of<'a>(r: &'a RouteOutcome, level: &str) -> &'a [RouteRun] {
     match level {
         "signal" => &r.signal,
         TABLE_I_CLOCK => &r.table_i_clock,
+        FIRST_ORDER_CHANNEL => &r.first_order_channel,
         _ => &r.measurement,
     }
 }
@@ -201,6 +205,7 @@ pub fn report_json(o: &Outcome) -> Value {
         "signal_level": level_json(o, "signal"),
         "measurement_level": level_json(o, "measurement"),
         "table_i_clock_measurement_level": level_json(o, TABLE_I_CLOCK),
+        "first_order_channel_measurement_level": level_json(o, FIRST_ORDER_CHANNEL),
         "thresholds": o.thresholds,
         "planner": {
             "config": o.planner_config,
@@ -307,39 +312,66 @@ fn world_md(md: &mut String, o: &Outcome) {
     }
 }
 
-/// The sensitivity row under Table II: the same flight and seeds at measurement level under Table I's
-/// printed clock PSDs.
-fn table_i_clock_md(md: &mut String, s: Option<&RouteOutcome>, p: Option<&RouteOutcome>) {
+/// The sensitivity rows under Table II: the same flight and seeds at measurement level under Table I's
+/// printed clock PSDs, and through the first-order channel (each row only when it ran).
+fn sensitivity_md(md: &mut String, s: Option<&RouteOutcome>, p: Option<&RouteOutcome>) {
     let (Some(s), Some(p)) = (s, p) else { return };
-    let (Some(fs), Some(fp)) = (figures(&s.table_i_clock), figures(&p.table_i_clock)) else {
+    let rows = [
+        (TABLE_I_CLOCK, "same flight, Table I's printed clock"),
+        (
+            FIRST_ORDER_CHANNEL,
+            "same flight, the first-order channel (no ground, no diffraction)",
+        ),
+    ];
+    let ran: Vec<_> = rows
+        .iter()
+        .filter_map(|&(level, name)| {
+            let (a, b) = (runs_of(s, level), runs_of(p, level));
+            Some((name, a.len(), figures(a)?, figures(b)?))
+        })
+        .collect();
+    let Some(&(_, n, _, _)) = ran.first() else {
         return;
     };
     let _ = writeln!(
         md,
-        "| measurement level, {} runs | shortest RMSE [m] | planned RMSE [m] | RMSE reduction | shortest max [m] | \
-         planned max [m] | max reduction |",
-        s.table_i_clock.len()
+        "| measurement level, {n} runs | shortest RMSE [m] | planned RMSE [m] | RMSE reduction | shortest max [m] | \
+         planned max [m] | max reduction |"
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|");
-    let _ = writeln!(
-        md,
-        "| same flight, Table I's printed clock | {} | {} | {:.2}% | {} | {} | {:.2}% |\n",
-        pm(&fs.rmse_2d),
-        pm(&fp.rmse_2d),
-        reduction_pct(fs.rmse_2d.mean, fp.rmse_2d.mean),
-        pm(&fs.max_error_2d),
-        pm(&fp.max_error_2d),
-        reduction_pct(fs.max_error_2d.mean, fp.max_error_2d.mean),
-    );
-    let _ = writeln!(
-        md,
-        "Table I prints clock PSDs of S_wdt {:.0e} s and S_wdtdot {:.2e} 1/s, 10^4 times an OCXO's; under them the \
-         clock state absorbs the one tower's pseudorange, multipath and all, so both routes follow GNSS (the row \
-         above). The paper's receiver ran on a GPS-disciplined oscillator, so this scenario's filter and simulated \
-         clock take the OCXO values instead (docs/replay.md, \"The clock PSDs of Table I\").\n",
-        navigator::model::S_WDT_S,
-        navigator::model::S_WDTDOT_PER_S
-    );
+    for (name, _, fs, fp) in &ran {
+        let _ = writeln!(
+            md,
+            "| {name} | {} | {} | {:.2}% | {} | {} | {:.2}% |",
+            pm(&fs.rmse_2d),
+            pm(&fp.rmse_2d),
+            reduction_pct(fs.rmse_2d.mean, fp.rmse_2d.mean),
+            pm(&fs.max_error_2d),
+            pm(&fp.max_error_2d),
+            reduction_pct(fs.max_error_2d.mean, fp.max_error_2d.mean),
+        );
+    }
+    let _ = writeln!(md);
+    if !s.table_i_clock.is_empty() {
+        let _ = writeln!(
+            md,
+            "Table I prints clock PSDs of S_wdt {:.0e} s and S_wdtdot {:.2e} 1/s, 10^4 times an OCXO's; under them the \
+             clock state absorbs the one tower's pseudorange, multipath and all, so both routes follow GNSS (the row \
+             above). The paper's receiver ran on a GPS-disciplined oscillator, so this scenario's filter and simulated \
+             clock take the OCXO values instead (docs/replay.md, \"The clock PSDs of Table I\").\n",
+            navigator::model::S_WDT_S,
+            navigator::model::S_WDTDOT_PER_S
+        );
+    }
+    if !s.first_order_channel.is_empty() {
+        let _ = writeln!(
+            md,
+            "The first-order channel is the replay's world before the ground, second-order reflections and edge \
+             diffraction were traced: there the hall's shadow receives only the library wall's biased echo, and \
+             nothing adds the ground's short echo to every pseudorange (docs/replay_channel.md, \"The demo \
+             under the richer channel\").\n"
+        );
+    }
 }
 
 fn pm(s: &Spread) -> String {
@@ -408,7 +440,7 @@ pub fn report_md(o: &Outcome) -> String {
         rm.map_or("-".into(), |r| format!("{:.2}%", r.1)),
     );
     let runs = |r: Option<&RouteOutcome>, level: &str| r.map_or(0, |r| runs_of(r, level).len());
-    table_i_clock_md(&mut md, s, p);
+    sensitivity_md(&mut md, s, p);
     let _ = writeln!(
         md,
         "Signal level: {} run(s), I/Q through acquisition and tracking. Measurement level: {} Monte-Carlo run(s) \

@@ -312,7 +312,9 @@ impl Default for GnssSpec {
     }
 }
 
-/// The physical channel and the signal level's link budget.
+/// The physical channel and the signal level's link budget. Unset keys take the richer channel of
+/// SPEC section 7 (reflections to order 2 with the ground, UTD diffraction, field polarisation, ITU
+/// materials); [`ChannelSpec::first_order`] is the replay's channel before issue 18, kept for comparison.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ChannelSpec {
@@ -325,12 +327,13 @@ pub struct ChannelSpec {
     pub penetration_loss_db: Option<f64>,
     /// Keep reflections whose own legs are blocked (attenuated like the LOS).
     pub blocked_reflections: bool,
+    #[serde(default)]
     pub polarisation: PolarisationSpec,
     /// Highest reflection order of the tracer (ground reflections count), 0..=3.
     #[serde(default = "default_max_order")]
     pub max_order: u8,
     /// First-order UTD diffraction on the buildings' convex edges.
-    #[serde(default)]
+    #[serde(default = "yes")]
     pub diffraction: bool,
     /// The lossy-wedge diffraction coefficient: `luebbers` (default) or `sionna_rt` (field polarisations
     /// only; for comparing with Sionna RT).
@@ -338,16 +341,23 @@ pub struct ChannelSpec {
     pub diffraction_coefficients: ::channel::DiffractionCoefficients,
     /// A flat ground reflector (medium-dry ground of ITU-R P.2040, none under buildings) at the map's
     /// lowest building base.
-    #[serde(default)]
+    #[serde(default = "yes")]
     pub ground: bool,
     /// Materials as ITU-R P.2040-3 Table 3 at the carrier (conductivity included) instead of the real
     /// permittivities.
-    #[serde(default)]
+    #[serde(default = "yes")]
     pub itu_materials: bool,
 }
 
+/// The default reflection order: SPEC section 7's "to second order".
+pub const DEFAULT_MAX_ORDER: u8 = 2;
+
 fn default_max_order() -> u8 {
-    1
+    DEFAULT_MAX_ORDER
+}
+
+fn yes() -> bool {
+    true
 }
 
 /// The reflection coefficients' polarisation.
@@ -356,9 +366,10 @@ fn default_max_order() -> u8 {
 pub enum PolarisationSpec {
     Te,
     Tm,
-    #[default]
+    /// The mean of the TE and TM coefficients' magnitudes per reflection (the first-order channel's).
     Average,
-    /// Field vectors through every interaction: vertical transmitter, vertical receiver.
+    /// Field vectors through every interaction: vertical transmitter, vertical receiver (the default).
+    #[default]
     Vertical,
     /// Field vectors: horizontal transmitter, vertical receiver.
     Horizontal,
@@ -374,12 +385,34 @@ impl Default for ChannelSpec {
             reference_distance_m: 200.0,
             penetration_loss_db: None,
             blocked_reflections: false,
+            polarisation: PolarisationSpec::Vertical,
+            max_order: DEFAULT_MAX_ORDER,
+            diffraction: true,
+            diffraction_coefficients: ::channel::DiffractionCoefficients::Luebbers,
+            ground: true,
+            itu_materials: true,
+        }
+    }
+}
+
+impl ChannelSpec {
+    /// Whether this is the first-order channel's physics (whatever the link budget).
+    pub fn is_first_order(&self) -> bool {
+        *self == self.clone().into_first_order()
+    }
+
+    /// The same link budget through the replay's channel before issue 18: first-order specular
+    /// reflections with scalar (TE/TM-averaged) coefficients of the planner's own permittivities, no
+    /// ground, no diffraction. The report's "first-order channel" row flies it.
+    pub fn into_first_order(self) -> Self {
+        ChannelSpec {
             polarisation: PolarisationSpec::Average,
             max_order: 1,
             diffraction: false,
             diffraction_coefficients: ::channel::DiffractionCoefficients::Luebbers,
             ground: false,
             itu_materials: false,
+            ..self
         }
     }
 }

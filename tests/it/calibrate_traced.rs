@@ -9,8 +9,9 @@ use cellnav::replay::calibrate::traced::{calibrate_traced, TracedCalibration, Tr
 use cellnav::replay::scenario::{ChannelSpec, Scenario};
 use std::process::Command;
 
+/// The built-in default campus: its channel is the rich one (second order, diffraction, ground).
 fn rich() -> Scenario {
-    Scenario::load(&workspace_root().join("scenarios/default_rich_channel.toml")).unwrap()
+    Scenario::load(&workspace_root().join("scenarios/default.toml")).unwrap()
 }
 
 fn cal(s: &Scenario, pairs: usize, seed: u64) -> TracedCalibration {
@@ -55,8 +56,9 @@ fn cal(s: &Scenario, pairs: usize, seed: u64) -> TracedCalibration {
 fn traced_calibration_sees_the_rich_channel() {
     let s_rich = rich();
     let mut s_one = rich();
-    s_one.file.channel = ChannelSpec::default();
+    s_one.file.channel = ChannelSpec::default().into_first_order();
     assert_eq!(s_one.file.channel.max_order, 1);
+    assert_eq!(s_rich.file.channel, ChannelSpec::default());
     let a = cal(&s_rich, 1000, 1);
     let b = cal(&s_one, 1000, 1);
     // The line of sight does not depend on the channel's options: the same pairs are drawn.
@@ -163,7 +165,7 @@ fn cellnav(args: &[&str]) -> std::process::Output {
 fn calibrate_scenario_cli_writes_both_windows() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("cal.json");
-    let sc = workspace_root().join("scenarios/default_rich_channel.toml");
+    let sc = workspace_root().join("scenarios/default.toml");
     let o = cellnav(&[
         "--scenario",
         sc.to_str().unwrap(),

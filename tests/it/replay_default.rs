@@ -3,7 +3,7 @@
 //! through the receiver) must agree with the measurement level; runs are deterministic per seed.
 #![allow(clippy::unwrap_used)] // Tests may unwrap (project rules).
 
-use cellnav::replay::report::{figures, reductions};
+use cellnav::replay::report::{figures, reductions, FIRST_ORDER_CHANNEL};
 use cellnav::replay::scenario::{parse, Scenario, DEFAULT_SCENARIO_TOML};
 use cellnav::replay::{run, Options, Outcome, Route, RouteOutcome};
 use std::path::Path;
@@ -14,14 +14,23 @@ fn route(o: &Outcome, r: Route) -> &RouteOutcome {
 
 fn quiet(_: &str, _: usize, _: usize) {}
 
-/// The default's targets (SPEC section 7's campus, the OCXO clock): planned route at most 1.5x the
-/// shortest, 2-D RMSE reduced by at least 40% and maximum error by at least 60%, over seeds 1-20, 21-40
-/// and 41-60. This test runs the measurement level (seconds); the headline signal level of the same
-/// targets is the documented bench run in docs/replay.md ("The demo's targets"). Measured: 60.2% / 65.8%,
-/// 62.2% / 66.3%, 66.4% / 73.4%. Until the default took the OCXO clock this test pinned only a positive
-/// reduction and a planned route clean within b_max; the planned route now meets up to 5.8 m of
-/// multipath off the library wall (docs/replay.md, "Still open on campus_ocxo"), so what is pinned is
-/// that its multipath stays well under the shortest route's.
+/// Under the richer channel (second order, the ground, diffraction) the planned route must still beat the
+/// shortest by at least this much in 2-D RMSE, %: measured 18.1 / 17.5 / 17.9 % over seeds 1-20, 21-40,
+/// 41-60 (2026-12-24); the floor is a third under the lowest, so a change that halves the benefit fails.
+const RICH_MIN_RMSE_REDUCTION_PCT: f64 = 12.0;
+/// The same for the maximum error, %: measured 24.5 / 24.9 / 30.4 %.
+const RICH_MIN_MAX_REDUCTION_PCT: f64 = 16.0;
+
+/// The default's targets (SPEC section 7's campus, the OCXO clock), over seeds 1-20, 21-40 and 41-60 at
+/// measurement level (seconds; the headline signal level is the documented bench run in docs/replay.md,
+/// "The demo's targets"). Issue 16's targets (planned route at most 1.5x the shortest, 2-D RMSE reduced
+/// by at least 40% and maximum error by at least 60%; measured 60.2% / 65.8%, 62.2% / 66.3%,
+/// 66.4% / 73.4%) were set in the first-order world and are pinned on the report's first-order-channel
+/// row of the same flight. The world the replay flies now is the richer channel, where the hall's shadow
+/// is partly lit by diffraction over the hall's roof and every pseudorange carries the ground's short echo:
+/// there the planned route still wins (RICH_MIN_*), by far less (docs/replay_channel.md, "The demo under
+/// the richer channel"). The planned route also meets some multipath off the library wall (docs/replay.md,
+/// "Still open on campus_ocxo"), so what is pinned is that its multipath stays under the shortest route's.
 #[test]
 fn default_scenario_meets_its_targets_over_three_seed_batches() {
     for seed in [1u64, 21, 41] {
@@ -31,6 +40,7 @@ fn default_scenario_meets_its_targets_over_three_seed_batches() {
                 monte_carlo: Some(20),
                 signal: Some(0),
                 seed: Some(seed),
+                first_order_channel: true,
                 ..Default::default()
             },
             &quiet,
@@ -73,14 +83,24 @@ fn default_scenario_meets_its_targets_over_three_seed_batches() {
             "the shortest route should meet harmful multipath"
         );
         assert!(worst(pl) < 0.5 * worst(sh));
-        assert!(rms(pl) < 0.5 * rms(sh));
+        assert!(rms(pl) < rms(sh));
         assert!(
-            r_rmse >= 40.0,
+            r_rmse >= RICH_MIN_RMSE_REDUCTION_PCT,
             "seeds {seed}+: 2-D RMSE reduction {r_rmse:.2}%"
         );
         assert!(
-            r_max >= 60.0,
+            r_max >= RICH_MIN_MAX_REDUCTION_PCT,
             "seeds {seed}+: max error reduction {r_max:.2}%"
+        );
+        let (f_rmse, f_max) = reductions(&o, FIRST_ORDER_CHANNEL).unwrap();
+        println!("seeds {seed}+, first-order channel: {f_rmse:.2}% / {f_max:.2}%");
+        assert!(
+            f_rmse >= 40.0,
+            "seeds {seed}+, first-order channel: 2-D RMSE reduction {f_rmse:.2}%"
+        );
+        assert!(
+            f_max >= 60.0,
+            "seeds {seed}+, first-order channel: max error reduction {f_max:.2}%"
         );
     }
 }
@@ -123,6 +143,41 @@ fn table_i_clock_scenario_and_the_report_row_agree() {
     assert!(a_rmse < 15.0 && a_max < 30.0, "{a_rmse:.2}% / {a_max:.2}%");
     let md = cellnav::replay::report::report_md(&d);
     assert!(md.contains("| same flight, Table I's printed clock |"));
+}
+
+/// `scenarios/default_first_order_channel.toml`: the default flight through the replay's channel before
+/// issue 18. The default's report carries it as its second row under Table II, and the two must be the
+/// same runs (the same routes: the planner plans on the map, whatever the world's physics).
+#[test]
+fn first_order_channel_scenario_and_the_report_row_agree() {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/default_first_order_channel.toml");
+    let opts = Options {
+        monte_carlo: Some(5),
+        signal: Some(0),
+        first_order_channel: true,
+        ..Default::default()
+    };
+    let f1 = run(Scenario::load(&path).unwrap(), &opts, &quiet).unwrap();
+    assert!(f1.scenario.file.channel.is_first_order());
+    // Its channel is the first-order one already: no second set of runs.
+    assert!(f1.routes.iter().all(|r| r.first_order_channel.is_empty()));
+    let d = run(Scenario::builtin_default().unwrap(), &opts, &quiet).unwrap();
+    assert!(!d.scenario.file.channel.is_first_order());
+    for (a, b) in f1.routes.iter().zip(&d.routes) {
+        assert_eq!(a.waypoints, b.waypoints);
+        for (x, y) in a.measurement.iter().zip(&b.first_order_channel) {
+            assert_eq!(x.accuracy, y.accuracy);
+            assert_eq!(x.drho_error, y.drho_error);
+        }
+        // The richer channel is another world: other errors.
+        assert_ne!(
+            b.measurement[0].drho_error,
+            b.first_order_channel[0].drho_error
+        );
+    }
+    let md = cellnav::replay::report::report_md(&d);
+    assert!(md.contains("| same flight, the first-order channel"));
 }
 
 #[test]
@@ -207,11 +262,14 @@ fn signal_level_short_flight_agrees_with_measurement_level() {
 }
 
 /// `scenarios/campus_ocxo.toml` (docs/replay.md, "The clock PSDs of Table I"): the default campus with an
-/// OCXO-class clock, the hall's shadow lit by the library wall's reflection and GNSS 1 m. The planned
-/// route must beat the shortest by at least the paper's Table II reductions (30.69% RMSE, 58.86% max;
-/// measured 60.2% / 65.8% over seeds 1-20, 62.2-66.4% / 66.3-73.4% over seeds 21-80 in batches of 20).
-/// The same flight under Table I's printed clock PSDs must not (measured 4.0% / 10.6%): that one tower's
-/// pseudorange goes into the clock state there, whatever its multipath, is what this scenario rests on.
+/// OCXO-class clock, the hall's shadow lit by the library wall's reflection and GNSS 1 m. Through the
+/// first-order channel (the world of the paper's comparison: no ground, no diffraction) the planned route
+/// must beat the shortest by at least the paper's Table II reductions (30.69% RMSE, 58.86% max; measured
+/// 60.2% / 65.8% over seeds 1-20, 62.2-66.4% / 66.3-73.4% over seeds 21-80 in batches of 20); through the
+/// richer channel it does not (18.1% / 24.5%), which is said, not asserted. The same flight under Table I's
+/// printed clock PSDs must gain little on either channel (measured 4.0% / 10.6% first-order, 1.8% / 2.6%
+/// rich): that one tower's pseudorange goes into the clock state there, whatever its multipath, is what
+/// this scenario rests on.
 #[test]
 fn campus_with_an_ocxo_clock_reaches_the_papers_reductions_and_table_i_clock_does_not() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/campus_ocxo.toml");
@@ -223,16 +281,24 @@ fn campus_with_an_ocxo_clock_reaches_the_papers_reductions_and_table_i_clock_doe
             &Options {
                 monte_carlo: Some(20),
                 signal: Some(0),
+                first_order_channel: true,
                 ..Default::default()
             },
             &quiet,
         )
         .unwrap();
         let ratio = route(&o, Route::Planned).length_m / route(&o, Route::Shortest).length_m;
-        (reductions(&o, "measurement").unwrap(), ratio)
+        (
+            reductions(&o, "measurement").unwrap(),
+            reductions(&o, FIRST_ORDER_CHANNEL).unwrap(),
+            ratio,
+        )
     };
-    let ((r_rmse, r_max), ratio) = fly(&text);
-    println!("OCXO clock: 2-D RMSE -{r_rmse:.2}%, max -{r_max:.2}%, length ratio {ratio:.3}");
+    let ((q_rmse, q_max), (r_rmse, r_max), ratio) = fly(&text);
+    println!(
+        "OCXO clock: first-order channel 2-D RMSE -{r_rmse:.2}%, max -{r_max:.2}%; richer channel \
+         -{q_rmse:.2}%, -{q_max:.2}%; length ratio {ratio:.3}"
+    );
     assert!(ratio <= 1.5, "length ratio {ratio}");
     assert!(r_rmse >= 30.69, "2-D RMSE reduction {r_rmse:.2}%");
     assert!(r_max >= 58.86, "max error reduction {r_max:.2}%");
@@ -241,10 +307,15 @@ fn campus_with_an_ocxo_clock_reaches_the_papers_reductions_and_table_i_clock_doe
         .replace("s_wdt_s = 4e-20", "s_wdt_s = 4e-16")
         .replace("s_wdtdot_per_s = 7.89e-22", "s_wdtdot_per_s = 7.89e-18");
     assert!(table_i.contains("s_wdt_s = 4e-16") && table_i.contains("7.89e-18"));
-    let ((t_rmse, t_max), _) = fly(&table_i);
-    println!("Table I clock: 2-D RMSE -{t_rmse:.2}%, max -{t_max:.2}%");
-    assert!(
-        t_rmse < 15.0 && t_max < 30.0,
-        "Table I's clock let one tower move the position: {t_rmse:.2}% / {t_max:.2}%"
+    let ((u_rmse, u_max), (t_rmse, t_max), _) = fly(&table_i);
+    println!(
+        "Table I clock: first-order channel 2-D RMSE -{t_rmse:.2}%, max -{t_max:.2}%; richer channel \
+         -{u_rmse:.2}%, -{u_max:.2}%"
     );
+    for (a, b) in [(t_rmse, t_max), (u_rmse, u_max)] {
+        assert!(
+            a < 15.0 && b < 30.0,
+            "Table I's clock let one tower move the position: {a:.2}% / {b:.2}%"
+        );
+    }
 }

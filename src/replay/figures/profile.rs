@@ -25,19 +25,24 @@ const FIELD_STEP_M: f64 = 1.0;
 const FIELD_NLOS: [u8; 3] = [250, 205, 205];
 const FIELD_MULTIPATH: [u8; 3] = [255, 228, 180];
 
-/// What the receiver would meet at every altitude above the route's track: (distance, altitude, state)
-/// cells outside buildings.
-fn field(o: &Outcome, r: &RouteOutcome, z_max: f64) -> Result<Vec<(f64, f64, LinkState)>> {
+/// What the receiver would meet at every altitude from `z_min` (the ground) to `z_max` above the route's
+/// track: (distance, altitude, state) cells outside buildings.
+fn field(
+    o: &Outcome,
+    r: &RouteOutcome,
+    z_min: f64,
+    z_max: f64,
+) -> Result<Vec<(f64, f64, LinkState)>> {
     let w = crate::replay::world(&o.scenario)?;
     let b_max = o.scenario.file.planner.b_max_m;
     let nd = (r.length_m / FIELD_STEP_M).ceil() as usize;
-    let nz = (z_max / FIELD_STEP_M).ceil() as usize;
+    let nz = ((z_max - z_min) / FIELD_STEP_M).ceil() as usize;
     let cells: Vec<(f64, f64)> = (0..nd)
         .flat_map(|i| {
             (0..nz).map(move |k| {
                 (
                     (i as f64 + 0.5) * FIELD_STEP_M,
-                    (k as f64 + 0.5) * FIELD_STEP_M,
+                    z_min + (k as f64 + 0.5) * FIELD_STEP_M,
                 )
             })
         })
@@ -70,8 +75,22 @@ fn at_distance(w: &[V3], d: f64) -> V3 {
     w.last().copied().unwrap_or([0.0; 3])
 }
 
-/// A point of the ground beneath a route: distance along it, roof height (0: none), building index.
+/// A point beneath a route: distance along it, roof height (the ground's height: none), building index.
 type Ground = (f64, f64, Option<usize>);
+
+/// The height of the world's ground: its lowest building base (where the tracer puts the ground plane),
+/// 0 for a map without buildings.
+fn ground_z(o: &Outcome) -> f64 {
+    let z = flown(o)
+        .iter()
+        .map(|b| b.z_min)
+        .fold(f64::INFINITY, f64::min);
+    if z.is_finite() {
+        z
+    } else {
+        0.0
+    }
+}
 
 /// The buildings of the world flown: the scenario's map, or the world that differs from the planner's
 /// map under `[world]`.
@@ -85,6 +104,7 @@ pub(super) fn flown(o: &Outcome) -> &[Building] {
 /// The buildings of the world flown beneath the route every GROUND_STEP_M.
 fn ground(o: &Outcome, r: &RouteOutcome) -> Vec<Ground> {
     let n = (r.length_m / GROUND_STEP_M).ceil() as usize;
+    let z0 = ground_z(o);
     (0..=n)
         .map(|k| {
             let d = k as f64 * GROUND_STEP_M;
@@ -94,11 +114,7 @@ fn ground(o: &Outcome, r: &RouteOutcome) -> Vec<Ground> {
                 .enumerate()
                 .filter(|(_, b)| b.footprint.contains([p[0], p[1]]))
                 .max_by(|a, b| a.1.z_max.total_cmp(&b.1.z_max));
-            (
-                d,
-                under.map_or(0.0, |(_, b)| b.z_max),
-                under.map(|(i, _)| i),
-            )
+            (d, under.map_or(z0, |(_, b)| b.z_max), under.map(|(i, _)| i))
         })
         .collect()
 }
@@ -111,13 +127,16 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
     let grounds: Vec<_> = routes.iter().map(|r| ground(o, r)).collect();
     // One scale for both panels, so they compare at a glance.
     let d_max = routes.iter().map(|r| r.length_m).fold(1.0, f64::max);
+    // Altitudes from the ground, not from 0: LoD2 maps give heights above sea level.
+    let z0 = ground_z(o);
     let z_top = routes
         .iter()
         .flat_map(|r| r.waypoints.iter().map(|p| p[2]))
         .chain(grounds.iter().flatten().map(|g| g.1))
-        .fold(1.0, f64::max)
+        .fold(z0 + 1.0, f64::max)
         + 8.0;
-    let z_step = round_step(z_top, 5.0);
+    let z_step = round_step(z_top - z0, 4.0);
+    let z_min = (z0 / z_step).floor() * z_step;
     let mut cv = Canvas::new(W, TITLE_PX + routes.len() * PANEL_H + LEGEND_PX);
     cv.text(
         "SIDE PROFILES: ALTITUDE ALONG EACH ROUTE",
@@ -140,6 +159,7 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             ph: PANEL_H as f64 - PANEL_TOP - PANEL_BOTTOM,
             pw: W as f64 - LEFT - RIGHT,
             d_max,
+            z_min,
             z_max: (z_top / z_step).ceil() * z_step,
             d_step: round_step(d_max, 8.0),
             z_step,
@@ -162,7 +182,7 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
         p.route(&mut cv, o, r);
     }
     let ly = (TITLE_PX + routes.len() * PANEL_H + 10) as i64;
-    let beneath = grounds.iter().flatten().any(|g| g.1 > 0.0);
+    let beneath = grounds.iter().flatten().any(|g| g.2.is_some());
     legend(&mut cv, o, ly, beneath);
     Ok(cv)
 }
@@ -173,6 +193,8 @@ struct Panel {
     ph: f64,
     pw: f64,
     d_max: f64,
+    /// The axis' lowest altitude: the ground's, rounded down to a tick.
+    z_min: f64,
     z_max: f64,
     d_step: f64,
     z_step: f64,
@@ -183,7 +205,7 @@ impl Panel {
     fn to_px(&self, d: f64, z: f64) -> (f64, f64) {
         (
             LEFT + d / self.d_max * self.pw,
-            self.top + self.ph * (1.0 - z / self.z_max),
+            self.top + self.ph * (1.0 - (z - self.z_min) / (self.z_max - self.z_min)),
         )
     }
 
@@ -195,9 +217,8 @@ impl Panel {
         r: &RouteOutcome,
         g: &[Ground],
     ) -> Result<()> {
-        let z_max = self.z_max;
         // The state field, then the buildings beneath with their names over their stretch.
-        for (d, z, st) in field(o, r, z_max)? {
+        for (d, z, st) in field(o, r, ground_z(o), self.z_max)? {
             let c = match st {
                 LinkState::Clean => continue,
                 LinkState::Multipath => FIELD_MULTIPATH,
@@ -209,9 +230,9 @@ impl Panel {
             cv.fill(xa as i64, ya as i64, xb as i64, yb as i64, c);
         }
         for w in g.windows(2) {
-            if w[0].1 > 0.0 {
+            if w[0].2.is_some() {
                 let (xa, ya) = self.to_px(w[0].0, w[0].1);
-                let (xb, yb) = self.to_px(w[1].0, 0.0);
+                let (xb, yb) = self.to_px(w[1].0, self.z_min);
                 cv.fill(xa as i64, ya as i64, xb as i64, yb as i64, BUILDING);
             }
         }
@@ -233,7 +254,7 @@ impl Panel {
             let bld = &flown(o)[b];
             let t = format!("{} {:.0} M", bld.id, bld.z_max);
             let (tw, _) = text_size(&t, TEXT);
-            let (xa, _) = self.to_px(g[k].0, 0.0);
+            let (xa, _) = self.to_px(g[k].0, self.z_min);
             let (xb, yb) = self.to_px(g[e].0, bld.z_max);
             if ((xb - xa) as i64) > tw + 6 {
                 cv.text(
@@ -255,15 +276,16 @@ impl Panel {
             ph,
             pw,
             d_max,
+            z_min,
             z_max,
             d_step,
             z_step,
         } = *self;
-        let (x0, y0) = self.to_px(0.0, 0.0);
+        let (x0, y0) = self.to_px(0.0, z_min);
         let (x1, y1) = self.to_px(d_max, z_max);
         cv.frame(x0 as i64, y1 as i64, x1 as i64, y0 as i64, INK);
-        cv.y_ticks(x0 as i64, (0.0, z_max, z_step), |z| self.to_px(0.0, z).1);
-        cv.x_ticks(y0 as i64, (0.0, d_max, d_step), |d| self.to_px(d, 0.0).0);
+        cv.y_ticks(x0 as i64, (z_min, z_max, z_step), |z| self.to_px(0.0, z).1);
+        cv.x_ticks(y0 as i64, (0.0, d_max, d_step), |d| self.to_px(d, z_min).0);
         cv.text_centred(
             "DISTANCE ALONG THE ROUTE FROM START (M)",
             (LEFT + 0.5 * pw) as i64,
