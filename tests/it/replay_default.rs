@@ -145,25 +145,35 @@ fn table_i_clock_scenario_and_the_report_row_agree() {
     assert!(md.contains("| same flight, Table I's printed clock |"));
 }
 
-/// `scenarios/default_first_order_channel.toml`: the default flight through the replay's channel before
-/// issue 18. The default's report carries it as its second row under Table II, and the two must be the
-/// same runs (the same routes: the planner plans on the map, whatever the world's physics).
+/// The report's first-order-channel row is the same routes and seeds flown through
+/// `ChannelSpec::into_first_order()`: it must equal a replay of the default with that channel and the
+/// default's window fixed (the planner plans on the map, whatever the world's physics).
+/// `scenarios/default_first_order_channel.toml` is that channel with the synthetic window, as the replay flew
+/// before issue 18.
 #[test]
-fn first_order_channel_scenario_and_the_report_row_agree() {
-    let path =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/default_first_order_channel.toml");
+fn first_order_channel_row_is_the_same_flight_through_the_first_order_channel() {
     let opts = Options {
         monte_carlo: Some(5),
         signal: Some(0),
         first_order_channel: true,
         ..Default::default()
     };
-    let f1 = run(Scenario::load(&path).unwrap(), &opts, &quiet).unwrap();
+    let d = run(Scenario::builtin_default().unwrap(), &opts, &quiet).unwrap();
+    assert!(!d.scenario.file.channel.is_first_order());
+    let mut f = parse(DEFAULT_SCENARIO_TOML, "default").unwrap();
+    f.channel = f.channel.into_first_order();
+    f.planner.thresholds = cellnav::replay::scenario::Thresholds::Fixed;
+    f.planner.tau_min_m = d.thresholds.tau_min_m;
+    f.planner.tau_max_m = d.thresholds.tau_max_m;
+    let f1 = run(
+        Scenario::from_file(f, Path::new(".")).unwrap(),
+        &opts,
+        &quiet,
+    )
+    .unwrap();
     assert!(f1.scenario.file.channel.is_first_order());
     // Its channel is the first-order one already: no second set of runs.
     assert!(f1.routes.iter().all(|r| r.first_order_channel.is_empty()));
-    let d = run(Scenario::builtin_default().unwrap(), &opts, &quiet).unwrap();
-    assert!(!d.scenario.file.channel.is_first_order());
     for (a, b) in f1.routes.iter().zip(&d.routes) {
         assert_eq!(a.waypoints, b.waypoints);
         for (x, y) in a.measurement.iter().zip(&b.first_order_channel) {
@@ -178,6 +188,9 @@ fn first_order_channel_scenario_and_the_report_row_agree() {
     }
     let md = cellnav::replay::report::report_md(&d);
     assert!(md.contains("| same flight, the first-order channel"));
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/default_first_order_channel.toml");
+    assert!(Scenario::load(&path).unwrap().file.channel.is_first_order());
 }
 
 #[test]
