@@ -1,12 +1,14 @@
 //! Synthesis speed: 100 PRB at 30.72 Msps, 2 cells with 3 taps each, CFO and white noise, one core.
 //! Target >= 30.72 Msamples/s (real time at 20 MHz). Run: `cargo bench --bench synth`; criterion
-//! prints the throughput in elements (samples) per second.
+//! prints the throughput in elements (samples) per second. The group `awgn` measures the white noise alone
+//! (receiver::synth::Awgn) beside the ziggurat it replaced (rand_distr's StandardNormal, two per sample).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use num_complex::Complex32;
+use rand::{Rng, SeedableRng};
 use receiver::iq::{encode, Datatype};
 use receiver::synth::config::OutputDatatype;
-use receiver::synth::{build, lte_source, CellSpec, SynthConfig, TapSpec};
+use receiver::synth::{build, lte_source, Awgn, CellSpec, SynthConfig, TapSpec};
 
 fn config() -> SynthConfig {
     let taps = |s: f64| {
@@ -87,6 +89,36 @@ fn bench(c: &mut Criterion) {
                 encode(Datatype::Ci16Le, &block, &mut bytes);
             }
             bytes.len()
+        })
+    });
+    g.finish();
+    bench_noise(c);
+}
+
+/// One 15 PRB capture subframe (3.84 Msps) per iteration, as the replay adds noise block by block.
+const NOISE_BLOCK: usize = 3840;
+
+fn bench_noise(c: &mut Criterion) {
+    let mut g = c.benchmark_group("awgn");
+    g.throughput(Throughput::Elements(NOISE_BLOCK as u64));
+    let mut x = vec![Complex32::default(); NOISE_BLOCK];
+    let mut awgn = Awgn::new(1.0, 1);
+    g.bench_function("box_muller_lanes", |b| {
+        b.iter(|| {
+            awgn.add_to(&mut x);
+            x[0]
+        })
+    });
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
+    g.bench_function("ziggurat_reference", |b| {
+        b.iter(|| {
+            for v in &mut x {
+                let re: f32 = rng.sample(rand_distr::StandardNormal);
+                let im: f32 = rng.sample(rand_distr::StandardNormal);
+                v.re += re;
+                v.im += im;
+            }
+            x[0]
         })
     });
     g.finish();

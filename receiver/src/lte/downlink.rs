@@ -286,12 +286,19 @@ impl DownlinkGenerator {
         let thr = (f64::from(load) * f64::from(u32::MAX)) as u64;
         let n_sc = self.num.n_sc();
         let usage = &self.usage[kind];
-        for l in 0..self.num.symbols_per_subframe() {
-            for k in 0..n_sc {
-                if usage[l * n_sc + k] != ReUse::Free {
+        // The generator in a local (registers, not a store per draw through `self`); the same draws in
+        // the same order as one RE at a time.
+        let mut rng = self.rng.clone();
+        for (l, use_l) in usage
+            .chunks_exact(n_sc)
+            .take(self.num.symbols_per_subframe())
+            .enumerate()
+        {
+            for (k, &u) in use_l.iter().enumerate() {
+                if u != ReUse::Free {
                     continue;
                 }
-                let r = self.rng.next_u64();
+                let r = rng.next_u64();
                 if (r & 0xFFFF_FFFF) > thr {
                     continue;
                 }
@@ -304,6 +311,7 @@ impl DownlinkGenerator {
                 }
             }
         }
+        self.rng = rng;
     }
 }
 

@@ -7,6 +7,7 @@
 //! window while the path's delay beyond the symbol's placement stays within the cyclic prefix; the engine
 //! gives longer paths their own placement (see `engine`).
 
+use crate::dsp::simd::dispatch;
 use num_complex::Complex64;
 
 /// One propagation path of a cell at one instant.
@@ -82,14 +83,51 @@ impl Channel for StaticChannel {
     }
 }
 
+/// Subcarriers per block of [`add_frequency_response`]: each path's phasor is exact (f64) at a block's
+/// first subcarrier and reaches the rest of the block through a table of z^i, i < 16 (one f32 rounding
+/// each, no error growth along the symbol). 16 keeps the per-path table (16 f64 steps) below the ~180
+/// subcarriers of a 15 PRB symbol it serves.
+const RESPONSE_BLOCK: usize = 16;
+
 /// Adds the frequency response of paths with residual delays `terms` = [(delay in samples, gain)] to
 /// `h` on the subcarrier frequency indices `freq_index` (in subcarrier spacings, from
 /// `Numerology::subcarrier_freq_index`) of an FFT of size `fft_size`:
 /// `H_k += sum g * exp(-j 2 pi f_k tau)` with f_k tau = freq_index * delay / fft_size.
 ///
-/// The phasor of each path is stepped across the contiguous subcarriers in f64 (one complex multiply per
-/// subcarrier instead of a sin/cos) and resynchronised at the DC gap.
+/// Per path and contiguous run of subcarriers, the phasor g z^f (z = exp(-j 2 pi tau / N)) is stepped in
+/// f64 by z^16 from block to block, and within a block multiplied in f32 by a table of z^i: a loop of
+/// independent f32 multiply-adds that vectorises. Error per path: a few f32 ulp of |g| (< 1e-6 relative).
+/// One sin/cos per path: a run that starts within 16 indices of where the previous one's stepping ended
+/// (the two sides of DC) continues from there through the same table.
+///
+/// Through the receiver's SIMD dispatch (`dsp::simd`): the same loop built for AVX2 where the CPU has
+/// it, the same values either way (no FMA contraction in Rust).
 pub fn add_frequency_response(
+    terms: &[(f64, Complex64)],
+    freq_index: &[i64],
+    fft_size: usize,
+    h: &mut [num_complex::Complex32],
+) {
+    // SAFETY: `add_frequency_response_avx2`'s body is safe code.
+    dispatch!(
+        add_frequency_response_avx2(terms, freq_index, fft_size, h),
+        add_frequency_response_body(terms, freq_index, fft_size, h)
+    )
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn add_frequency_response_avx2(
+    terms: &[(f64, Complex64)],
+    freq_index: &[i64],
+    fft_size: usize,
+    h: &mut [num_complex::Complex32],
+) {
+    add_frequency_response_body(terms, freq_index, fft_size, h);
+}
+
+#[inline(always)]
+fn add_frequency_response_body(
     terms: &[(f64, Complex64)],
     freq_index: &[i64],
     fft_size: usize,
@@ -97,18 +135,104 @@ pub fn add_frequency_response(
 ) {
     debug_assert_eq!(freq_index.len(), h.len());
     let n = fft_size as f64;
+    // The table as interleaved f32 pairs, twice: (re, im) of z^i and (-im, re), so that
+    // g z^f z^i = Re(p) * A + Im(p) * B on interleaved (re, im) floats without shuffles.
+    let mut ta = [0f32; 2 * RESPONSE_BLOCK];
+    let mut tb = [0f32; 2 * RESPONSE_BLOCK];
+    // The same powers in f64, for the hops between runs.
+    let mut pow = [Complex64::new(1.0, 0.0); RESPONSE_BLOCK];
+    let runs = contiguous_runs(freq_index);
+    let flat: &mut [f32] = bytemuck::cast_slice_mut(h);
     for &(d, g) in terms {
-        let step = Complex64::from_polar(1.0, -std::f64::consts::TAU * d / n);
-        let mut prev: Option<i64> = None;
-        let mut ph = Complex64::new(1.0, 0.0);
-        for (hk, &fi) in h.iter_mut().zip(freq_index) {
-            ph = match prev {
-                Some(p) if p + 1 == fi => ph * step,
-                _ => g * Complex64::from_polar(1.0, -std::f64::consts::TAU * (fi as f64) * d / n),
-            };
-            prev = Some(fi);
-            *hk += num_complex::Complex32::new(ph.re as f32, ph.im as f32);
+        let z = Complex64::from_polar(1.0, -std::f64::consts::TAU * d / n);
+        let mut w = Complex64::new(1.0, 0.0);
+        for i in 0..RESPONSE_BLOCK {
+            pow[i] = w;
+            ta[2 * i] = w.re as f32;
+            ta[2 * i + 1] = w.im as f32;
+            tb[2 * i] = -w.im as f32;
+            tb[2 * i + 1] = w.re as f32;
+            w *= z;
         }
+        let z_block = w;
+        // Where the stepping stands: frequency index and g z^f there.
+        let mut at: Option<(i64, Complex64)> = None;
+        for run in runs.iter() {
+            let hop = at.map(|(f, p)| (run.first_index - f, p));
+            let mut ph = match hop {
+                Some((dk, p)) if dk.unsigned_abs() < RESPONSE_BLOCK as u64 => {
+                    // |dk| < 16 was just checked: the cast is exact.
+                    let zk = pow[dk.unsigned_abs() as usize];
+                    p * if dk < 0 { zk.conj() } else { zk }
+                }
+                _ => {
+                    g * Complex64::from_polar(
+                        1.0,
+                        -std::f64::consts::TAU * (run.first_index as f64) * d / n,
+                    )
+                }
+            };
+            let span = &mut flat[2 * run.start..2 * (run.start + run.len)];
+            let mut blocks = 0i64;
+            for chunk in span.chunks_mut(2 * RESPONSE_BLOCK) {
+                let (pr, pi) = (ph.re as f32, ph.im as f32);
+                for ((x, &a), &b) in chunk.iter_mut().zip(&ta).zip(&tb) {
+                    *x += pr * a + pi * b;
+                }
+                ph *= z_block;
+                blocks += 1;
+            }
+            at = Some((run.first_index + blocks * RESPONSE_BLOCK as i64, ph));
+        }
+    }
+}
+
+/// A run of consecutive frequency indices: positions `start..start + len` of `freq_index`, the first
+/// of them at frequency index `first_index`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Run {
+    start: usize,
+    len: usize,
+    first_index: i64,
+}
+
+/// The runs of consecutive indices of `freq_index` (two for an LTE grid: below and above DC); at most
+/// a few, kept inline.
+fn contiguous_runs(freq_index: &[i64]) -> RunList {
+    let mut runs = RunList::default();
+    let mut k = 0;
+    while k < freq_index.len() {
+        let mut end = k + 1;
+        while end < freq_index.len() && freq_index[end] == freq_index[end - 1] + 1 {
+            end += 1;
+        }
+        runs.push(Run {
+            start: k,
+            len: end - k,
+            first_index: freq_index[k],
+        });
+        k = end;
+    }
+    runs
+}
+
+/// Runs without a heap allocation for the usual two; any further ones spill to a Vec.
+#[derive(Debug, Default)]
+struct RunList {
+    inline: [Option<Run>; 2],
+    more: Vec<Run>,
+}
+
+impl RunList {
+    fn push(&mut self, r: Run) {
+        match self.inline.iter_mut().find(|s| s.is_none()) {
+            Some(slot) => *slot = Some(r),
+            None => self.more.push(r),
+        }
+    }
+
+    fn iter(&self) -> impl Iterator<Item = &Run> {
+        self.inline.iter().flatten().chain(self.more.iter())
     }
 }
 
@@ -140,6 +264,58 @@ mod tests {
             }
             let got = Complex64::new(f64::from(h[k].re), f64::from(h[k].im));
             assert!((got - want).norm() < 1e-5, "k {k}: {got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn forty_paths_match_direct_evaluation_to_1e_6_of_their_gains() {
+        let num = Numerology::new(100, CyclicPrefix::Normal).expect("standard");
+        let fi: Vec<i64> = (0..num.n_sc())
+            .map(|k| num.subcarrier_freq_index(k))
+            .collect();
+        // Residual delays spread over the CP (0..144 samples at 2048), gains over 30 dB.
+        let terms: Vec<(f64, Complex64)> = (0..40)
+            .map(|i| {
+                let d = (i as f64 * 3.617).rem_euclid(144.0);
+                let g =
+                    Complex64::from_polar(10f64.powf(-(i as f64) * 0.75 / 20.0), i as f64 * 2.3);
+                (d, g)
+            })
+            .collect();
+        let sum_gain: f64 = terms.iter().map(|t| t.1.norm()).sum();
+        let mut h = vec![Complex32::default(); fi.len()];
+        add_frequency_response(&terms, &fi, num.fft_size, &mut h);
+        let mut worst = 0.0f64;
+        for (k, &f) in fi.iter().enumerate() {
+            let mut want = Complex64::default();
+            for &(d, g) in &terms {
+                let cycles = (f as f64 * d / num.fft_size as f64).rem_euclid(1.0);
+                want += g * Complex64::from_polar(1.0, -std::f64::consts::TAU * cycles);
+            }
+            let got = Complex64::new(f64::from(h[k].re), f64::from(h[k].im));
+            worst = worst.max((got - want).norm() / sum_gain);
+        }
+        assert!(worst < 1e-6, "worst error {worst} of the summed gains");
+    }
+
+    #[test]
+    fn response_adds_to_what_is_there_and_handles_any_runs() {
+        // Three runs, one of a single index, and a run longer than a block.
+        let fi: Vec<i64> = (-40..-3).chain([7]).chain(20..45).collect();
+        let terms = [
+            (3.3, Complex64::new(0.0, 2.0)),
+            (0.01, Complex64::new(-0.5, 0.1)),
+        ];
+        let mut h = vec![Complex32::new(1.0, -1.0); fi.len()];
+        add_frequency_response(&terms, &fi, 128, &mut h);
+        for (k, &f) in fi.iter().enumerate() {
+            let mut want = Complex64::new(1.0, -1.0);
+            for &(d, g) in &terms {
+                want +=
+                    g * Complex64::from_polar(1.0, -std::f64::consts::TAU * f as f64 * d / 128.0);
+            }
+            let got = Complex64::new(f64::from(h[k].re), f64::from(h[k].im));
+            assert!((got - want).norm() < 1e-6, "k {k}: {got} vs {want}");
         }
     }
 
