@@ -802,8 +802,8 @@ fn flights<'a>(s: &'a Scenario, world: &'a World, setups: Vec<RouteSetup>) -> Re
     })
 }
 
-/// `runs` measurement-level runs of the routes `setups` (planned on the scenario's map and channel as
-/// flown) through the first-order channel of the same link budget, the scenario's clock: the world is
+/// `runs` measurement-level runs of the routes `setups` (the scenario's own plan, with its own window)
+/// through the first-order channel of the same link budget, under the scenario's clock: the world is
 /// traced again, nothing is re-planned.
 fn first_order_runs(
     s: &Scenario,
