@@ -196,10 +196,9 @@ struct Run {
     first_index: i64,
 }
 
-/// The runs of consecutive indices of `freq_index` (two for an LTE grid: below and above DC); at most
-/// a few, kept inline.
-fn contiguous_runs(freq_index: &[i64]) -> RunList {
-    let mut runs = RunList::default();
+/// The runs of consecutive indices of `freq_index` (two for an LTE grid: below and above DC).
+fn contiguous_runs(freq_index: &[i64]) -> Vec<Run> {
+    let mut runs = Vec::with_capacity(2);
     let mut k = 0;
     while k < freq_index.len() {
         let mut end = k + 1;
@@ -214,26 +213,6 @@ fn contiguous_runs(freq_index: &[i64]) -> RunList {
         k = end;
     }
     runs
-}
-
-/// Runs without a heap allocation for the usual two; any further ones spill to a Vec.
-#[derive(Debug, Default)]
-struct RunList {
-    inline: [Option<Run>; 2],
-    more: Vec<Run>,
-}
-
-impl RunList {
-    fn push(&mut self, r: Run) {
-        match self.inline.iter_mut().find(|s| s.is_none()) {
-            Some(slot) => *slot = Some(r),
-            None => self.more.push(r),
-        }
-    }
-
-    fn iter(&self) -> impl Iterator<Item = &Run> {
-        self.inline.iter().flatten().chain(self.more.iter())
-    }
 }
 
 #[cfg(test)]
