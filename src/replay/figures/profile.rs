@@ -159,6 +159,7 @@ pub fn draw(o: &Outcome) -> Result<Canvas> {
             ph: PANEL_H as f64 - PANEL_TOP - PANEL_BOTTOM,
             pw: W as f64 - LEFT - RIGHT,
             d_max,
+            z_ground: z0,
             z_min,
             z_max: (z_top / z_step).ceil() * z_step,
             d_step: round_step(d_max, 8.0),
@@ -193,6 +194,8 @@ struct Panel {
     ph: f64,
     pw: f64,
     d_max: f64,
+    /// The world's ground ([`ground_z`]), where the state field starts.
+    z_ground: f64,
     /// The axis' lowest altitude: the ground's, rounded down to a tick.
     z_min: f64,
     z_max: f64,
@@ -218,7 +221,7 @@ impl Panel {
         g: &[Ground],
     ) -> Result<()> {
         // The state field, then the buildings beneath with their names over their stretch.
-        for (d, z, st) in field(o, r, ground_z(o), self.z_max)? {
+        for (d, z, st) in field(o, r, self.z_ground, self.z_max)? {
             let c = match st {
                 LinkState::Clean => continue,
                 LinkState::Multipath => FIELD_MULTIPATH,
@@ -280,6 +283,7 @@ impl Panel {
             z_max,
             d_step,
             z_step,
+            ..
         } = *self;
         let (x0, y0) = self.to_px(0.0, z_min);
         let (x1, y1) = self.to_px(d_max, z_max);
